@@ -1,0 +1,57 @@
+//! The paper's renderer: every ray against every triangle, no acceleration structure.
+//! Kept as a baseline so the tables can show what the paper's time ratios become with and
+//! without a BVH.
+
+use glam::Vec3;
+
+use super::triangle::{self, RayPre};
+use super::{Counters, Hit, Intersect, Ray};
+
+/// All triangles in a flat list.
+#[derive(Debug, Clone, Default)]
+pub struct BruteForce {
+    tris: Vec<[Vec3; 3]>,
+}
+
+impl BruteForce {
+    /// Keep a copy of `tris`; hit indices refer to positions in it.
+    pub fn new(tris: &[[Vec3; 3]]) -> Self {
+        BruteForce {
+            tris: tris.to_vec(),
+        }
+    }
+}
+
+impl Intersect for BruteForce {
+    fn intersect(&self, ray: &Ray, mut t_max: f32, counters: &mut Counters) -> Option<Hit> {
+        let pre = RayPre::new(ray);
+        let mut hit = None;
+        counters.triangle_tests += self.tris.len() as u64;
+        for (i, tri) in self.tris.iter().enumerate() {
+            if let Some((t, b)) = triangle::intersect(&pre, tri, t_max) {
+                t_max = t;
+                hit = Some(Hit {
+                    t,
+                    tri: i as u32,
+                    b,
+                });
+            }
+        }
+        hit
+    }
+
+    fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool {
+        let pre = RayPre::new(ray);
+        for tri in &self.tris {
+            counters.triangle_tests += 1;
+            if triangle::intersect(&pre, tri, t_max).is_some() {
+                return true;
+            }
+        }
+        false
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.tris.capacity() * 36
+    }
+}

@@ -1,0 +1,49 @@
+//! Ray-triangle intersection and the acceleration structures that answer "what does this
+//! ray hit first" (closest hit) and "does it hit anything" (any hit, for shadows).
+//!
+//! Knows triangles and rays, nothing of shading.
+
+pub mod brute;
+pub mod bvh;
+pub mod offset;
+pub mod triangle;
+
+use glam::Vec3;
+
+pub use brute::BruteForce;
+pub use bvh::Bvh;
+
+/// A ray `o + t d`. `d` need not be unit length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ray {
+    pub o: Vec3,
+    pub d: Vec3,
+}
+
+/// The closest hit of a ray with a triangle set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the hit.
+    pub t: f32,
+    /// Index of the triangle hit, in the caller's numbering.
+    pub tri: u32,
+    /// Barycentric coordinates of the hit: `p = b.x p0 + b.y p1 + b.z p2`.
+    pub b: Vec3,
+}
+
+/// Counts of the work a query did, summed into [`crate::render::RenderStats`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub triangle_tests: u64,
+    pub box_tests: u64,
+}
+
+/// What the renderer needs of a triangle set: closest hit and any hit.
+pub trait Intersect: Sync {
+    /// The closest hit with `0 < t < t_max`.
+    fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>;
+    /// True when anything is hit with `0 < t < t_max`.
+    fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool;
+    /// Heap bytes the structure retains.
+    fn heap_bytes(&self) -> usize;
+}

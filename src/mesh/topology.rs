@@ -1,0 +1,118 @@
+//! Edge adjacency of a polygon mesh: which faces share each edge, and in which direction
+//! they traverse it. Built by sorting, so it is deterministic and needs no hashing.
+
+use super::PolyMesh;
+
+/// Undirected edges of a mesh and the face corners that use them.
+#[derive(Debug, Clone, Default)]
+pub struct EdgeMap {
+    /// Each edge's endpoints, smaller index first.
+    pub edges: Vec<[u32; 2]>,
+    /// `edge_starts[e]..edge_starts[e + 1]` indexes `edge_uses` for edge `e`.
+    pub edge_starts: Vec<u32>,
+    /// The uses of each edge: (face, corner) where the face's edge from `corner` to
+    /// `corner + 1` is this edge.
+    pub edge_uses: Vec<EdgeUse>,
+    /// The edge id of each face corner, laid out like `PolyMesh::indices`: the edge from
+    /// corner `k` to corner `k + 1` of the face.
+    pub corner_edges: Vec<u32>,
+}
+
+/// One face's use of an edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EdgeUse {
+    /// The face.
+    pub face: u32,
+    /// The corner the edge starts from, in the face's order.
+    pub corner: u32,
+    /// True when the face goes from the larger to the smaller endpoint index.
+    pub reversed: bool,
+}
+
+impl EdgeMap {
+    /// Build the edge map of `mesh`. Edges of a face that repeats a vertex consecutively
+    /// (a zero-length edge) are recorded like any other, so counts stay consistent.
+    pub fn new(mesh: &PolyMesh) -> EdgeMap {
+        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(mesh.indices.len());
+        for f in 0..mesh.face_count() {
+            let face = mesh.face(f);
+            let start = mesh.face_starts[f];
+            for k in 0..face.len() {
+                let (a, b) = (face[k], face[(k + 1) % face.len()]);
+                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+                keyed.push((key, start + k as u32));
+            }
+        }
+        keyed.sort_unstable();
+        // Which face owns each index slot.
+        let mut face_of_slot = vec![0u32; mesh.indices.len()];
+        for f in 0..mesh.face_count() {
+            for s in mesh.face_starts[f]..mesh.face_starts[f + 1] {
+                face_of_slot[s as usize] = f as u32;
+            }
+        }
+        let mut map = EdgeMap {
+            corner_edges: vec![0; mesh.indices.len()],
+            ..Default::default()
+        };
+        let mut i = 0;
+        while i < keyed.len() {
+            let key = keyed[i].0;
+            let e = map.edges.len() as u32;
+            map.edges.push([(key >> 32) as u32, key as u32]);
+            map.edge_starts.push(map.edge_uses.len() as u32);
+            while i < keyed.len() && keyed[i].0 == key {
+                let slot = keyed[i].1;
+                let face = face_of_slot[slot as usize];
+                let corner = slot - mesh.face_starts[face as usize];
+                let a = mesh.indices[slot as usize];
+                map.edge_uses.push(EdgeUse {
+                    face,
+                    corner,
+                    reversed: a as u64 != key >> 32,
+                });
+                map.corner_edges[slot as usize] = e;
+                i += 1;
+            }
+        }
+        map.edge_starts.push(map.edge_uses.len() as u32);
+        map
+    }
+
+    /// Number of undirected edges.
+    pub fn edge_count(&self) -> usize {
+        self.edges.len()
+    }
+
+    /// The face corners that use edge `e`.
+    pub fn uses(&self, e: usize) -> &[EdgeUse] {
+        &self.edge_uses[self.edge_starts[e] as usize..self.edge_starts[e + 1] as usize]
+    }
+
+    /// True when exactly one face uses edge `e` (a hole's rim or an open sheet's border).
+    pub fn is_boundary(&self, e: usize) -> bool {
+        self.uses(e).len() == 1
+    }
+
+    /// True when more than two faces use edge `e` (a fin).
+    pub fn is_non_manifold(&self, e: usize) -> bool {
+        self.uses(e).len() > 2
+    }
+
+    /// The faces across each edge of face `f` (none for boundary edges; all others for
+    /// non-manifold edges), for neighbour-based methods.
+    pub fn face_neighbours<'a>(
+        &'a self,
+        mesh: &'a PolyMesh,
+        f: usize,
+    ) -> impl Iterator<Item = u32> + 'a {
+        let slots = mesh.face_starts[f] as usize..mesh.face_starts[f + 1] as usize;
+        slots.flat_map(move |s| {
+            let e = self.corner_edges[s] as usize;
+            self.uses(e)
+                .iter()
+                .filter(move |u| u.face as usize != f)
+                .map(|u| u.face)
+        })
+    }
+}

@@ -1,0 +1,182 @@
+//! The validation report of `lagrt info`: what a mesh holds and what is wrong with it.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use glam::DVec3;
+
+use super::topology::EdgeMap;
+use super::PolyMesh;
+use crate::geometry::unit_or_none;
+
+/// Counts of everything that affects how a mesh traces and smooths.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Report {
+    pub name: String,
+    pub vertices: usize,
+    pub faces: usize,
+    /// Number of faces per vertex count (3: triangles, 4: quads, ...).
+    pub faces_by_arity: BTreeMap<usize, usize>,
+    /// Triangles after fan triangulation.
+    pub triangles: usize,
+    pub edges: usize,
+    /// Faces that repeat a vertex or have no area; kept out of tracing.
+    pub degenerate_faces: usize,
+    pub boundary_edges: usize,
+    /// Edges shared by more than two faces.
+    pub non_manifold_edges: usize,
+    /// Vertices whose faces do not form a single fan (bow-ties, fins).
+    pub non_manifold_vertices: usize,
+    /// Interior edges whose two faces traverse them in the same direction.
+    pub inconsistent_winding_edges: usize,
+    pub isolated_vertices: usize,
+    /// Bounding box in world coordinates.
+    pub bounds_min: DVec3,
+    pub bounds_max: DVec3,
+}
+
+impl Report {
+    /// True when anything would make a smoothing method or the tracer work around it.
+    pub fn has_warnings(&self) -> bool {
+        self.degenerate_faces
+            + self.non_manifold_edges
+            + self.non_manifold_vertices
+            + self.inconsistent_winding_edges
+            + self.isolated_vertices
+            > 0
+    }
+}
+
+/// True when face `f` repeats a vertex index or has no area: such faces are not traced.
+pub fn is_degenerate(mesh: &PolyMesh, f: usize) -> bool {
+    let face = mesh.face(f);
+    for (i, a) in face.iter().enumerate() {
+        if face[i + 1..].contains(a) {
+            return true;
+        }
+    }
+    let scale: f32 = (0..face.len())
+        .map(|k| {
+            let a = mesh.positions[face[k] as usize];
+            let b = mesh.positions[face[(k + 1) % face.len()] as usize];
+            (b - a).length_squared()
+        })
+        .sum();
+    unit_or_none(mesh.face_area_normal(f), scale).is_none()
+}
+
+/// Validate `mesh`: topology, degeneracies and bounds.
+pub fn report(mesh: &PolyMesh) -> Report {
+    let edges = EdgeMap::new(mesh);
+    let mut r = Report {
+        name: mesh.name.clone(),
+        vertices: mesh.positions.len(),
+        faces: mesh.face_count(),
+        triangles: mesh.triangle_count(),
+        edges: edges.edge_count(),
+        ..Default::default()
+    };
+    for f in 0..mesh.face_count() {
+        *r.faces_by_arity.entry(mesh.face(f).len()).or_default() += 1;
+        if is_degenerate(mesh, f) {
+            r.degenerate_faces += 1;
+        }
+    }
+    // Corners (face-vertex incidences) joined across manifold edges: a vertex whose corners
+    // fall into more than one group has a link that is not a single fan.
+    let mut parent: Vec<u32> = (0..mesh.indices.len() as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    let slot = |u: &super::topology::EdgeUse, offset: u32| {
+        let start = mesh.face_starts[u.face as usize];
+        let n = mesh.face_starts[u.face as usize + 1] - start;
+        start + (u.corner + offset) % n
+    };
+    for e in 0..edges.edge_count() {
+        let uses = edges.uses(e);
+        match uses.len() {
+            1 => r.boundary_edges += 1,
+            2 => {
+                let (a, b) = (uses[0], uses[1]);
+                if a.reversed == b.reversed {
+                    r.inconsistent_winding_edges += 1;
+                }
+                // Join the corners at each endpoint.
+                for off_a in 0..2 {
+                    let sa = slot(&a, off_a);
+                    let va = mesh.indices[sa as usize];
+                    for off_b in 0..2 {
+                        let sb = slot(&b, off_b);
+                        if mesh.indices[sb as usize] == va {
+                            let (ra, rb) = (find(&mut parent, sa), find(&mut parent, sb));
+                            parent[ra as usize] = rb;
+                        }
+                    }
+                }
+            }
+            _ => r.non_manifold_edges += 1,
+        }
+    }
+    let mut groups: Vec<u32> = vec![u32::MAX; mesh.positions.len()];
+    let mut non_manifold = vec![false; mesh.positions.len()];
+    for s in 0..mesh.indices.len() {
+        let v = mesh.indices[s] as usize;
+        let root = find(&mut parent, s as u32);
+        if groups[v] == u32::MAX {
+            groups[v] = root;
+        } else if groups[v] != root {
+            non_manifold[v] = true;
+        }
+    }
+    r.non_manifold_vertices = non_manifold.iter().filter(|&&b| b).count();
+    r.isolated_vertices = groups.iter().filter(|&&g| g == u32::MAX).count();
+    let b = mesh.bounds();
+    r.bounds_min = mesh.origin + b.min.as_dvec3();
+    r.bounds_max = mesh.origin + b.max.as_dvec3();
+    r
+}
+
+impl fmt::Display for Report {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let arity: Vec<String> = self
+            .faces_by_arity
+            .iter()
+            .map(|(n, c)| match n {
+                3 => format!("{c} triangles"),
+                4 => format!("{c} quads"),
+                n => format!("{c} {n}-gons"),
+            })
+            .collect();
+        writeln!(f, "mesh                  {}", self.name)?;
+        writeln!(f, "vertices              {}", self.vertices)?;
+        writeln!(
+            f,
+            "faces                 {} ({})",
+            self.faces,
+            arity.join(", ")
+        )?;
+        writeln!(f, "triangles             {}", self.triangles)?;
+        writeln!(f, "edges                 {}", self.edges)?;
+        writeln!(f, "degenerate faces      {}", self.degenerate_faces)?;
+        writeln!(f, "boundary edges        {}", self.boundary_edges)?;
+        writeln!(f, "non-manifold edges    {}", self.non_manifold_edges)?;
+        writeln!(f, "non-manifold vertices {}", self.non_manifold_vertices)?;
+        writeln!(
+            f,
+            "inconsistent winding  {} edges",
+            self.inconsistent_winding_edges
+        )?;
+        writeln!(f, "isolated vertices     {}", self.isolated_vertices)?;
+        let (a, b) = (self.bounds_min, self.bounds_max);
+        write!(
+            f,
+            "bounding box          [{:.6}, {:.6}, {:.6}] .. [{:.6}, {:.6}, {:.6}]",
+            a.x, a.y, a.z, b.x, b.y, b.z
+        )
+    }
+}

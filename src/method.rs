@@ -1,0 +1,306 @@
+//! The shading methods, as one data type that parses from and prints to the strings the
+//! CLI, the TUI, the experiment files and the CSV tables all use.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::error::Error;
+
+/// How vertex normals average the normals of the faces around a vertex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum NormalWeight {
+    /// Plain mean of the unit face normals: the paper's rule.
+    #[default]
+    Mean,
+    /// Weighted by face area.
+    Area,
+    /// Weighted by the face's corner angle at the vertex (Thürmer and Wüthrich).
+    Angle,
+}
+
+/// The rule for the mid-edge normals of the quadratic Lagrange triangle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum MidEdgeRule {
+    /// Normalised mean of the two vertex normals.
+    Average,
+    /// The PN-triangle rule (Vlachos et al. 2001): the vertex normals' mean reflected in the
+    /// plane perpendicular to the edge.
+    #[default]
+    Pn,
+    /// Normalised mean of the two face normals across the edge.
+    Faces,
+}
+
+/// Where the three nodes of a Lagrange curve sit on its parameter axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum NodePlacement {
+    /// t = 0, 1, 2, as the paper writes it.
+    #[default]
+    Uniform,
+    /// Spacing proportional to the distances between the vertices.
+    Chord,
+}
+
+/// A subdivision scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Scheme {
+    /// Midpoint subdivision: positions do not move.
+    Simple,
+    /// Catmull-Clark on general polygon meshes.
+    CatmullClark,
+    /// Loop on triangle meshes.
+    Loop,
+}
+
+/// A shading method and its parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// One normal per face ("simple ray tracing" in the paper).
+    Flat,
+    /// Barycentric interpolation of vertex normals.
+    Phong(NormalWeight),
+    /// `levels` rounds of a subdivision scheme, then flat or (with `smooth`) phong shading.
+    Subdivide {
+        scheme: Scheme,
+        levels: u32,
+        smooth: bool,
+    },
+    /// The paper's method: per-face Lagrange curves sampled `samples` times, nearest sample
+    /// among the face and its edge neighbours.
+    LagrangeCurve { samples: u32, nodes: NodePlacement },
+    /// The 6-node quadratic Lagrange triangle over barycentrics.
+    LagrangeQuadratic(MidEdgeRule),
+}
+
+impl Method {
+    /// The methods of the paper followed by the ones lagrt adds, at their usual settings.
+    pub const ALL: [Method; 8] = [
+        Method::Flat,
+        Method::Subdivide {
+            scheme: Scheme::Simple,
+            levels: 1,
+            smooth: false,
+        },
+        Method::Subdivide {
+            scheme: Scheme::CatmullClark,
+            levels: 1,
+            smooth: false,
+        },
+        Method::LagrangeCurve {
+            samples: 16,
+            nodes: NodePlacement::Uniform,
+        },
+        Method::Phong(NormalWeight::Mean),
+        Method::LagrangeQuadratic(MidEdgeRule::Pn),
+        Method::Subdivide {
+            scheme: Scheme::Loop,
+            levels: 1,
+            smooth: false,
+        },
+        Method::Subdivide {
+            scheme: Scheme::CatmullClark,
+            levels: 2,
+            smooth: true,
+        },
+    ];
+
+    /// True when shading interpolates normals (so shadow-terminator handling applies).
+    pub fn interpolates_normals(&self) -> bool {
+        match self {
+            Method::Flat => false,
+            Method::Subdivide { smooth, .. } => *smooth,
+            _ => true,
+        }
+    }
+}
+
+impl fmt::Display for Scheme {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Scheme::Simple => "simple",
+            Scheme::CatmullClark => "catmull-clark",
+            Scheme::Loop => "loop",
+        })
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Method::Flat => f.write_str("flat"),
+            Method::Phong(NormalWeight::Mean) => f.write_str("phong"),
+            Method::Phong(NormalWeight::Area) => f.write_str("phong:area"),
+            Method::Phong(NormalWeight::Angle) => f.write_str("phong:angle"),
+            Method::Subdivide {
+                scheme,
+                levels,
+                smooth,
+            } => write!(f, "{scheme}:{levels}{}", if smooth { "+phong" } else { "" }),
+            Method::LagrangeCurve { samples, nodes } => {
+                write!(f, "lagrange-curve:{samples}")?;
+                match nodes {
+                    NodePlacement::Uniform => Ok(()),
+                    NodePlacement::Chord => f.write_str(":chord"),
+                }
+            }
+            Method::LagrangeQuadratic(rule) => f.write_str(match rule {
+                MidEdgeRule::Pn => "lagrange-quadratic",
+                MidEdgeRule::Average => "lagrange-quadratic:average",
+                MidEdgeRule::Faces => "lagrange-quadratic:faces",
+            }),
+        }
+    }
+}
+
+/// The method strings, for help texts and error messages.
+pub const SYNTAX: &str = "flat, phong[:area|angle], simple:N, catmull-clark:N, loop:N (each \
+optionally +phong), lagrange-curve:K[:chord], lagrange-quadratic[:pn|average|faces]";
+
+impl FromStr for Method {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self, Error> {
+        let bad = |why: &str| Error::new(format!("method '{s}': {why} (expected {SYNTAX})"));
+        let (base, smooth) = match s.strip_suffix("+phong") {
+            Some(b) => (b, true),
+            None => (s, false),
+        };
+        let mut parts = base.split(':');
+        let name = parts.next().unwrap_or("");
+        let params: Vec<&str> = parts.collect();
+        let number = |p: Option<&&str>, what: &str, lo: u32, hi: u32| -> Result<u32, Error> {
+            let p = p.ok_or_else(|| bad(&format!("missing {what}")))?;
+            let v: u32 = p
+                .parse()
+                .map_err(|_| bad(&format!("{what} '{p}' is not a whole number")))?;
+            if (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(bad(&format!("{what} {v} is outside {lo}..={hi}")))
+            }
+        };
+        let at_most = |n: usize| {
+            if params.len() > n {
+                Err(bad("too many parameters"))
+            } else {
+                Ok(())
+            }
+        };
+        if smooth && !matches!(name, "simple" | "catmull-clark" | "loop") {
+            return Err(bad("+phong follows a subdivision method"));
+        }
+        let method = match name {
+            "flat" => {
+                at_most(0)?;
+                Method::Flat
+            }
+            "phong" => {
+                at_most(1)?;
+                Method::Phong(match params.first().copied() {
+                    None | Some("mean") => NormalWeight::Mean,
+                    Some("area") => NormalWeight::Area,
+                    Some("angle") => NormalWeight::Angle,
+                    Some(w) => return Err(bad(&format!("unknown weighting '{w}'"))),
+                })
+            }
+            "simple" | "catmull-clark" | "loop" => {
+                at_most(1)?;
+                Method::Subdivide {
+                    scheme: match name {
+                        "simple" => Scheme::Simple,
+                        "catmull-clark" => Scheme::CatmullClark,
+                        _ => Scheme::Loop,
+                    },
+                    levels: number(params.first(), "level", 0, 8)?,
+                    smooth,
+                }
+            }
+            "lagrange-curve" => {
+                at_most(2)?;
+                Method::LagrangeCurve {
+                    samples: number(params.first(), "sample count", 2, 1024)?,
+                    nodes: match params.get(1).copied() {
+                        None | Some("uniform") => NodePlacement::Uniform,
+                        Some("chord") => NodePlacement::Chord,
+                        Some(n) => return Err(bad(&format!("unknown node placement '{n}'"))),
+                    },
+                }
+            }
+            "lagrange-quadratic" => {
+                at_most(1)?;
+                Method::LagrangeQuadratic(match params.first().copied() {
+                    None | Some("pn") => MidEdgeRule::Pn,
+                    Some("average") => MidEdgeRule::Average,
+                    Some("faces") => MidEdgeRule::Faces,
+                    Some(r) => return Err(bad(&format!("unknown mid-edge rule '{r}'"))),
+                })
+            }
+            _ => return Err(bad("unknown method")),
+        };
+        Ok(method)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strings_round_trip() {
+        for s in [
+            "flat",
+            "phong",
+            "phong:area",
+            "phong:angle",
+            "simple:1",
+            "catmull-clark:2",
+            "catmull-clark:2+phong",
+            "loop:3",
+            "simple:1+phong",
+            "lagrange-curve:16",
+            "lagrange-curve:8:chord",
+            "lagrange-quadratic",
+            "lagrange-quadratic:average",
+            "lagrange-quadratic:faces",
+        ] {
+            let m: Method = s.parse().unwrap();
+            assert_eq!(m.to_string(), s);
+        }
+        assert_eq!(
+            "lagrange-quadratic:pn".parse::<Method>().unwrap(),
+            Method::LagrangeQuadratic(MidEdgeRule::Pn)
+        );
+        for m in Method::ALL {
+            assert_eq!(m.to_string().parse::<Method>().unwrap(), m);
+        }
+    }
+
+    #[test]
+    fn bad_strings_say_why() {
+        assert!("gouraud"
+            .parse::<Method>()
+            .unwrap_err()
+            .0
+            .contains("unknown method"));
+        assert!("simple"
+            .parse::<Method>()
+            .unwrap_err()
+            .0
+            .contains("missing level"));
+        assert!("loop:x"
+            .parse::<Method>()
+            .unwrap_err()
+            .0
+            .contains("not a whole number"));
+        assert!("phong+phong"
+            .parse::<Method>()
+            .unwrap_err()
+            .0
+            .contains("+phong"));
+        assert!("lagrange-quadratic:foo"
+            .parse::<Method>()
+            .unwrap_err()
+            .0
+            .contains("foo"));
+    }
+}

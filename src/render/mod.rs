@@ -1,0 +1,273 @@
+//! Rendering: camera, scene, the Whitted integrator, tiles in parallel, statistics.
+//!
+//! Knows nothing of terminals or CSV. The effect set is fixed from the scene before the
+//! first ray and selects a monomorphic tile loop.
+
+pub mod camera;
+pub mod image_io;
+pub mod integrator;
+pub mod scene;
+pub mod surface;
+
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use integrator::{Integrator, RayCounts};
+pub use integrator::{GROUND_FACE, NO_FACE};
+pub use scene::{Scene, SceneFile};
+pub use surface::{MeshSurface, Surface};
+
+use crate::error::{Error, Result};
+
+/// Tile edge in pixels: small enough to balance two to many threads, large enough that
+/// the per-tile overhead (cancellation check, progress) vanishes.
+pub const TILE: u32 = 16;
+
+/// A rendered image: linear RGB, and the polygon seen at each pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    /// Linear RGB per pixel, row-major, top row first.
+    pub rgb: Vec<Vec3>,
+    /// Polygon id per pixel; [`NO_FACE`] for background, [`GROUND_FACE`] for the ground.
+    pub face: Vec<u32>,
+}
+
+impl Frame {
+    /// A frame of background.
+    pub fn new(width: u32, height: u32, fill: Vec3) -> Frame {
+        let n = (width * height) as usize;
+        Frame {
+            width,
+            height,
+            rgb: vec![fill; n],
+            face: vec![NO_FACE; n],
+        }
+    }
+}
+
+/// What a render pass writes per pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pass {
+    /// The shaded image.
+    #[default]
+    Shaded,
+    /// The shading normal (faced to the viewer), raw.
+    Normal,
+    /// The geometric normal (faced to the viewer), raw.
+    GeometricNormal,
+    /// Distance along the primary ray.
+    Depth,
+    /// The polygon id.
+    FaceId,
+}
+
+impl std::str::FromStr for Pass {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Pass> {
+        Ok(match s {
+            "shaded" => Pass::Shaded,
+            "normal" => Pass::Normal,
+            "geometric-normal" => Pass::GeometricNormal,
+            "depth" => Pass::Depth,
+            "face-id" => Pass::FaceId,
+            _ => {
+                return Err(Error::new(format!(
+                    "unknown pass '{s}' (expected normal, geometric-normal, depth or face-id)"
+                )))
+            }
+        })
+    }
+}
+
+/// Counts and timings of one render.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RenderStats {
+    pub rays_primary: u64,
+    pub rays_shadow: u64,
+    pub rays_reflection: u64,
+    pub triangle_tests: u64,
+    pub box_tests: u64,
+    /// Pixels whose value was NaN or infinite, written as black instead.
+    pub nonfinite_samples: u64,
+    pub render_ms: f64,
+    pub threads: usize,
+    /// True when the render stopped early on request.
+    pub cancelled: bool,
+}
+
+/// Progress of a render, reported after each tile.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub tiles_done: usize,
+    pub tiles_total: usize,
+    pub rays: u64,
+}
+
+/// Options of one render besides the scene.
+pub struct RenderOptions<'a> {
+    /// Worker threads; 0 means all cores.
+    pub threads: usize,
+    pub pass: Pass,
+    /// Called after every tile, from the worker that finished it.
+    pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+    /// Checked before every tile; set it to stop the render early.
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+impl Default for RenderOptions<'_> {
+    fn default() -> Self {
+        RenderOptions {
+            threads: 0,
+            pass: Pass::Shaded,
+            progress: None,
+            cancel: None,
+        }
+    }
+}
+
+/// Render `scene` over `surface`.
+pub fn render<S: Surface>(
+    surface: &S,
+    scene: &Scene,
+    opts: &RenderOptions,
+) -> Result<(Frame, RenderStats)> {
+    let fx = scene.effects();
+    let integrator = Integrator {
+        surface,
+        scene,
+        shadow_terminator: fx.shadow_terminator,
+    };
+    macro_rules! tiles {
+        ($sh:literal, $sp:literal, $rf:literal) => {
+            run_tiles(scene, opts, |ray, n| {
+                integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
+            })
+        };
+    }
+    match opts.pass {
+        Pass::Shaded => match (fx.shadows, fx.specular, fx.reflections) {
+            (false, false, false) => tiles!(false, false, false),
+            (false, false, true) => tiles!(false, false, true),
+            (false, true, false) => tiles!(false, true, false),
+            (false, true, true) => tiles!(false, true, true),
+            (true, false, false) => tiles!(true, false, false),
+            (true, false, true) => tiles!(true, false, true),
+            (true, true, false) => tiles!(true, true, false),
+            (true, true, true) => tiles!(true, true, true),
+        },
+        pass => run_tiles(scene, opts, |ray, n| {
+            let Some((h, _)) = integrator.closest(ray, n) else {
+                return (Vec3::ZERO, NO_FACE);
+            };
+            let v = -ray.d;
+            let ng = if h.ng.dot(v) < 0.0 { -h.ng } else { h.ng };
+            let value = match pass {
+                Pass::Normal => {
+                    if h.ns.dot(ng) < 0.0 {
+                        -h.ns
+                    } else {
+                        h.ns
+                    }
+                }
+                Pass::GeometricNormal => ng,
+                Pass::Depth => Vec3::splat(h.t),
+                _ => Vec3::splat(h.face as f32),
+            };
+            (value, h.face)
+        }),
+    }
+}
+
+/// Run `shade` for every pixel centre, tile by tile in parallel.
+fn run_tiles<F>(scene: &Scene, opts: &RenderOptions, shade: F) -> Result<(Frame, RenderStats)>
+where
+    F: Fn(&crate::accel::Ray, &mut RayCounts) -> (Vec3, u32) + Sync,
+{
+    let (w, h) = (scene.width, scene.height);
+    let rays = scene.camera.rays(w, h);
+    let tiles_x = w.div_ceil(TILE);
+    let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
+        .flat_map(|ty| (0..tiles_x).map(move |tx| (tx * TILE, ty * TILE)))
+        .collect();
+    let done = AtomicUsize::new(0);
+    let rays_so_far = AtomicU64::new(0);
+    let cancelled = AtomicBool::new(false);
+    let start = Instant::now();
+    let work = || {
+        tiles
+            .par_iter()
+            .map(|&(x0, y0)| {
+                let mut n = RayCounts::default();
+                let mut nonfinite = 0u64;
+                if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                    cancelled.store(true, Ordering::Relaxed);
+                    return None;
+                }
+                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+                let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                        n.primary += 1;
+                        let (mut c, face) = shade(&ray, &mut n);
+                        if !c.is_finite() {
+                            nonfinite += 1;
+                            c = Vec3::ZERO;
+                        }
+                        px.push((c, face));
+                    }
+                }
+                if let Some(p) = opts.progress {
+                    let total = n.primary + n.shadow + n.reflection;
+                    p(Progress {
+                        tiles_done: done.fetch_add(1, Ordering::Relaxed) + 1,
+                        tiles_total: tiles.len(),
+                        rays: rays_so_far.fetch_add(total, Ordering::Relaxed) + total,
+                    });
+                }
+                Some((x0, y0, px, n, nonfinite))
+            })
+            .collect::<Vec<_>>()
+    };
+    let threads = if opts.threads == 0 {
+        rayon::current_num_threads()
+    } else {
+        opts.threads
+    };
+    let results = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
+        work()
+    } else {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads)
+            .build()
+            .map_err(|e| Error::new(format!("cannot start {} threads: {e}", opts.threads)))?
+            .install(work)
+    };
+    let mut frame = Frame::new(w, h, scene.background);
+    let mut stats = RenderStats {
+        threads,
+        ..Default::default()
+    };
+    for (x0, y0, px, n, nonfinite) in results.into_iter().flatten() {
+        let tw = (x0 + TILE).min(w) - x0;
+        for (i, (c, face)) in px.into_iter().enumerate() {
+            let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
+            frame.rgb[(y * w + x) as usize] = c;
+            frame.face[(y * w + x) as usize] = face;
+        }
+        stats.rays_primary += n.primary;
+        stats.rays_shadow += n.shadow;
+        stats.rays_reflection += n.reflection;
+        stats.triangle_tests += n.accel.triangle_tests;
+        stats.box_tests += n.accel.box_tests;
+        stats.nonfinite_samples += nonfinite;
+    }
+    stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
+    stats.cancelled = cancelled.load(Ordering::Relaxed);
+    Ok((frame, stats))
+}

@@ -1,0 +1,86 @@
+//! What the integrator traces: a surface that answers closest-hit and any-hit queries with
+//! everything shading needs. A triangle mesh with a shading field is one; the analytic
+//! surfaces of the accuracy experiments are another.
+
+use glam::Vec3;
+
+use crate::accel::offset::hit_point;
+use crate::accel::{Counters, Intersect, Ray};
+use crate::geometry::triangle_normal;
+use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
+
+/// A shading-ready hit.
+#[derive(Debug, Clone, Copy)]
+pub struct SurfaceHit {
+    pub t: f32,
+    /// The hit point and a bound on its rounding error per axis.
+    pub p: Vec3,
+    pub p_error: Vec3,
+    /// Unit geometric normal, as wound (not yet faced to the viewer).
+    pub ng: Vec3,
+    /// Unit shading normal, as wound.
+    pub ns: Vec3,
+    /// Triangle index (or 0 for analytic surfaces) and barycentrics.
+    pub tri: u32,
+    pub b: Vec3,
+    /// Polygon id for the face-id pass and masks.
+    pub face: u32,
+    pub material: u32,
+}
+
+/// A traceable, shadeable surface.
+pub trait Surface: Sync {
+    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit>;
+    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool;
+    /// Where shadow rays from `hit` start (before the offset off the surface).
+    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3;
+}
+
+/// A triangle mesh, its acceleration structure and its shading field.
+pub struct MeshSurface<'a, A, F> {
+    pub mesh: &'a TriMesh,
+    pub accel: &'a A,
+    pub field: &'a F,
+}
+
+impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
+    #[inline]
+    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+        let h = self.accel.intersect(ray, t_max, c)?;
+        let corners = self.mesh.corners(h.tri);
+        let (p, p_error) = hit_point(&corners, h.b);
+        let ng = triangle_normal(corners[0], corners[1], corners[2])
+            .unwrap_or_else(|| self.mesh.face_normal(h.tri));
+        let sp = SurfacePoint {
+            tri: h.tri,
+            b: h.b,
+            p,
+        };
+        Some(SurfaceHit {
+            t: h.t,
+            p,
+            p_error,
+            ng,
+            ns: self.field.shading_normal(self.mesh, &sp),
+            tri: h.tri,
+            b: h.b,
+            face: self.mesh.tri_face[h.tri as usize],
+            material: self.mesh.material(h.tri),
+        })
+    }
+
+    #[inline]
+    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        self.accel.occluded(ray, t_max, c)
+    }
+
+    #[inline]
+    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+        let sp = SurfacePoint {
+            tri: hit.tri,
+            b: hit.b,
+            p: hit.p,
+        };
+        self.field.shadow_point(self.mesh, &sp)
+    }
+}

@@ -1,0 +1,212 @@
+//! The smoothing methods. Each turns a [`PolyMesh`] into a [`Prepared`]: the triangles
+//! the renderer traces and the shading-normal field it shades them with.
+//!
+//! One file per method; this module holds what they share: the triangle mesh, the
+//! [`ShadingField`] trait the renderer is generic over, and the dispatch from [`Method`].
+
+pub mod flat;
+pub mod normals;
+pub mod phong;
+
+use std::time::Instant;
+
+use glam::Vec3;
+
+use crate::error::Result;
+use crate::mesh::validate::is_degenerate;
+use crate::mesh::PolyMesh;
+use crate::method::Method;
+
+/// Triangles ready for tracing: the polygons of a mesh fan-triangulated, degenerate
+/// faces and triangles left out.
+#[derive(Debug, Clone, Default)]
+pub struct TriMesh {
+    /// Vertex positions (shared with the polygon mesh's numbering).
+    pub positions: Vec<Vec3>,
+    /// Vertex indices per triangle.
+    pub tris: Vec<[u32; 3]>,
+    /// The polygon each triangle came from.
+    pub tri_face: Vec<u32>,
+    /// Unit normal of each polygon (Newell's), the flat shading normal.
+    pub face_normals: Vec<Vec3>,
+    /// Material per polygon (empty: material 0).
+    pub face_materials: Vec<u32>,
+}
+
+impl TriMesh {
+    /// Fan-triangulate `mesh`, leaving out degenerate polygons and zero-area triangles.
+    pub fn from_poly(mesh: &PolyMesh) -> TriMesh {
+        let mut t = TriMesh {
+            positions: mesh.positions.clone(),
+            tris: Vec::with_capacity(mesh.triangle_count()),
+            tri_face: Vec::with_capacity(mesh.triangle_count()),
+            face_normals: Vec::with_capacity(mesh.face_count()),
+            face_materials: mesh.face_materials.clone(),
+        };
+        for f in 0..mesh.face_count() {
+            let n = mesh.face_area_normal(f).normalize_or_zero();
+            t.face_normals.push(n);
+            if is_degenerate(mesh, f) {
+                continue;
+            }
+            let face = mesh.face(f);
+            for k in 1..face.len() - 1 {
+                let tri = [face[0], face[k], face[k + 1]];
+                let [a, b, c] = tri.map(|i| mesh.positions[i as usize]);
+                if crate::geometry::triangle_normal(a, b, c).is_some() {
+                    t.tris.push(tri);
+                    t.tri_face.push(f as u32);
+                }
+            }
+        }
+        t
+    }
+
+    /// The three corner positions of triangle `tri`.
+    #[inline]
+    pub fn corners(&self, tri: u32) -> [Vec3; 3] {
+        self.tris[tri as usize].map(|i| self.positions[i as usize])
+    }
+
+    /// The flat (polygon) normal of triangle `tri`.
+    #[inline]
+    pub fn face_normal(&self, tri: u32) -> Vec3 {
+        self.face_normals[self.tri_face[tri as usize] as usize]
+    }
+
+    /// The material of triangle `tri`.
+    #[inline]
+    pub fn material(&self, tri: u32) -> u32 {
+        self.face_materials
+            .get(self.tri_face[tri as usize] as usize)
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.positions.capacity() * 12
+            + self.tris.capacity() * 12
+            + self.tri_face.capacity() * 4
+            + self.face_normals.capacity() * 12
+            + self.face_materials.capacity() * 4
+    }
+}
+
+/// A hit on a triangle as a shading field sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct SurfacePoint {
+    /// Triangle index in the [`TriMesh`].
+    pub tri: u32,
+    /// Barycentric coordinates: `p = b.x p0 + b.y p1 + b.z p2`.
+    pub b: Vec3,
+    /// The hit point on the flat triangle.
+    pub p: Vec3,
+}
+
+/// A shading-normal field over a triangle mesh. The renderer is generic over it, so the
+/// per-hit call is static and inlined.
+pub trait ShadingField: Sync {
+    /// The unit shading normal at `hit`, on the side the mesh's winding calls outside.
+    fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3;
+
+    /// Where shadow rays from `hit` start. The flat hit point, unless the field implies a
+    /// curved surface (the shadow-terminator fix of Hanika 2021).
+    #[inline]
+    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+        hit.p
+    }
+
+    /// Heap bytes the field retains beyond the triangle mesh.
+    fn heap_bytes(&self) -> usize;
+}
+
+/// The shading field a method prepared, one variant per field type.
+#[derive(Debug, Clone)]
+pub enum Field {
+    Flat(flat::FlatField),
+    Phong(phong::PhongField),
+}
+
+/// Something to run with the concrete field type: how generic code (the renderer) gets a
+/// monomorphic hot path from a [`Field`].
+pub trait FieldVisitor {
+    type Output;
+    fn visit<F: ShadingField>(self, field: &F) -> Self::Output;
+}
+
+impl Field {
+    /// Run `v` with the concrete field.
+    pub fn visit<V: FieldVisitor>(&self, v: V) -> V::Output {
+        match self {
+            Field::Flat(f) => v.visit(f),
+            Field::Phong(f) => v.visit(f),
+        }
+    }
+
+    /// Heap bytes the field retains.
+    pub fn heap_bytes(&self) -> usize {
+        struct Bytes;
+        impl FieldVisitor for Bytes {
+            type Output = usize;
+            fn visit<F: ShadingField>(self, f: &F) -> usize {
+                f.heap_bytes()
+            }
+        }
+        self.visit(Bytes)
+    }
+}
+
+/// What a method made: the triangles to trace, the field to shade them with, and what it
+/// cost.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub method: Method,
+    pub mesh: TriMesh,
+    pub field: Field,
+    /// Polygons of the mesh as the method left it (after any subdivision).
+    pub faces: usize,
+    /// Vertices of the mesh as the method left it.
+    pub vertices: usize,
+    /// Wall time of the preparation, milliseconds.
+    pub prepare_ms: f64,
+}
+
+impl Prepared {
+    /// Triangles traced.
+    pub fn triangles(&self) -> usize {
+        self.mesh.tris.len()
+    }
+
+    /// Heap bytes retained by the prepared data (triangles plus field).
+    pub fn heap_bytes(&self) -> usize {
+        self.mesh.heap_bytes() + self.field.heap_bytes()
+    }
+}
+
+/// Prepare `mesh` for rendering with `method`.
+pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
+    let start = Instant::now();
+    let (poly, field_method): (std::borrow::Cow<PolyMesh>, Method) = match method {
+        Method::Subdivide { .. } => {
+            return Err(crate::err!(
+                "method {method} is not available in this build yet"
+            ))
+        }
+        m => (std::borrow::Cow::Borrowed(mesh), m),
+    };
+    let tri = TriMesh::from_poly(&poly);
+    let field = match field_method {
+        Method::Phong(weight) => Field::Phong(phong::PhongField::new(&poly, weight)),
+        Method::Flat => Field::Flat(flat::FlatField),
+        m => return Err(crate::err!("method {m} is not available in this build yet")),
+    };
+    Ok(Prepared {
+        method,
+        faces: poly.face_count(),
+        vertices: poly.positions.len(),
+        mesh: tri,
+        field,
+        prepare_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}

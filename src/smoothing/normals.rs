@@ -1,0 +1,78 @@
+//! Vertex normals: the average of the normals of the faces around a vertex.
+
+use glam::Vec3;
+
+use crate::mesh::validate::is_degenerate;
+use crate::mesh::PolyMesh;
+use crate::method::NormalWeight;
+
+/// Unit vertex normals of `mesh`. Where the face normals around a vertex cancel (both
+/// sides of a double-sided sheet) or the vertex has no faces, the normal is zero: callers
+/// fall back to the face normal there.
+pub fn vertex_normals(mesh: &PolyMesh, weight: NormalWeight) -> Vec<Vec3> {
+    let mut sum = vec![Vec3::ZERO; mesh.positions.len()];
+    let mut mass = vec![0f32; mesh.positions.len()];
+    for f in 0..mesh.face_count() {
+        if is_degenerate(mesh, f) {
+            continue;
+        }
+        let area_normal = mesh.face_area_normal(f);
+        let unit = area_normal.normalize();
+        let face = mesh.face(f);
+        for (k, &v) in face.iter().enumerate() {
+            let w = match weight {
+                NormalWeight::Mean => 1.0,
+                NormalWeight::Area => area_normal.length() * 0.5,
+                NormalWeight::Angle => {
+                    let p = mesh.positions[v as usize];
+                    let prev = mesh.positions[face[(k + face.len() - 1) % face.len()] as usize];
+                    let next = mesh.positions[face[(k + 1) % face.len()] as usize];
+                    (prev - p).angle_between(next - p)
+                }
+            };
+            if w.is_finite() {
+                sum[v as usize] += unit * w;
+                mass[v as usize] += w;
+            }
+        }
+    }
+    sum.iter()
+        .zip(&mass)
+        .map(|(&s, &m)| {
+            // A sum much shorter than the weights that made it means the normals cancel:
+            // its direction is rounding noise.
+            if m > 0.0 && s.length() > 1e-4 * m {
+                s.normalize()
+            } else {
+                Vec3::ZERO
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::primitives;
+
+    #[test]
+    fn sphere_vertex_normals_point_outward() {
+        let m = primitives::icosphere(2);
+        for w in [NormalWeight::Mean, NormalWeight::Area, NormalWeight::Angle] {
+            let n = vertex_normals(&m, w);
+            for (p, n) in m.positions.iter().zip(&n) {
+                assert!((n.length() - 1.0).abs() < 1e-5);
+                assert!(p.normalize().dot(*n) > 0.99);
+            }
+        }
+    }
+
+    #[test]
+    fn double_sided_sheet_cancels_to_zero() {
+        let pos = vec![Vec3::ZERO, Vec3::X, Vec3::Z];
+        let m = PolyMesh::from_faces("sheet", pos, &[vec![0, 1, 2], vec![0, 2, 1]]);
+        assert!(vertex_normals(&m, NormalWeight::Mean)
+            .iter()
+            .all(|n| *n == Vec3::ZERO));
+    }
+}

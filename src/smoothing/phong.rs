@@ -1,0 +1,91 @@
+//! Phong shading: the barycentric interpolation of vertex normals, normalised. The
+//! standard smooth shading of every renderer, which the paper does not compare against.
+
+use glam::Vec3;
+
+use super::normals::vertex_normals;
+use super::{ShadingField, SurfacePoint, TriMesh};
+use crate::mesh::PolyMesh;
+use crate::method::NormalWeight;
+
+/// Interpolated vertex normals, and the curved surface they imply for shadow rays.
+#[derive(Debug, Clone)]
+pub struct PhongField {
+    /// Unit vertex normal per vertex; zero where the face normals cancel.
+    pub vertex_normals: Vec<Vec3>,
+}
+
+impl PhongField {
+    /// Vertex normals of `mesh` with the given weighting.
+    pub fn new(mesh: &PolyMesh, weight: NormalWeight) -> Self {
+        PhongField {
+            vertex_normals: vertex_normals(mesh, weight),
+        }
+    }
+
+    /// The three corner normals of `tri`, a cancelled vertex normal replaced by the face
+    /// normal.
+    #[inline]
+    pub fn corner_normals(&self, mesh: &TriMesh, tri: u32) -> [Vec3; 3] {
+        let face = mesh.face_normal(tri);
+        mesh.tris[tri as usize].map(|i| {
+            let n = self.vertex_normals[i as usize];
+            if n == Vec3::ZERO {
+                face
+            } else {
+                n
+            }
+        })
+    }
+}
+
+/// Normalise an interpolated normal; where the corner normals cancel (opposite normals at
+/// two corners) fall back to the face normal.
+#[inline]
+pub fn normalize_or(n: Vec3, fallback: Vec3) -> Vec3 {
+    let len2 = n.length_squared();
+    if len2 > 1e-12 && len2.is_finite() {
+        n * len2.sqrt().recip()
+    } else {
+        fallback
+    }
+}
+
+/// Hanika's shadow-terminator point ("Hacking the shadow terminator", Ray Tracing Gems
+/// II, 2021): move the flat hit point onto the curved surface the vertex normals imply, by
+/// projecting it onto each vertex's tangent plane where it lies below it and blending the
+/// projections barycentrically.
+#[inline]
+pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3) -> Vec3 {
+    let mut offset = Vec3::ZERO;
+    for k in 0..3 {
+        let d = (p - corners[k]).dot(normals[k]).min(0.0);
+        offset -= b[k] * d * normals[k];
+    }
+    p + offset
+}
+
+impl ShadingField for PhongField {
+    #[inline]
+    fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+        let [n0, n1, n2] = self.corner_normals(mesh, hit.tri);
+        normalize_or(
+            n0 * hit.b.x + n1 * hit.b.y + n2 * hit.b.z,
+            mesh.face_normal(hit.tri),
+        )
+    }
+
+    #[inline]
+    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+        terminator_point(
+            mesh.corners(hit.tri),
+            self.corner_normals(mesh, hit.tri),
+            hit.b,
+            hit.p,
+        )
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.vertex_normals.capacity() * std::mem::size_of::<Vec3>()
+    }
+}
