@@ -5,6 +5,8 @@
 //! [`ShadingField`] trait the renderer is generic over, and the dispatch from [`Method`].
 
 pub mod flat;
+pub mod lagrange_curve;
+pub mod lagrange_quadratic;
 pub mod normals;
 pub mod phong;
 
@@ -13,6 +15,7 @@ use std::time::Instant;
 use glam::Vec3;
 
 use crate::error::Result;
+use crate::mesh::topology::EdgeMap;
 use crate::mesh::validate::is_degenerate;
 use crate::mesh::PolyMesh;
 use crate::method::Method;
@@ -83,6 +86,18 @@ impl TriMesh {
             .unwrap_or(0)
     }
 
+    /// The edge adjacency of the triangles (not of the polygons: a quad's diagonal is an
+    /// edge here). `corner_edges[3 t + k]` is the edge from corner `k` to `k + 1` of
+    /// triangle `t`, and an edge use's `face` is a triangle index.
+    pub fn edge_map(&self) -> EdgeMap {
+        let triangles = PolyMesh {
+            face_starts: (0..=self.tris.len() as u32).map(|t| 3 * t).collect(),
+            indices: self.tris.iter().flatten().copied().collect(),
+            ..Default::default()
+        };
+        EdgeMap::new(&triangles)
+    }
+
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.positions.capacity() * 12
@@ -126,6 +141,8 @@ pub trait ShadingField: Sync {
 pub enum Field {
     Flat(flat::FlatField),
     Phong(phong::PhongField),
+    LagrangeCurve(lagrange_curve::LagrangeCurveField),
+    LagrangeQuadratic(lagrange_quadratic::LagrangeQuadraticField),
 }
 
 /// Something to run with the concrete field type: how generic code (the renderer) gets a
@@ -141,6 +158,8 @@ impl Field {
         match self {
             Field::Flat(f) => v.visit(f),
             Field::Phong(f) => v.visit(f),
+            Field::LagrangeCurve(f) => v.visit(f),
+            Field::LagrangeQuadratic(f) => v.visit(f),
         }
     }
 
@@ -199,6 +218,12 @@ pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
     let field = match field_method {
         Method::Phong(weight) => Field::Phong(phong::PhongField::new(&poly, weight)),
         Method::Flat => Field::Flat(flat::FlatField),
+        Method::LagrangeCurve { samples, nodes } => Field::LagrangeCurve(
+            lagrange_curve::LagrangeCurveField::new(&poly, &tri, samples, nodes),
+        ),
+        Method::LagrangeQuadratic(rule) => Field::LagrangeQuadratic(
+            lagrange_quadratic::LagrangeQuadraticField::new(&poly, &tri, rule),
+        ),
         m => return Err(crate::err!("method {m} is not available in this build yet")),
     };
     Ok(Prepared {
