@@ -327,7 +327,10 @@ mod tests {
                 assert_eq!(f.shading_normal(&tri, &hit), f.normals[chosen]);
                 if b == Vec3::X {
                     let n0 = f.phong.corner_normals(&tri, t)[0];
-                    assert!(f.normals[chosen].distance(n0) < 1e-5, "vertex normal at a corner");
+                    assert!(
+                        f.normals[chosen].distance(n0) < 1e-5,
+                        "vertex normal at a corner"
+                    );
                 }
             }
         }

@@ -240,7 +240,11 @@ mod tests {
             Vec3::new(-0.5, 0.8, 0.1),
             Vec3::new(0.2, 0.4, 0.9),
         ];
-        let m = [(n[0] + n[1]) * 0.5, (n[1] + n[2]) * 0.5, (n[2] + n[0]) * 0.5];
+        let m = [
+            (n[0] + n[1]) * 0.5,
+            (n[1] + n[2]) * 0.5,
+            (n[2] + n[0]) * 0.5,
+        ];
         for w in barycentrics() {
             let linear = n[0] * w.x + n[1] * w.y + n[2] * w.z;
             assert!((p2_interpolate(w, n, m) - linear).length() < 1e-5, "{w}");
@@ -284,7 +288,10 @@ mod tests {
             .unwrap();
         let n = mid_edge_normal(&tri, &[pi, pj, Vec3::Z], &edges, e, MidEdgeRule::Pn);
         let mid = 0.5 * (a + b);
-        assert!((n - Vec3::new(mid.cos(), mid.sin(), 0.0)).length() < 1e-5, "{n}");
+        assert!(
+            (n - Vec3::new(mid.cos(), mid.sin(), 0.0)).length() < 1e-5,
+            "{n}"
+        );
         // Equal normals on a tilted edge: the rule reflects the normal in the plane
         // perpendicular to the edge.
         let up = Vec3::Y;
