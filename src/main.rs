@@ -67,6 +67,17 @@ enum Command {
         #[arg(long, value_enum, default_value = "bvh")]
         accel: AccelArg,
     },
+    /// Subdivide a mesh and write it as OBJ (polygons kept, world coordinates).
+    Subdivide {
+        /// An OBJ file or builtin:NAME[:PARAMS].
+        mesh: String,
+        /// simple:N, catmull-clark:N or loop:N.
+        #[arg(long, short)]
+        method: Method,
+        /// Output OBJ file.
+        #[arg(long, short)]
+        out: PathBuf,
+    },
     /// Print a mesh's validation report.
     Info {
         /// An OBJ file or builtin:NAME[:PARAMS].
@@ -152,6 +163,30 @@ fn run(command: Command) -> Result<()> {
                 r.prepare_ms,
                 r.bvh_ms,
                 r.render_ms
+            );
+            Ok(())
+        }
+        Command::Subdivide { mesh, method, out } => {
+            let Method::Subdivide {
+                scheme,
+                levels,
+                smooth: false,
+            } = method
+            else {
+                return Err(Error::new(format!(
+                    "subdivide: method '{method}' is not a subdivision (expected simple:N, \
+                     catmull-clark:N or loop:N, without +phong: shading is not geometry)"
+                )));
+            };
+            let mesh = mesh::load(&mesh)?;
+            let sub = lagrt::smoothing::subdivision::subdivide(&mesh, scheme, levels)?;
+            mesh::obj::write(&sub, &out)?;
+            eprintln!(
+                "wrote {}: {} {method}, {} vertices, {} faces",
+                out.display(),
+                mesh.name,
+                sub.positions.len(),
+                sub.face_count()
             );
             Ok(())
         }

@@ -181,6 +181,58 @@ fn scan(text: &str) -> std::result::Result<(), (usize, String)> {
     Ok(())
 }
 
+/// Write `mesh` as OBJ: world positions (origin + local, printed with the shortest digits
+/// that read back to the same f64), polygons kept as they are so the output can be compared
+/// vertex by vertex with other tools, `usemtl` where the material changes. Written to a
+/// temporary file beside `path` and renamed into place, so a failed write never leaves a
+/// truncated file under the final name.
+pub fn write(mesh: &PolyMesh, path: &Path) -> Result<()> {
+    use std::io::Write;
+    let shown = path.display();
+    let fail = |e: std::io::Error| Error::new(format!("{shown}: cannot write: {e}"));
+    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+    tmp_name.push(format!(".tmp{}", std::process::id()));
+    let tmp = path.with_file_name(tmp_name);
+    let written = (|| -> std::io::Result<()> {
+        let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        writeln!(out, "# {} (written by lagrt)", mesh.name)?;
+        writeln!(
+            out,
+            "# {} vertices, {} faces",
+            mesh.positions.len(),
+            mesh.face_count()
+        )?;
+        for p in &mesh.positions {
+            let w = mesh.origin + p.as_dvec3();
+            writeln!(out, "v {} {} {}", w.x, w.y, w.z)?;
+        }
+        let mut material = None;
+        for (f, face) in mesh.faces().enumerate() {
+            let m = mesh.face_material(f);
+            if material != Some(m) {
+                if let Some(mat) = mesh.materials.get(m as usize) {
+                    writeln!(out, "usemtl {}", mat.name)?;
+                }
+                material = Some(m);
+            }
+            out.write_all(b"f")?;
+            for &v in face {
+                write!(out, " {}", v + 1)?;
+            }
+            out.write_all(b"\n")?;
+        }
+        out.into_inner().map_err(|e| e.into_error())?.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(fail(e));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(e)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,5 +254,25 @@ mod tests {
             .contains("index 0"));
         assert!(scan("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -3\n").is_ok());
         assert!(scan("v 0 0 0\n").unwrap_err().1.contains("no faces"));
+    }
+
+    #[test]
+    fn write_round_trips_polygons_and_world_positions() {
+        let mut m = crate::mesh::primitives::cylinder(5);
+        m.origin = DVec3::new(1e6, -2.5, 0.125);
+        let dir = std::env::temp_dir().join(format!("lagrt-obj-write-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cyl.obj");
+        write(&m, &path).unwrap();
+        let back = load(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        // tobj renumbers vertices in order of use, so compare faces corner by corner.
+        assert_eq!(back.face_starts, m.face_starts);
+        assert_eq!(back.positions.len(), m.positions.len());
+        for (&a, &b) in back.indices.iter().zip(&m.indices) {
+            let wa = back.origin + back.positions[a as usize].as_dvec3();
+            let wb = m.origin + m.positions[b as usize].as_dvec3();
+            assert!((wa - wb).abs().max_element() < 1e-6, "{wa} vs {wb}");
+        }
     }
 }

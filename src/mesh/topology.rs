@@ -116,3 +116,47 @@ impl EdgeMap {
         })
     }
 }
+
+impl EdgeMap {
+    /// The number of fans around each vertex: its corners joined across edges that exactly
+    /// two faces share. A manifold vertex has one fan; a bow-tie tip or a fin's end has
+    /// more; an isolated vertex has none. Subdivision keeps vertices of several fans fixed,
+    /// since no single ring of neighbours describes the surface there.
+    pub fn vertex_fans(&self, mesh: &PolyMesh) -> Vec<u32> {
+        let mut parent: Vec<u32> = (0..mesh.indices.len() as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        let slot = |u: &EdgeUse, offset: u32| {
+            let start = mesh.face_starts[u.face as usize];
+            let n = mesh.face_starts[u.face as usize + 1] - start;
+            start + (u.corner + offset) % n
+        };
+        for e in 0..self.edge_count() {
+            let &[a, b] = self.uses(e) else { continue };
+            for off_a in 0..2 {
+                let sa = slot(&a, off_a);
+                let va = mesh.indices[sa as usize];
+                for off_b in 0..2 {
+                    let sb = slot(&b, off_b);
+                    if mesh.indices[sb as usize] == va {
+                        let (ra, rb) = (find(&mut parent, sa), find(&mut parent, sb));
+                        parent[ra as usize] = rb;
+                    }
+                }
+            }
+        }
+        // Unions only join corners of one vertex, so each root is one fan of its vertex.
+        let mut fans = vec![0u32; mesh.positions.len()];
+        for s in 0..mesh.indices.len() as u32 {
+            if find(&mut parent, s) == s {
+                fans[mesh.indices[s as usize] as usize] += 1;
+            }
+        }
+        fans
+    }
+}

@@ -4,9 +4,13 @@
 //! One file per method; this module holds what they share: the triangle mesh, the
 //! [`ShadingField`] trait the renderer is generic over, and the dispatch from [`Method`].
 
+pub mod catmull_clark;
 pub mod flat;
+pub mod loop_subdivision;
 pub mod normals;
 pub mod phong;
+pub mod simple;
+pub mod subdivision;
 
 use std::time::Instant;
 
@@ -188,11 +192,20 @@ impl Prepared {
 pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
     let start = Instant::now();
     let (poly, field_method): (std::borrow::Cow<PolyMesh>, Method) = match method {
-        Method::Subdivide { .. } => {
-            return Err(crate::err!(
-                "method {method} is not available in this build yet"
-            ))
-        }
+        // Subdivision changes the mesh, then shades it like any other: flat, as the paper
+        // does, or with `+phong` the vertex normals of the finer mesh.
+        Method::Subdivide {
+            scheme,
+            levels,
+            smooth,
+        } => (
+            std::borrow::Cow::Owned(subdivision::subdivide(mesh, scheme, levels)?),
+            if smooth {
+                Method::Phong(crate::method::NormalWeight::Mean)
+            } else {
+                Method::Flat
+            },
+        ),
         m => (std::borrow::Cow::Borrowed(mesh), m),
     };
     let tri = TriMesh::from_poly(&poly);
