@@ -50,6 +50,15 @@ fn expected_counts(scheme: Scheme, m: &PolyMesh) -> (usize, usize, usize) {
     }
 }
 
+/// Six times the signed volume a closed mesh encloses: positive when its faces are wound
+/// counter-clockwise seen from outside.
+fn signed_volume(m: &PolyMesh) -> f32 {
+    let p = |i: u32| m.positions[i as usize];
+    m.faces()
+        .flat_map(|f| (1..f.len() - 1).map(move |k| p(f[0]).dot(p(f[k]).cross(p(f[k + 1])))))
+        .sum()
+}
+
 fn check_closed_counts(scheme: Scheme, m: &PolyMesh) {
     let s = one_level(scheme, m);
     let got = (s.positions.len(), edge_count(&s), s.face_count());
@@ -65,6 +74,12 @@ fn check_closed_counts(scheme: Scheme, m: &PolyMesh) {
     assert_eq!(r.non_manifold_edges, 0, "{scheme} of {}", m.name);
     assert_eq!(r.non_manifold_vertices, 0, "{scheme} of {}", m.name);
     assert_eq!(r.inconsistent_winding_edges, 0, "{scheme} of {}", m.name);
+    assert!(signed_volume(m) > 0.0, "{}", m.name);
+    assert!(
+        signed_volume(&s) > 0.0,
+        "{scheme} of {}: winding flipped",
+        m.name
+    );
 }
 
 fn close(a: f32, b: f32) -> bool {
@@ -461,6 +476,31 @@ fn sharp_features_follow_their_rules() {
     let bow = &hard[1];
     for scheme in [Scheme::CatmullClark, Scheme::Loop] {
         assert_eq!(one_level(scheme, bow).positions[0], Vec3::ZERO, "{scheme}");
+    }
+    // Two closed tetrahedra touching at one vertex: no sharp edge there, but two fans, so
+    // the shared tip stays put (averaging both rings would pull it into neither).
+    let tip = Vec3::new(0.3, 0.0, 0.0);
+    let mut pos = vec![tip];
+    for s in [1.0f32, -1.0] {
+        pos.extend([
+            Vec3::new(s, 1.0, 0.0),
+            Vec3::new(s, -1.0, 1.0),
+            Vec3::new(s, -1.0, -1.0),
+        ]);
+    }
+    let tet = |a: u32| {
+        [
+            vec![0, a, a + 1],
+            vec![0, a + 1, a + 2],
+            vec![0, a + 2, a],
+            vec![a, a + 2, a + 1],
+        ]
+    };
+    let faces: Vec<Vec<u32>> = tet(1).into_iter().chain(tet(4)).collect();
+    let touching = PolyMesh::from_faces("touching tetrahedra", pos, &faces);
+    assert_eq!(validate::report(&touching).non_manifold_vertices, 1);
+    for scheme in [Scheme::CatmullClark, Scheme::Loop] {
+        assert_eq!(one_level(scheme, &touching).positions[0], tip, "{scheme}");
     }
     // The fan's rim is a boundary curve: a rim vertex takes 3/4 v + 1/8 of its rim
     // neighbours under both schemes; the centre takes the interior mask and, by symmetry,
