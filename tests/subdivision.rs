@@ -184,6 +184,34 @@ fn the_torus_stays_genus_one_over_levels() {
 }
 
 #[test]
+fn smoothing_schemes_stay_in_the_convex_hull_and_shrink_it() {
+    // Catmull-Clark and Loop masks have non-negative weights at valence 3 and more, so
+    // every new point lies in the hull of the old ones: inside the unit sphere here. Both
+    // approximate rather than interpolate, so points move strictly inside.
+    for m in [
+        primitives::icosphere(1),
+        primitives::uv_sphere(8, 6, Vec3::ONE),
+    ] {
+        for scheme in [Scheme::CatmullClark, Scheme::Loop] {
+            let s = subdivision::subdivide(&m, scheme, 2).unwrap();
+            let radius = |p: &Vec3| p.length();
+            assert!(
+                s.positions.iter().map(radius).all(|r| r <= 1.0 + 1e-5),
+                "{scheme}"
+            );
+            assert!(s.positions.iter().map(radius).all(|r| r > 0.8), "{scheme}");
+            assert!(
+                s.positions[..m.positions.len()]
+                    .iter()
+                    .map(radius)
+                    .all(|r| r < 0.999),
+                "{scheme}"
+            );
+        }
+    }
+}
+
+#[test]
 fn simple_subdivision_never_moves_a_point() {
     for m in closed_meshes().into_iter().chain([primitives::plane(3)]) {
         let s = simple::subdivide(&m);
