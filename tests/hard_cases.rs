@@ -34,10 +34,8 @@ fn barycentrics() -> Vec<Vec3> {
 /// Check every method on `mesh` as the module says.
 fn check(mesh: &PolyMesh) {
     let bary = barycentrics();
-    for method in common::METHODS.iter().chain(&common::SUBDIVISION) {
-        let Some(prepared) = common::prepare_or_skip(mesh, method) else {
-            continue;
-        };
+    for method in common::METHODS {
+        let prepared = common::prepare_method(mesh, method);
         let tri = &prepared.mesh;
         let points: Vec<_> = (0..tri.tris.len() as u32)
             .flat_map(|t| bary.iter().map(move |&b| common::surface_point(tri, t, b)))
@@ -112,7 +110,7 @@ fn cancelling_vertex_normals_double_sided_sheet() {
         "lagrange-quadratic:average",
         "lagrange-quadratic:faces",
     ] {
-        let prepared = common::prepare_or_skip(&m, method).unwrap();
+        let prepared = common::prepare_method(&m, method);
         let tri = &prepared.mesh;
         let points: Vec<_> = (0..2)
             .flat_map(|t| {

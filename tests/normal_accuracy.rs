@@ -69,7 +69,7 @@ fn mean_errors(source: &str, methods: &[&str]) -> Vec<f64> {
     methods
         .iter()
         .map(|m| {
-            let prepared = common::prepare_or_skip(&mesh, m).unwrap();
+            let prepared = common::prepare_method(&mesh, m);
             assert_eq!(
                 prepared.mesh.tris, tri.tris,
                 "{m} traces the mesh's own triangles"

@@ -30,7 +30,7 @@ proptest! {
         let c = foot + (c - foot) * 10f32.powi(-squash);
         let mesh = PolyMesh::from_faces("random", vec![a, b, c, d], &[vec![0, 1, 2], vec![1, 0, 3]]);
         for method in common::METHODS {
-            let prepared = common::prepare_or_skip(&mesh, method).unwrap();
+            let prepared = common::prepare_method(&mesh, method);
             let tri = &prepared.mesh;
             let points: Vec<_> = (0..tri.tris.len() as u32)
                 .flat_map(|t| {

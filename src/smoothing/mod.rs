@@ -14,6 +14,7 @@ pub mod phong;
 pub mod simple;
 pub mod subdivision;
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -210,34 +211,33 @@ impl Prepared {
 /// Prepare `mesh` for rendering with `method`.
 pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
     let start = Instant::now();
-    let (poly, field_method): (std::borrow::Cow<PolyMesh>, Method) = match method {
-        // Subdivision changes the mesh, then shades it like any other: flat, as the paper
-        // does, or with `+phong` the vertex normals of the finer mesh.
+    // Subdivision changes the mesh, then shades it like any other: flat, as the paper
+    // does, or with `+phong` the vertex normals of the finer mesh.
+    let (poly, shading) = match method {
         Method::Subdivide {
             scheme,
             levels,
             smooth,
         } => (
-            std::borrow::Cow::Owned(subdivision::subdivide(mesh, scheme, levels)?),
+            Cow::Owned(subdivision::subdivide(mesh, scheme, levels)?),
             if smooth {
                 Method::Phong(crate::method::NormalWeight::Mean)
             } else {
                 Method::Flat
             },
         ),
-        m => (std::borrow::Cow::Borrowed(mesh), m),
+        m => (Cow::Borrowed(mesh), m),
     };
     let tri = TriMesh::from_poly(&poly);
-    let field = match field_method {
+    let field = match shading {
+        Method::Flat | Method::Subdivide { .. } => Field::Flat(flat::FlatField),
         Method::Phong(weight) => Field::Phong(phong::PhongField::new(&poly, weight)),
-        Method::Flat => Field::Flat(flat::FlatField),
         Method::LagrangeCurve { samples, nodes } => Field::LagrangeCurve(
             lagrange_curve::LagrangeCurveField::new(&poly, &tri, samples, nodes),
         ),
         Method::LagrangeQuadratic(rule) => Field::LagrangeQuadratic(
             lagrange_quadratic::LagrangeQuadraticField::new(&poly, &tri, rule),
         ),
-        m => return Err(crate::err!("method {m} is not available in this build yet")),
     };
     Ok(Prepared {
         method,

@@ -10,8 +10,8 @@ use lagrt::smoothing::{
     prepare, Field, FieldVisitor, Prepared, ShadingField, SurfacePoint, TriMesh,
 };
 
-/// The normal-field methods this build implements.
-pub const METHODS: [&str; 7] = [
+/// Every method, at small parameters: the hard cases must hold under all of them.
+pub const METHODS: [&str; 11] = [
     "flat",
     "phong",
     "lagrange-curve:16",
@@ -19,25 +19,16 @@ pub const METHODS: [&str; 7] = [
     "lagrange-quadratic",
     "lagrange-quadratic:average",
     "lagrange-quadratic:faces",
-];
-
-/// Subdivision methods, implemented on another branch: skipped only while `prepare` says
-/// they are not available.
-pub const SUBDIVISION: [&str; 4] = [
     "simple:1",
     "catmull-clark:1",
     "loop:1",
     "catmull-clark:1+phong",
 ];
 
-/// `prepare(mesh, method)`, or `None` for a subdivision method this build lacks.
-pub fn prepare_or_skip(mesh: &PolyMesh, method: &str) -> Option<Prepared> {
+/// `prepare(mesh, method)`, failing the test with the mesh and method named.
+pub fn prepare_method(mesh: &PolyMesh, method: &str) -> Prepared {
     let m: Method = method.parse().expect("method string parses");
-    match prepare(mesh, m) {
-        Ok(p) => Some(p),
-        Err(e) if SUBDIVISION.contains(&method) && e.0.contains("not available") => None,
-        Err(e) => panic!("{}: prepare {method}: {e}", mesh.name),
-    }
+    prepare(mesh, m).unwrap_or_else(|e| panic!("{}: prepare {method}: {e}", mesh.name))
 }
 
 /// The shading normal and shadow-ray origin of `field` at each of `points`.
