@@ -28,9 +28,11 @@
 //!   distance in 3D, with every sample of its own curve and of the curves of its
 //!   edge-neighbours (every other triangle sharing one of its edges; all of them at a
 //!   non-manifold edge; duplicates listed once). The nearest sample's normal shades the
-//!   hit; ties go to the first found, the own curve first. The search set is precomputed
-//!   as flat (CSR) arrays, so a hit costs O(neighbours x K) distance tests and allocates
-//!   nothing. The field is piecewise constant: cells around samples, with visible seams.
+//!   hit; ties go to the first found, the own curve first. The neighbour set is fixed to
+//!   the edge-neighbours `PAPER.md` names (the method string has no option for it). The
+//!   search set is precomputed as flat (CSR) arrays, so a hit costs O(neighbours x K)
+//!   distance tests and allocates nothing. The field is piecewise constant: cells around
+//!   samples, with visible seams.
 //! - **Shadow terminator**: shadow rays start from Hanika's terminator point over the
 //!   vertex normals, as phong's (the curves imply no surface of their own).
 

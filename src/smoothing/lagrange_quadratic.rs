@@ -21,13 +21,13 @@
 //!   boundary, all of them on a non-manifold edge).
 //! - Robustness: for `average` and `pn` a cancelled vertex normal is replaced by the edge's
 //!   `faces` normal; a mid-edge normal that still cancels (or a rule that degenerates) falls
-//!   back along `pn` -> `average` -> `faces`, and where even the face normals cancel it is
-//!   stored as zero and replaced by the hit triangle's face normal at hit time. An
-//!   interpolated normal that vanishes falls back to the face normal. Results are always
-//!   unit and finite.
-//! - Memory: one normal per edge (12 bytes, about 1.5 edges per triangle) and three edge
-//!   indices per triangle (12 bytes): about 30 bytes per triangle beyond phong's vertex
-//!   normals. O(1) per hit, no search.
+//!   back along `pn` -> `average` -> `faces`, and where even the face normals cancel each
+//!   triangle on the edge uses its own face normal there. An interpolated normal that
+//!   vanishes falls back to the face normal. Results are always unit and finite.
+//! - Memory and speed: the mid-edge normals are computed once per edge and copied into
+//!   each triangle (three normals, 36 bytes per triangle beyond phong's vertex normals), so
+//!   a hit reads them in one place with no indirection or branch. O(1) per hit, no
+//!   search.
 //! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's.
 
 use glam::Vec3;
@@ -43,11 +43,10 @@ use crate::method::{MidEdgeRule, NormalWeight};
 pub struct LagrangeQuadraticField {
     /// The vertex normals (and the phong corner-normal fallback).
     pub phong: PhongField,
-    /// Unit mid-edge normal per undirected edge of the triangles; zero where even the face
-    /// normals across the edge cancel.
-    pub edge_normals: Vec<Vec3>,
-    /// Per triangle, the edges from corner 0 to 1, 1 to 2 and 2 to 0.
-    pub tri_edges: Vec<[u32; 3]>,
+    /// Per triangle, the unit mid-edge normals of its edges from corner 0 to 1, 1 to 2 and
+    /// 2 to 0: the same value in every triangle on an edge, except where the face normals
+    /// across it cancel and each triangle keeps its own.
+    pub mid_edge_normals: Vec<[Vec3; 3]>,
 }
 
 impl LagrangeQuadraticField {
@@ -55,18 +54,28 @@ impl LagrangeQuadraticField {
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
         let phong = PhongField::new(poly, NormalWeight::Mean);
         let edges = tri.edge_map();
-        let edge_normals = (0..edges.edge_count())
+        let edge_normals: Vec<Vec3> = (0..edges.edge_count())
             .map(|e| mid_edge_normal(tri, &phong.vertex_normals, &edges, e, rule))
             .collect();
-        let tri_edges = edges
+        let mid_edge_normals = edges
             .corner_edges
             .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
+            .enumerate()
+            .map(|(t, c)| {
+                let face = tri.face_normal(t as u32);
+                [c[0], c[1], c[2]].map(|e| {
+                    let m = edge_normals[e as usize];
+                    if m == Vec3::ZERO {
+                        face
+                    } else {
+                        m
+                    }
+                })
+            })
             .collect();
         LagrangeQuadraticField {
             phong,
-            edge_normals,
-            tri_edges,
+            mid_edge_normals,
         }
     }
 }
@@ -127,17 +136,9 @@ fn mid_edge_normal(
 impl ShadingField for LagrangeQuadraticField {
     #[inline]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        let face = mesh.face_normal(hit.tri);
         let n = self.phong.corner_normals(mesh, hit.tri);
-        let m = self.tri_edges[hit.tri as usize].map(|e| {
-            let m = self.edge_normals[e as usize];
-            if m == Vec3::ZERO {
-                face
-            } else {
-                m
-            }
-        });
-        normalize_or(p2_interpolate(hit.b, n, m), face)
+        let m = self.mid_edge_normals[hit.tri as usize];
+        normalize_or(p2_interpolate(hit.b, n, m), mesh.face_normal(hit.tri))
     }
 
     #[inline]
@@ -152,8 +153,7 @@ impl ShadingField for LagrangeQuadraticField {
 
     fn heap_bytes(&self) -> usize {
         self.phong.heap_bytes()
-            + self.edge_normals.capacity() * std::mem::size_of::<Vec3>()
-            + self.tri_edges.capacity() * std::mem::size_of::<[u32; 3]>()
+            + self.mid_edge_normals.capacity() * std::mem::size_of::<[Vec3; 3]>()
     }
 }
 
@@ -259,16 +259,18 @@ mod tests {
             let Field::LagrangeQuadratic(f) = &p.field else {
                 panic!("wrong field")
             };
-            // Closed mesh: every edge is used twice, by the triangles that index it.
-            let mut uses = vec![0; f.edge_normals.len()];
-            for e in f.tri_edges.iter().flatten() {
-                uses[*e as usize] += 1;
+            // Closed mesh: each edge has two triangles, which hold the same unit normal.
+            let edges = p.mesh.edge_map();
+            for e in 0..edges.edge_count() {
+                let held: Vec<Vec3> = edges
+                    .uses(e)
+                    .iter()
+                    .map(|u| f.mid_edge_normals[u.face as usize][u.corner as usize])
+                    .collect();
+                assert_eq!(held.len(), 2);
+                assert_eq!(held[0], held[1], "edge {e}");
+                assert!((held[0].length() - 1.0).abs() < 1e-5);
             }
-            assert!(uses.iter().all(|&u| u == 2));
-            assert!(f
-                .edge_normals
-                .iter()
-                .all(|n| (n.length() - 1.0).abs() < 1e-5));
         }
     }
 
