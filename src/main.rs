@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use lagrt::accel::bench::{self, BenchConfig, RayKind};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
 use lagrt::method::Method;
@@ -66,6 +67,23 @@ enum Command {
         /// Acceleration: bvh, or brute-force (every ray against every face, as the paper).
         #[arg(long, value_enum, default_value = "bvh")]
         accel: AccelArg,
+    },
+    /// Measure closest-hit ray throughput of the BVH (no shading) and its build time.
+    Bench {
+        /// An OBJ file or builtin:NAME[:PARAMS].
+        mesh: String,
+        /// Ray set: coherent (one per pixel of the fitted camera) or incoherent (sphere to box).
+        #[arg(long, default_value = "coherent")]
+        rays: RayKind,
+        /// Rays as WxH.
+        #[arg(long, value_parser = parse_size, default_value = "1024x1024")]
+        size: (u32, u32),
+        /// Worker threads (0: all cores).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Print the measurements as one JSON object on stdout.
+        #[arg(long)]
+        stats: Option<StatsFormat>,
     },
     /// Print a mesh's validation report.
     Info {
@@ -153,6 +171,54 @@ fn run(command: Command) -> Result<()> {
                 r.bvh_ms,
                 r.render_ms
             );
+            Ok(())
+        }
+        Command::Bench {
+            mesh,
+            rays,
+            size,
+            threads,
+            stats,
+        } => {
+            let mesh = mesh::load(&mesh)?;
+            let cfg = BenchConfig {
+                rays,
+                width: size.0,
+                height: size.1,
+                threads,
+            };
+            let r = bench::run(&mesh, &cfg)?;
+            if stats.is_some() {
+                let json = serde_json::to_string(&r).map_err(|e| Error::new(e.to_string()))?;
+                println!("{json}");
+            } else {
+                println!(
+                    "{}: {} triangles, {} {} rays ({}x{}), {} thread(s)",
+                    r.mesh,
+                    r.triangles,
+                    r.rays,
+                    match r.ray_set {
+                        RayKind::Coherent => "coherent",
+                        RayKind::Incoherent => "incoherent",
+                    },
+                    r.width,
+                    r.height,
+                    r.threads
+                );
+                println!(
+                    "  {:.2} Mrays/s (median of {}; {:.2} per CPU-second per thread), {} hits, {:.1} box and {:.1} triangle tests per ray",
+                    r.mrays_per_s,
+                    bench::RUNS,
+                    r.mrays_per_cpu_s,
+                    r.hits,
+                    r.box_tests_per_ray,
+                    r.triangle_tests_per_ray
+                );
+                println!(
+                    "  BVH build {:.2} ms, {} nodes",
+                    r.bvh_build_ms, r.bvh_nodes
+                );
+            }
             Ok(())
         }
         Command::Info { mesh, list } => {

@@ -4,20 +4,20 @@
 
 use glam::Vec3;
 
-use super::triangle::{self, RayPre};
+use super::triangle::{self, RayPre, TriSoa};
 use super::{Counters, Hit, Intersect, Ray};
 
 /// All triangles in a flat list.
 #[derive(Debug, Clone, Default)]
 pub struct BruteForce {
-    tris: Vec<[Vec3; 3]>,
+    tris: Vec<TriSoa>,
 }
 
 impl BruteForce {
     /// Keep a copy of `tris`; hit indices refer to positions in it.
     pub fn new(tris: &[[Vec3; 3]]) -> Self {
         BruteForce {
-            tris: tris.to_vec(),
+            tris: tris.iter().map(TriSoa::new).collect(),
         }
     }
 }
@@ -28,7 +28,7 @@ impl Intersect for BruteForce {
         let mut hit = None;
         counters.triangle_tests += self.tris.len() as u64;
         for (i, tri) in self.tris.iter().enumerate() {
-            if let Some((t, b)) = triangle::intersect(&pre, tri, t_max) {
+            if let Some((t, b)) = triangle::intersect_soa(&pre, tri, t_max) {
                 t_max = t;
                 hit = Some(Hit {
                     t,
@@ -44,7 +44,7 @@ impl Intersect for BruteForce {
         let pre = RayPre::new(ray);
         for tri in &self.tris {
             counters.triangle_tests += 1;
-            if triangle::intersect(&pre, tri, t_max).is_some() {
+            if triangle::intersect_soa(&pre, tri, t_max).is_some() {
                 return true;
             }
         }
@@ -52,6 +52,6 @@ impl Intersect for BruteForce {
     }
 
     fn heap_bytes(&self) -> usize {
-        self.tris.capacity() * 36
+        self.tris.capacity() * std::mem::size_of::<TriSoa>()
     }
 }

@@ -1,134 +1,223 @@
-//! A bounding volume hierarchy over triangles: binned SAH build (16 bins on each axis),
-//! nodes flattened to 32 bytes in depth-first order (left child follows its parent), and a
-//! distance-ordered traversal that visits the nearer child first and skips subtrees that
-//! start beyond the closest hit so far.
+//! A bounding volume hierarchy over triangles, built as a binary tree by binned SAH (16
+//! bins on all three axes in one pass, subtrees in parallel) and collapsed to a 4-wide
+//! tree for tracing: each node holds its four children's boxes in structure-of-arrays
+//! form, so one ray tests all four with a few SIMD operations (glam's `Vec4`, SSE on
+//! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
+//! subtrees that start beyond the closest hit so far.
 
-use glam::{Vec3, Vec3A};
+use std::mem::MaybeUninit;
 
-use super::triangle::{self, RayPre};
+use glam::{Vec3, Vec3A, Vec4};
+
+use super::triangle::{self, RayPre, TriSoa};
 use super::{Counters, Hit, Intersect, Ray};
-use crate::geometry::{gamma, Aabb};
+use crate::geometry::gamma;
 
-/// Most triangles a leaf may hold.
+/// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
 const MAX_LEAF: usize = 8;
 /// SAH bins per axis.
 const BINS: usize = 16;
-/// Cost of a node visit (two box tests) relative to one triangle test.
+/// Cost of a node visit relative to one triangle test.
 const TRAVERSAL_COST: f32 = 1.0;
+/// Subtrees of more triangles than this are built on two threads.
+const PARALLEL_MIN: usize = 4096;
+/// Binary levels split by SAH; below them, subtrees are halved at the median, so no tree
+/// is deeper than `SAH_DEPTH + 27` binary levels (triangle indices have 27 bits).
+const SAH_DEPTH: usize = 48;
+/// Traversal stack entries: at most three per level, and no path is deeper than
+/// `SAH_DEPTH + 28` levels.
+const STACK: usize = 3 * (SAH_DEPTH + 28) + 4;
 
-/// A flattened node: an interior node's left child is the next node and `payload` the
-/// right child; a leaf (`count > 0`) holds triangles `payload..payload + count`.
-#[derive(Debug, Clone, Copy, Default)]
-#[repr(C, align(32))]
+/// A child reference: an interior node's index, or (top bit set) a leaf's first triangle
+/// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
+type ChildRef = u32;
+const LEAF_BIT: u32 = 1 << 31;
+const EMPTY: ChildRef = LEAF_BIT;
+
+#[inline]
+fn leaf_ref(first: usize, count: usize) -> ChildRef {
+    debug_assert!(count <= 15 && first < (1 << 27));
+    LEAF_BIT | ((first as u32) << 4) | count as u32
+}
+
+/// A 4-wide node: `b[2 * axis]` holds the four children's minima on `axis`,
+/// `b[2 * axis + 1]` their maxima. Empty slots have min = +inf, max = -inf, which every
+/// ray misses.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
 struct Node {
-    min: [f32; 3],
-    payload: u32,
-    max: [f32; 3],
-    count: u32,
+    b: [Vec4; 6],
+    child: [ChildRef; 4],
 }
 
 /// The BVH, holding its own copy of the triangles in leaf order for locality.
 #[derive(Debug, Clone, Default)]
 pub struct Bvh {
     nodes: Vec<Node>,
-    /// Triangle corners in leaf order.
-    tris: Vec<[Vec3; 3]>,
+    /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
+    root: ChildRef,
+    /// Bounds of everything (tested before the root node).
+    bounds: (Vec3A, Vec3A),
+    /// Triangle corners in leaf order, transposed.
+    tris: Vec<TriSoa>,
     /// The caller's index of each triangle in leaf order.
     ids: Vec<u32>,
 }
 
+/// A triangle's box while building; the triangle's index rides in `lo.w`-free storage.
 #[derive(Clone, Copy)]
 struct PrimRef {
-    bounds: Aabb,
-    centroid: Vec3,
+    lo: Vec3A,
+    hi: Vec3A,
     id: u32,
+}
+
+impl PrimRef {
+    /// Twice the box centre (the factor cancels in binning).
+    #[inline]
+    fn centroid2(&self) -> Vec3A {
+        self.lo + self.hi
+    }
+}
+
+/// A box of the build, with SIMD-friendly corners.
+#[derive(Clone, Copy)]
+struct Box3 {
+    lo: Vec3A,
+    hi: Vec3A,
+}
+
+impl Box3 {
+    const EMPTY: Box3 = Box3 {
+        lo: Vec3A::splat(f32::INFINITY),
+        hi: Vec3A::splat(f32::NEG_INFINITY),
+    };
+    #[inline]
+    fn grow(&mut self, lo: Vec3A, hi: Vec3A) {
+        self.lo = self.lo.min(lo);
+        self.hi = self.hi.max(hi);
+    }
+    #[inline]
+    fn union(self, o: Box3) -> Box3 {
+        Box3 {
+            lo: self.lo.min(o.lo),
+            hi: self.hi.max(o.hi),
+        }
+    }
+    #[inline]
+    fn area(&self) -> f32 {
+        let e = (self.hi - self.lo).max(Vec3A::ZERO);
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+}
+
+/// The binary tree of the build, before collapsing.
+enum Build {
+    Leaf {
+        bounds: Box3,
+        first: usize,
+        count: usize,
+    },
+    Inner {
+        bounds: Box3,
+        children: Box<[Build; 2]>,
+    },
+}
+
+impl Build {
+    fn bounds(&self) -> Box3 {
+        match self {
+            Build::Leaf { bounds, .. } | Build::Inner { bounds, .. } => *bounds,
+        }
+    }
 }
 
 impl Bvh {
     /// Build over `tris` (corner positions); hit indices refer to positions in `tris`.
+    /// Uses the current rayon pool for large subtrees.
     pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
         let mut refs: Vec<PrimRef> = tris
             .iter()
             .enumerate()
             .map(|(i, t)| {
-                let bounds = Aabb::from_points(t);
+                let [a, b, c] = t.map(Vec3A::from);
                 PrimRef {
-                    bounds,
-                    centroid: bounds.centre(),
+                    lo: a.min(b).min(c),
+                    hi: a.max(b).max(c),
                     id: i as u32,
                 }
             })
             .collect();
         let mut bvh = Bvh {
-            nodes: Vec::with_capacity(2 * tris.len() / MAX_LEAF.min(2) + 1),
+            root: EMPTY,
+            bounds: (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
             ..Default::default()
         };
         if !refs.is_empty() {
-            bvh.build_node(&mut refs, 0);
+            let tree = build_node(&mut refs, 0, 0);
+            let b = tree.bounds();
+            bvh.bounds = (b.lo, b.hi);
+            bvh.nodes.reserve(tris.len() / 2 + 1);
+            bvh.root = bvh.flatten(&tree);
         }
-        bvh.nodes.shrink_to_fit();
-        bvh.tris = refs.iter().map(|r| tris[r.id as usize]).collect();
+        bvh.tris = refs
+            .iter()
+            .map(|r| TriSoa::new(&tris[r.id as usize]))
+            .collect();
         bvh.ids = refs.iter().map(|r| r.id).collect();
         bvh
     }
 
-    /// Number of nodes (for statistics).
+    /// Number of 4-wide nodes (for statistics).
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }
 
-    /// Build the subtree over `refs`, which start at `first` in the final triangle order.
-    fn build_node(&mut self, refs: &mut [PrimRef], first: usize) -> usize {
-        let index = self.nodes.len();
-        self.nodes.push(Node::default());
-        let bounds = refs.iter().fold(Aabb::EMPTY, |b, r| b.union(r.bounds));
-        let leaf = |count: usize| Node {
-            min: bounds.min.to_array(),
-            max: bounds.max.to_array(),
-            payload: first as u32,
-            count: count as u32,
+    /// Emit `tree` as 4-wide nodes (depth first, parent before children); returns its ref.
+    fn flatten(&mut self, tree: &Build) -> ChildRef {
+        let children = match tree {
+            Build::Leaf { first, count, .. } => return leaf_ref(*first, *count),
+            Build::Inner { children, .. } => children,
         };
-        if refs.len() <= 2 {
-            self.nodes[index] = leaf(refs.len());
-            return index;
+        // Gather up to four children by opening the largest interior child.
+        let mut slots: Vec<&Build> = vec![&children[0], &children[1]];
+        while slots.len() < 4 {
+            let widest = slots
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| matches!(c, Build::Inner { .. }))
+                .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
+                .map(|(i, _)| i);
+            let Some(i) = widest else { break };
+            let Build::Inner { children, .. } = slots[i] else {
+                unreachable!()
+            };
+            slots[i] = &children[0];
+            slots.insert(i + 1, &children[1]);
         }
-        let centroids = refs
-            .iter()
-            .fold(Aabb::EMPTY, |b, r| b.grow_point(r.centroid));
-        let mid = match best_split(refs, &centroids, bounds.surface_area()) {
-            Some((axis, bin, cost)) => {
-                if cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
-                    self.nodes[index] = leaf(refs.len());
-                    return index;
-                }
-                let (lo, ext) = (centroids.min[axis], centroids.extent()[axis]);
-                partition(refs, |r| bin_of(r.centroid[axis], lo, ext) <= bin)
+        let index = self.nodes.len();
+        let mut node = Node {
+            b: [
+                Vec4::INFINITY,
+                Vec4::NEG_INFINITY,
+                Vec4::INFINITY,
+                Vec4::NEG_INFINITY,
+                Vec4::INFINITY,
+                Vec4::NEG_INFINITY,
+            ],
+            child: [EMPTY; 4],
+        };
+        self.nodes.push(node);
+        for (k, c) in slots.iter().enumerate() {
+            let b = c.bounds();
+            for axis in 0..3 {
+                node.b[2 * axis][k] = b.lo[axis];
+                node.b[2 * axis + 1][k] = b.hi[axis];
             }
-            None => 0,
-        };
-        let mid = if mid == 0 || mid == refs.len() {
-            if refs.len() <= MAX_LEAF {
-                self.nodes[index] = leaf(refs.len());
-                return index;
-            }
-            // No useful SAH split (coincident centroids): halve along the widest axis.
-            let axis = centroids.extent().max_position();
-            let half = refs.len() / 2;
-            refs.select_nth_unstable_by(half, |a, b| a.centroid[axis].total_cmp(&b.centroid[axis]));
-            half
-        } else {
-            mid
-        };
-        let (left, right) = refs.split_at_mut(mid);
-        self.build_node(left, first);
-        let right_index = self.build_node(right, first + mid);
-        self.nodes[index] = Node {
-            min: bounds.min.to_array(),
-            max: bounds.max.to_array(),
-            payload: right_index as u32,
-            count: 0,
-        };
-        index
+            node.child[k] = self.flatten(c);
+        }
+        self.nodes[index] = node;
+        index as ChildRef
     }
 
     /// Closest hit or any hit, by one traversal loop.
@@ -139,11 +228,9 @@ impl Bvh {
         mut t_max: f32,
         counters: &mut Counters,
     ) -> Option<Hit> {
-        if self.nodes.is_empty() {
+        if self.root == EMPTY {
             return None;
         }
-        let pre = RayPre::new(ray);
-        let o = Vec3A::from(ray.o);
         // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
         // gives the same answer without it.
         let safe = |d: f32| {
@@ -158,34 +245,41 @@ impl Bvh {
             1.0 / safe(ray.d.y),
             1.0 / safe(ray.d.z),
         );
+        let o = Vec3A::from(ray.o);
         // pbrt's conservative slab test: widen the exit distance by its rounding error.
         let widen = 1.0 + 2.0 * gamma(3);
-        let slab = |n: &Node, t_max: f32| -> f32 {
-            let t0 = (Vec3A::from_array(n.min) - o) * inv;
-            let t1 = (Vec3A::from_array(n.max) - o) * inv;
+        counters.box_tests += 1;
+        {
+            let (lo, hi) = self.bounds;
+            let t0 = (lo - o) * inv;
+            let t1 = (hi - o) * inv;
             let near = t0.min(t1).max_element().max(0.0);
             let far = t0.max(t1).min_element().min(t_max) * widen;
-            if near <= far {
-                near
-            } else {
-                f32::INFINITY
+            if !(near <= far) {
+                return None;
             }
-        };
-        let mut hit: Option<Hit> = None;
-        counters.box_tests += 1;
-        if slab(&self.nodes[0], t_max) == f32::INFINITY {
-            return None;
         }
-        let mut stack = [(0u32, 0f32); 64];
+        let pre = RayPre::new(ray);
+        // The near and far planes per axis, chosen once by the direction's signs.
+        let neg = inv.cmplt(Vec3A::ZERO);
+        let (nx, ny, nz) = (neg.test(0) as usize, neg.test(1) as usize, neg.test(2) as usize);
+        let (near_x, near_y, near_z) = (nx, 2 + ny, 4 + nz);
+        let (far_x, far_y, far_z) = (1 - nx, 3 - ny, 5 - nz);
+        let (ox, oy, oz) = (Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z));
+        let (ix, iy, iz) = (Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z));
+
+        let mut hit: Option<Hit> = None;
+        // Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
+        let mut stack = [const { MaybeUninit::<(ChildRef, f32)>::uninit() }; STACK];
         let mut sp = 0usize;
-        let mut node = 0usize;
+        let mut cur = self.root;
         loop {
-            let n = &self.nodes[node];
-            if n.count > 0 {
-                let start = n.payload as usize;
-                for i in start..start + n.count as usize {
-                    counters.triangle_tests += 1;
-                    if let Some((t, b)) = triangle::intersect(&pre, &self.tris[i], t_max) {
+            if cur & LEAF_BIT != 0 {
+                let start = ((cur & !LEAF_BIT) >> 4) as usize;
+                let count = (cur & 15) as usize;
+                counters.triangle_tests += count as u64;
+                for i in start..start + count {
+                    if let Some((t, b)) = triangle::intersect_soa(&pre, &self.tris[i], t_max) {
                         t_max = t;
                         hit = Some(Hit {
                             t,
@@ -198,17 +292,58 @@ impl Bvh {
                     }
                 }
             } else {
-                let (l, r) = (node + 1, n.payload as usize);
-                counters.box_tests += 2;
-                let tl = slab(&self.nodes[l], t_max);
-                let tr = slab(&self.nodes[r], t_max);
-                let (near, far, t_far) = if tl <= tr { (l, r, tr) } else { (r, l, tl) };
-                if tl.min(tr) != f32::INFINITY {
-                    if t_far != f32::INFINITY {
-                        stack[sp] = (far as u32, t_far);
+                let n = &self.nodes[cur as usize];
+                counters.box_tests += 4;
+                let t_near = ((n.b[near_x] - ox) * ix)
+                    .max((n.b[near_y] - oy) * iy)
+                    .max((n.b[near_z] - oz) * iz)
+                    .max(Vec4::ZERO);
+                let t_far = ((n.b[far_x] - ox) * ix)
+                    .min((n.b[far_y] - oy) * iy)
+                    .min((n.b[far_z] - oz) * iz)
+                    .min(Vec4::splat(t_max))
+                    * widen;
+                let mask = t_near.cmple(t_far).bitmask();
+                if mask != 0 {
+                    let t = t_near.to_array();
+                    let first = mask.trailing_zeros() as usize;
+                    let rest = mask & (mask - 1);
+                    if rest == 0 {
+                        cur = n.child[first];
+                        continue;
+                    }
+                    let second = rest.trailing_zeros() as usize;
+                    if rest & (rest - 1) == 0 {
+                        // Two children: visit the nearer, push the farther.
+                        let (a, b) = if t[first] <= t[second] {
+                            (first, second)
+                        } else {
+                            (second, first)
+                        };
+                        stack[sp].write((n.child[b], t[b]));
+                        sp += 1;
+                        cur = n.child[a];
+                        continue;
+                    }
+                    // Three or four: push all, sort them farthest first, pop the nearest.
+                    let base = sp;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let entry = (n.child[i], t[i]);
+                        let mut j = sp;
+                        // SAFETY: entries base..sp were written by this loop.
+                        while j > base && unsafe { stack[j - 1].assume_init() }.1 < entry.1 {
+                            stack[j] = stack[j - 1];
+                            j -= 1;
+                        }
+                        stack[j].write(entry);
                         sp += 1;
                     }
-                    node = near;
+                    sp -= 1;
+                    // SAFETY: entry sp was written just above.
+                    cur = unsafe { stack[sp].assume_init() }.0;
                     continue;
                 }
             }
@@ -218,9 +353,10 @@ impl Bvh {
                     return hit;
                 }
                 sp -= 1;
-                let (next, t_entry) = stack[sp];
+                // SAFETY: every entry below sp was written before sp passed it.
+                let (next, t_entry) = unsafe { stack[sp].assume_init() };
                 if t_entry <= t_max {
-                    node = next as usize;
+                    cur = next;
                     break;
                 }
             }
@@ -241,40 +377,124 @@ impl Intersect for Bvh {
 
     fn heap_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
-            + self.tris.capacity() * 36
+            + self.tris.capacity() * std::mem::size_of::<TriSoa>()
             + self.ids.capacity() * 4
     }
 }
 
+/// Build the binary subtree over `refs`, which start at `first` in the final triangle
+/// order.
+fn build_node(refs: &mut [PrimRef], first: usize, depth: usize) -> Build {
+    let mut bounds = Box3::EMPTY;
+    let mut centroids = Box3::EMPTY;
+    for r in refs.iter() {
+        bounds.grow(r.lo, r.hi);
+        let c = r.centroid2();
+        centroids.grow(c, c);
+    }
+    let leaf = |count: usize| Build::Leaf {
+        bounds,
+        first,
+        count,
+    };
+    if refs.len() <= 2 {
+        return leaf(refs.len());
+    }
+    let split = if depth < SAH_DEPTH {
+        best_split(refs, &centroids, bounds.area())
+    } else {
+        None
+    };
+    let mid = match split {
+        Some((axis, bin, cost)) => {
+            if cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
+                return leaf(refs.len());
+            }
+            let (lo, scale) = bin_params(&centroids);
+            partition(refs, |r| {
+                bin_of(r.centroid2()[axis], lo[axis], scale[axis]) <= bin
+            })
+        }
+        None => 0,
+    };
+    let mid = if mid == 0 || mid == refs.len() {
+        if refs.len() <= MAX_LEAF {
+            return leaf(refs.len());
+        }
+        // No useful SAH split (coincident centroids): halve along the widest axis.
+        let axis = (centroids.hi - centroids.lo).max_position();
+        let half = refs.len() / 2;
+        refs.select_nth_unstable_by(half, |a, b| {
+            a.centroid2()[axis].total_cmp(&b.centroid2()[axis])
+        });
+        half
+    } else {
+        mid
+    };
+    let (left, right) = refs.split_at_mut(mid);
+    let (l, r) = if left.len() + right.len() > PARALLEL_MIN {
+        rayon::join(
+            || build_node(left, first, depth + 1),
+            || build_node(right, first + mid, depth + 1),
+        )
+    } else {
+        (
+            build_node(left, first, depth + 1),
+            build_node(right, first + mid, depth + 1),
+        )
+    };
+    Build::Inner {
+        bounds,
+        children: Box::new([l, r]),
+    }
+}
+
+/// Bin origin and scale (bins per unit) of each axis; scale 0 on a flat axis.
 #[inline]
-fn bin_of(c: f32, lo: f32, extent: f32) -> usize {
-    (((c - lo) / extent * BINS as f32) as usize).min(BINS - 1)
+fn bin_params(centroids: &Box3) -> (Vec3A, Vec3A) {
+    let ext = centroids.hi - centroids.lo;
+    let scale = Vec3A::select(
+        ext.cmpgt(Vec3A::ZERO),
+        Vec3A::splat(BINS as f32) / ext,
+        Vec3A::ZERO,
+    );
+    (centroids.lo, scale)
+}
+
+#[inline]
+fn bin_of(c: f32, lo: f32, scale: f32) -> usize {
+    (((c - lo) * scale) as usize).min(BINS - 1)
 }
 
 /// The best binned SAH split over all three axes: (axis, last bin of the left side, cost
 /// in units of one triangle test).
-fn best_split(refs: &[PrimRef], centroids: &Aabb, area: f32) -> Option<(usize, usize, f32)> {
-    let ext = centroids.extent();
+fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, usize, f32)> {
+    let (lo, scale) = bin_params(centroids);
+    let mut bins = [[(Box3::EMPTY, 0u32); BINS]; 3];
+    for r in refs {
+        let k = ((r.centroid2() - lo) * scale).to_array();
+        for axis in 0..3 {
+            let b = (k[axis] as usize).min(BINS - 1);
+            let bin = &mut bins[axis][b];
+            bin.0.grow(r.lo, r.hi);
+            bin.1 += 1;
+        }
+    }
     let mut best: Option<(usize, usize, f32)> = None;
-    for axis in 0..3 {
-        if ext[axis] <= 0.0 {
+    let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
+    for (axis, bins) in bins.iter().enumerate() {
+        if scale[axis] == 0.0 {
             continue;
         }
-        let mut bins = [(Aabb::EMPTY, 0usize); BINS];
-        for r in refs {
-            let b = bin_of(r.centroid[axis], centroids.min[axis], ext[axis]);
-            bins[b].0 = bins[b].0.union(r.bounds);
-            bins[b].1 += 1;
-        }
         // Sweep from the right to get each suffix's area and count.
-        let mut right = [(0f32, 0usize); BINS];
-        let (mut acc, mut count) = (Aabb::EMPTY, 0);
+        let mut right = [(0f32, 0u32); BINS];
+        let (mut acc, mut count) = (Box3::EMPTY, 0);
         for i in (1..BINS).rev() {
             acc = acc.union(bins[i].0);
             count += bins[i].1;
-            right[i] = (acc.surface_area(), count);
+            right[i] = (acc.area(), count);
         }
-        let (mut acc, mut count) = (Aabb::EMPTY, 0);
+        let (mut acc, mut count) = (Box3::EMPTY, 0);
         for i in 0..BINS - 1 {
             acc = acc.union(bins[i].0);
             count += bins[i].1;
@@ -282,9 +502,8 @@ fn best_split(refs: &[PrimRef], centroids: &Aabb, area: f32) -> Option<(usize, u
             if count == 0 || rc == 0 {
                 continue;
             }
-            let cost = TRAVERSAL_COST
-                + (acc.surface_area() * count as f32 + ra * rc as f32)
-                    / area.max(f32::MIN_POSITIVE);
+            let cost =
+                TRAVERSAL_COST + (acc.area() * count as f32 + ra * rc as f32) * inv_area;
             if best.is_none_or(|b| cost < b.2) {
                 best = Some((axis, i, cost));
             }
@@ -295,12 +514,50 @@ fn best_split(refs: &[PrimRef], centroids: &Aabb, area: f32) -> Option<(usize, u
 
 /// Move the elements satisfying `left` to the front; returns how many there are.
 fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
-    let mut i = 0;
-    for j in 0..refs.len() {
-        if left(&refs[j]) {
-            refs.swap(i, j);
+    let (mut i, mut j) = (0, refs.len());
+    while i < j {
+        if left(&refs[i]) {
             i += 1;
+        } else {
+            j -= 1;
+            refs.swap(i, j);
         }
     }
     i
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::BruteForce;
+
+    #[test]
+    fn agrees_with_brute_force_on_a_grid() {
+        // A 20 x 20 grid of unit triangles in z = 0, rays straight down through cells.
+        let mut tris = Vec::new();
+        for i in 0..20 {
+            for j in 0..20 {
+                let (x, y) = (i as f32, j as f32);
+                tris.push([
+                    Vec3::new(x, y, 0.0),
+                    Vec3::new(x + 1.0, y, 0.0),
+                    Vec3::new(x, y + 1.0, 0.0),
+                ]);
+            }
+        }
+        let bvh = Bvh::build(&tris);
+        let brute = BruteForce::new(&tris);
+        let mut c = Counters::default();
+        for i in 0..40 {
+            for j in 0..40 {
+                let ray = Ray {
+                    o: Vec3::new(i as f32 * 0.5 + 0.1, j as f32 * 0.5 + 0.1, 1.0),
+                    d: Vec3::new(0.01, 0.02, -1.0),
+                };
+                let a = bvh.intersect(&ray, f32::INFINITY, &mut c);
+                let b = brute.intersect(&ray, f32::INFINITY, &mut c);
+                assert_eq!(a.map(|h| h.tri), b.map(|h| h.tri));
+            }
+        }
+    }
 }

@@ -3,6 +3,7 @@
 //!
 //! Knows triangles and rays, nothing of shading.
 
+pub mod bench;
 pub mod brute;
 pub mod bvh;
 pub mod offset;

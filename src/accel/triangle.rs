@@ -5,23 +5,48 @@
 //! that share it, because neighbours evaluate the same edge function with the same
 //! operands (exactly negated); exact zeros are recomputed in f64.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A, Vec3Swizzles};
 
 use super::Ray;
 use crate::geometry::gamma;
 
+/// A triangle's corners transposed for SIMD: `x` holds the three corners' x coordinates
+/// (lanes 0, 1, 2), and so on.
+#[derive(Debug, Clone, Copy)]
+pub struct TriSoa {
+    pub x: Vec3A,
+    pub y: Vec3A,
+    pub z: Vec3A,
+}
+
+impl TriSoa {
+    /// Transpose corners `p`.
+    #[inline]
+    pub fn new(p: &[Vec3; 3]) -> TriSoa {
+        TriSoa {
+            x: Vec3A::new(p[0].x, p[1].x, p[2].x),
+            y: Vec3A::new(p[0].y, p[1].y, p[2].y),
+            z: Vec3A::new(p[0].z, p[1].z, p[2].z),
+        }
+    }
+}
+
 /// Per-ray constants of the test, computed once per ray.
+///
+/// The permutation and shear are folded into three coefficient rows: the sheared
+/// coordinate `x' = q[kx] + sx q[kz]` is computed as `(qx cx0 + qy cx1) + qz cx2` with
+/// `cx = e_kx + sx e_kz`. Products with 0 and 1 and sums with 0 are exact, so this is
+/// bit-identical to pbrt's permute-then-shear, evaluated for three corners at once.
 #[derive(Debug, Clone, Copy)]
 pub struct RayPre {
-    pub o: Vec3,
-    /// Axis permutation: z is the largest component of |d|.
-    pub kx: usize,
-    pub ky: usize,
-    pub kz: usize,
-    /// Shear: `sx = -dx/dz`, `sy = -dy/dz`, `sz = 1/dz` in permuted coordinates.
-    pub sx: f32,
-    pub sy: f32,
-    pub sz: f32,
+    pub o: Vec3A,
+    pub ox: Vec3A,
+    pub oy: Vec3A,
+    pub oz: Vec3A,
+    /// Coefficient rows of x', y' and z' (z' = sz q[kz]).
+    pub cx: [Vec3A; 3],
+    pub cy: [Vec3A; 3],
+    pub cz: [Vec3A; 3],
 }
 
 impl RayPre {
@@ -43,14 +68,21 @@ impl RayPre {
         let kx = (kz + 1) % 3;
         let ky = (kx + 1) % 3;
         let d = ray.d.to_array();
+        let (sx, sy, sz) = (-d[kx] / d[kz], -d[ky] / d[kz], 1.0 / d[kz]);
+        let row = |k: usize, v: f32, shear: f32| {
+            let mut r = [0.0f32; 3];
+            r[k] = v;
+            r[kz] += shear;
+            r.map(Vec3A::splat)
+        };
         RayPre {
-            o: ray.o,
-            kx,
-            ky,
-            kz,
-            sx: -d[kx] / d[kz],
-            sy: -d[ky] / d[kz],
-            sz: 1.0 / d[kz],
+            o: Vec3A::from(ray.o),
+            ox: Vec3A::splat(ray.o.x),
+            oy: Vec3A::splat(ray.o.y),
+            oz: Vec3A::splat(ray.o.z),
+            cx: row(kx, 1.0, sx),
+            cy: row(ky, 1.0, sy),
+            cz: row(kz, sz, 0.0),
         }
     }
 }
@@ -59,36 +91,28 @@ impl RayPre {
 /// with `0 < t < t_max`, where `t > 0` is guaranteed conservatively despite rounding.
 #[inline]
 pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
-    // Translate to the ray origin and permute.
-    let q = [
-        (p[0] - r.o).to_array(),
-        (p[1] - r.o).to_array(),
-        (p[2] - r.o).to_array(),
-    ];
-    let (kx, ky, kz) = (r.kx, r.ky, r.kz);
-    let z = [q[0][kz], q[1][kz], q[2][kz]];
-    // Shear so the ray points down +z.
-    let x = [
-        q[0][kx] + r.sx * z[0],
-        q[1][kx] + r.sx * z[1],
-        q[2][kx] + r.sx * z[2],
-    ];
-    let y = [
-        q[0][ky] + r.sy * z[0],
-        q[1][ky] + r.sy * z[1],
-        q[2][ky] + r.sy * z[2],
-    ];
-    // Edge functions.
-    let mut e0 = x[1] * y[2] - y[1] * x[2];
-    let mut e1 = x[2] * y[0] - y[2] * x[0];
-    let mut e2 = x[0] * y[1] - y[0] * x[1];
-    if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
+    intersect_soa(r, &TriSoa::new(p), t_max)
+}
+
+/// [`intersect`] on a transposed triangle.
+#[inline]
+pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> {
+    // Translate to the ray origin (lanes: the three corners).
+    let (qx, qy, qz) = (p.x - r.ox, p.y - r.oy, p.z - r.oz);
+    // Permute and shear so the ray points down +z.
+    let x = qx * r.cx[0] + qy * r.cx[1] + qz * r.cx[2];
+    let y = qx * r.cy[0] + qy * r.cy[1] + qz * r.cy[2];
+    // Edge functions: e_i = x_{i+1} y_{i+2} - y_{i+1} x_{i+2}.
+    let e = x.yzx() * y.zxy() - y.yzx() * x.zxy();
+    let mut e = e.to_array();
+    if e[0] == 0.0 || e[1] == 0.0 || e[2] == 0.0 {
         // Exact zeros may be rounding: decide in f64.
-        let (x, y) = (x.map(f64::from), y.map(f64::from));
-        e0 = (x[1] * y[2] - y[1] * x[2]) as f32;
-        e1 = (x[2] * y[0] - y[2] * x[0]) as f32;
-        e2 = (x[0] * y[1] - y[0] * x[1]) as f32;
+        let (x, y) = (x.to_array().map(f64::from), y.to_array().map(f64::from));
+        e[0] = (x[1] * y[2] - y[1] * x[2]) as f32;
+        e[1] = (x[2] * y[0] - y[2] * x[0]) as f32;
+        e[2] = (x[0] * y[1] - y[0] * x[1]) as f32;
     }
+    let [e0, e1, e2] = e;
     if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
         return None;
     }
@@ -97,7 +121,7 @@ pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
         return None;
     }
     // Scaled hit distance, compared against the range before dividing.
-    let z = [z[0] * r.sz, z[1] * r.sz, z[2] * r.sz];
+    let z = (qx * r.cz[0] + qy * r.cz[1] + qz * r.cz[2]).to_array();
     let t_scaled = e0 * z[0] + e1 * z[1] + e2 * z[2];
     if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
         return None;
@@ -108,9 +132,9 @@ pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
     let inv_det = 1.0 / det;
     let t = t_scaled * inv_det;
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
-    let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
-    let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
-    let max_y = y[0].abs().max(y[1].abs()).max(y[2].abs());
+    let max_z = Vec3A::from_array(z).abs().max_element();
+    let max_x = x.abs().max_element();
+    let max_y = y.abs().max_element();
     let delta_z = gamma(3) * max_z;
     let delta_x = gamma(5) * (max_x + max_z);
     let delta_y = gamma(5) * (max_y + max_z);

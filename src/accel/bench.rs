@@ -1,0 +1,267 @@
+//! `lagrt bench`: closest-hit throughput of the BVH, without shading.
+//!
+//! Two ray sets, both fixed so that runs compare: *coherent* rays, one per pixel centre in
+//! scanline order from the fitted camera ([`Camera::fit`]: 40 degree fov, seen from
+//! normalise(0.35, 0.45, 1), +y up); and *incoherent* rays, from points uniform on a sphere
+//! of radius 2r about the bounding-box centre to points uniform in the bounding box, from a
+//! fixed seed. Throughput is the median of five timed passes after one warm-up pass.
+
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::{Bvh, Counters, Intersect, Ray};
+use crate::error::{Error, Result};
+use crate::geometry::Aabb;
+use crate::mesh::PolyMesh;
+use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
+use crate::smoothing::TriMesh;
+
+/// Timed passes (after one warm-up) whose median is reported.
+pub const RUNS: usize = 5;
+/// Rays per parallel work item: contiguous scanline runs keep coherent rays coherent.
+const CHUNK: usize = 4096;
+/// Seed of the incoherent ray set.
+const SEED: u64 = 0x1a9_2024;
+
+/// Which ray set to trace.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RayKind {
+    /// One ray per pixel centre of the fitted camera, scanline order.
+    #[default]
+    Coherent,
+    /// Sphere-to-box rays in random order.
+    Incoherent,
+}
+
+impl std::str::FromStr for RayKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<RayKind> {
+        match s {
+            "coherent" => Ok(RayKind::Coherent),
+            "incoherent" => Ok(RayKind::Incoherent),
+            _ => Err(Error::new(format!(
+                "unknown ray set '{s}' (expected coherent or incoherent)"
+            ))),
+        }
+    }
+}
+
+/// What to measure.
+#[derive(Debug, Clone, Copy)]
+pub struct BenchConfig {
+    pub rays: RayKind,
+    pub width: u32,
+    pub height: u32,
+    /// Worker threads; 0 means all cores.
+    pub threads: usize,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        BenchConfig {
+            rays: RayKind::Coherent,
+            width: 1024,
+            height: 1024,
+            threads: 1,
+        }
+    }
+}
+
+/// The measurements of one bench (the `--stats json` object).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRecord {
+    pub mesh: String,
+    pub triangles: usize,
+    pub ray_set: RayKind,
+    pub width: u32,
+    pub height: u32,
+    pub threads: usize,
+    /// Rays per pass.
+    pub rays: u64,
+    /// Rays of one pass that hit a triangle.
+    pub hits: u64,
+    /// Median throughput of the timed passes, million rays per second.
+    pub mrays_per_s: f64,
+    /// Throughput of every timed pass.
+    pub runs_mrays_per_s: Vec<f64>,
+    /// Median throughput per CPU-second of the process's threads (rays / total CPU time
+    /// times threads): what the passes would reach on an idle machine. 0 when unknown.
+    pub mrays_per_cpu_s: f64,
+    /// Median wall time of building the BVH (of [`RUNS`] builds), milliseconds.
+    pub bvh_build_ms: f64,
+    pub bvh_nodes: usize,
+    /// Box and triangle tests per ray.
+    pub box_tests_per_ray: f64,
+    pub triangle_tests_per_ray: f64,
+}
+
+/// A small, fast, deterministic generator (SplitMix64), for reproducible ray sets.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// The next 64 random bits.
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    #[inline]
+    pub fn next_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+}
+
+/// The triangle corners of `mesh` as the renderer traces them (fan-triangulated,
+/// degenerate faces left out).
+pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
+    let tri = TriMesh::from_poly(mesh);
+    (0..tri.tris.len() as u32).map(|t| tri.corners(t)).collect()
+}
+
+/// The ray set `kind` for a mesh with bounds `bounds`, `width * height` rays.
+pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
+    match kind {
+        RayKind::Coherent => {
+            let cam = Camera::fit(bounds, DEFAULT_VIEW_DIRECTION, DEFAULT_FOV_DEGREES);
+            let gen = cam.rays(width, height);
+            (0..height)
+                .flat_map(|y| (0..width).map(move |x| gen.ray(x as f32 + 0.5, y as f32 + 0.5)))
+                .collect()
+        }
+        RayKind::Incoherent => {
+            let c = bounds.centre();
+            let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
+            let ext = bounds.extent();
+            let mut rng = SplitMix64(SEED);
+            (0..width as usize * height as usize)
+                .map(|_| {
+                    let z = 1.0 - 2.0 * rng.next_f32();
+                    let phi = std::f32::consts::TAU * rng.next_f32();
+                    let s = (1.0 - z * z).max(0.0).sqrt();
+                    let o = c + Vec3::new(s * phi.cos(), s * phi.sin(), z) * (2.0 * r);
+                    let target = bounds.min
+                        + ext * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                    Ray {
+                        o,
+                        d: (target - o).normalize(),
+                    }
+                })
+                .collect()
+        }
+    }
+}
+
+/// Closest-hit every ray of `rays`; returns the hit count and the work counters.
+fn trace_all(bvh: &Bvh, rays: &[Ray]) -> (u64, Counters) {
+    rays.par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut c = Counters::default();
+            let mut hits = 0u64;
+            for ray in chunk {
+                hits += bvh.intersect(ray, f32::INFINITY, &mut c).is_some() as u64;
+            }
+            (hits, c)
+        })
+        .reduce(
+            || (0, Counters::default()),
+            |a, b| {
+                (
+                    a.0 + b.0,
+                    Counters {
+                        triangle_tests: a.1.triangle_tests + b.1.triangle_tests,
+                        box_tests: a.1.box_tests + b.1.box_tests,
+                    },
+                )
+            },
+        )
+}
+
+/// CPU time of all the process's threads so far, nanoseconds (Linux; `None` elsewhere).
+/// On a shared machine this measures the work, where wall time also measures the queue.
+pub fn cpu_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = task.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Build the BVH over `mesh` and measure closest-hit throughput as `cfg` says.
+pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
+    let tris = corners(mesh);
+    if tris.is_empty() {
+        return Err(Error::new(format!(
+            "{}: no traceable triangles",
+            mesh.name
+        )));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.threads)
+        .build()
+        .map_err(|e| Error::new(format!("cannot start {} threads: {e}", cfg.threads)))?;
+    // Build on the same threads the rays are traced with.
+    let mut builds = Vec::with_capacity(RUNS);
+    let mut bvh = Bvh::default();
+    for _ in 0..RUNS {
+        let start = Instant::now();
+        bvh = pool.install(|| Bvh::build(&tris));
+        builds.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    let rays = rays(cfg.rays, &mesh.bounds(), cfg.width, cfg.height);
+    let threads = pool.current_num_threads();
+    let (hits, counters) = pool.install(|| trace_all(&bvh, &rays));
+    let mut runs = Vec::with_capacity(RUNS);
+    let mut cpu_runs = Vec::with_capacity(RUNS);
+    for _ in 0..RUNS {
+        let cpu0 = cpu_ns();
+        let start = Instant::now();
+        let (h, _) = pool.install(|| trace_all(&bvh, &rays));
+        let secs = start.elapsed().as_secs_f64();
+        let cpu1 = cpu_ns();
+        debug_assert_eq!(h, hits);
+        runs.push(rays.len() as f64 / secs.max(1e-9) * 1e-6);
+        if let (Some(a), Some(b)) = (cpu0, cpu1) {
+            let cpu_secs = (b.saturating_sub(a) as f64 * 1e-9).max(1e-9);
+            cpu_runs.push(rays.len() as f64 * threads as f64 / cpu_secs * 1e-6);
+        }
+    }
+    let n = rays.len() as f64;
+    Ok(BenchRecord {
+        mesh: mesh.name.clone(),
+        triangles: tris.len(),
+        ray_set: cfg.rays,
+        width: cfg.width,
+        height: cfg.height,
+        threads,
+        rays: rays.len() as u64,
+        hits,
+        mrays_per_s: median(runs.clone()),
+        runs_mrays_per_s: runs,
+        mrays_per_cpu_s: if cpu_runs.is_empty() {
+            0.0
+        } else {
+            median(cpu_runs)
+        },
+        bvh_build_ms: median(builds),
+        bvh_nodes: bvh.node_count(),
+        box_tests_per_ray: counters.box_tests as f64 / n,
+        triangle_tests_per_ray: counters.triangle_tests as f64 / n,
+    })
+}
