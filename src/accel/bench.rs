@@ -207,10 +207,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let tris = corners(mesh);
     if tris.is_empty() {
-        return Err(Error::new(format!(
-            "{}: no traceable triangles",
-            mesh.name
-        )));
+        return Err(Error::new(format!("{}: no traceable triangles", mesh.name)));
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(cfg.threads)

@@ -10,14 +10,20 @@ use super::{Counters, Hit, Intersect, Ray};
 /// All triangles in a flat list.
 #[derive(Debug, Clone, Default)]
 pub struct BruteForce {
-    tris: Vec<TriSoa>,
+    /// The non-degenerate triangles, transposed, with their index in the caller's list.
+    tris: Vec<(u32, TriSoa)>,
 }
 
 impl BruteForce {
     /// Keep a copy of `tris`; hit indices refer to positions in it.
     pub fn new(tris: &[[Vec3; 3]]) -> Self {
         BruteForce {
-            tris: tris.iter().map(TriSoa::new).collect(),
+            tris: tris
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| !triangle::is_degenerate(t))
+                .map(|(i, t)| (i as u32, TriSoa::new(t)))
+                .collect(),
         }
     }
 }
@@ -27,14 +33,10 @@ impl Intersect for BruteForce {
         let pre = RayPre::new(ray);
         let mut hit = None;
         counters.triangle_tests += self.tris.len() as u64;
-        for (i, tri) in self.tris.iter().enumerate() {
+        for (i, tri) in &self.tris {
             if let Some((t, b)) = triangle::intersect_soa(&pre, tri, t_max) {
                 t_max = t;
-                hit = Some(Hit {
-                    t,
-                    tri: i as u32,
-                    b,
-                });
+                hit = Some(Hit { t, tri: *i, b });
             }
         }
         hit
@@ -42,7 +44,7 @@ impl Intersect for BruteForce {
 
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool {
         let pre = RayPre::new(ray);
-        for tri in &self.tris {
+        for (_, tri) in &self.tris {
             counters.triangle_tests += 1;
             if triangle::intersect_soa(&pre, tri, t_max).is_some() {
                 return true;
@@ -52,6 +54,6 @@ impl Intersect for BruteForce {
     }
 
     fn heap_bytes(&self) -> usize {
-        self.tris.capacity() * std::mem::size_of::<TriSoa>()
+        self.tris.capacity() * std::mem::size_of::<(u32, TriSoa)>()
     }
 }

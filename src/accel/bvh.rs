@@ -136,9 +136,11 @@ impl Bvh {
     /// Build over `tris` (corner positions); hit indices refer to positions in `tris`.
     /// Uses the current rayon pool for large subtrees.
     pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
+        // Degenerate triangles can never be hit: leave them out.
         let mut refs: Vec<PrimRef> = tris
             .iter()
             .enumerate()
+            .filter(|(_, t)| !triangle::is_degenerate(t))
             .map(|(i, t)| {
                 let [a, b, c] = t.map(Vec3A::from);
                 PrimRef {
@@ -262,7 +264,11 @@ impl Bvh {
         let pre = RayPre::new(ray);
         // The near and far planes per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
-        let (nx, ny, nz) = (neg.test(0) as usize, neg.test(1) as usize, neg.test(2) as usize);
+        let (nx, ny, nz) = (
+            neg.test(0) as usize,
+            neg.test(1) as usize,
+            neg.test(2) as usize,
+        );
         let (near_x, near_y, near_z) = (nx, 2 + ny, 4 + nz);
         let (far_x, far_y, far_z) = (1 - nx, 3 - ny, 5 - nz);
         let (ox, oy, oz) = (Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z));
@@ -502,8 +508,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, u
             if count == 0 || rc == 0 {
                 continue;
             }
-            let cost =
-                TRAVERSAL_COST + (acc.area() * count as f32 + ra * rc as f32) * inv_area;
+            let cost = TRAVERSAL_COST + (acc.area() * count as f32 + ra * rc as f32) * inv_area;
             if best.is_none_or(|b| cost < b.2) {
                 best = Some((axis, i, cost));
             }

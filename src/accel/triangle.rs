@@ -87,14 +87,26 @@ impl RayPre {
     }
 }
 
+/// True when the triangle has no area in f32 (repeated or collinear corners): pbrt's
+/// test, which such a triangle could otherwise pass by rounding in the sheared frame.
+#[inline]
+pub fn is_degenerate(p: &[Vec3; 3]) -> bool {
+    (p[2] - p[0]).cross(p[1] - p[0]) == Vec3::ZERO
+}
+
 /// Intersect a precomputed ray with the triangle `p`; returns `(t, barycentrics)` for a hit
 /// with `0 < t < t_max`, where `t > 0` is guaranteed conservatively despite rounding.
+/// Degenerate triangles are never hit.
 #[inline]
 pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
+    if is_degenerate(p) {
+        return None;
+    }
     intersect_soa(r, &TriSoa::new(p), t_max)
 }
 
-/// [`intersect`] on a transposed triangle.
+/// [`intersect`] on a transposed triangle, which must not be degenerate (the BVH and
+/// brute force leave degenerate triangles out when they are built).
 #[inline]
 pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> {
     // Translate to the ray origin (lanes: the three corners).

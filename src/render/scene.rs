@@ -411,7 +411,11 @@ fn material(
             0.9,
             if mtl_kd.is_some() { Vec3::ONE } else { tint },
         ),
-        ks: scalar(|m| m.ks, mtl.and_then(|m| m.ks), 0.5, Vec3::ONE),
+        // The highlight is the light's colour: the base colour tints ka and kd only.
+        ks: pick(|m| m.ks)
+            .map(Vec3::splat)
+            .or(mtl.and_then(|m| m.ks))
+            .unwrap_or(Vec3::splat(0.5)),
         n: pick(|m| m.n)
             .or(mtl.and_then(|m| m.ns))
             .unwrap_or(32.0)

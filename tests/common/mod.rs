@@ -1,0 +1,77 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use glam::{DVec3, Vec3};
+use lagrt::accel::bench::SplitMix64;
+use lagrt::flow::{self, RunConfig};
+use lagrt::mesh::PolyMesh;
+use lagrt::render::{Frame, Pass, SceneFile};
+
+/// A deterministic generator for the tests.
+pub struct Rng(pub SplitMix64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(SplitMix64(seed))
+    }
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.0.next_f32()
+    }
+    /// Uniform on the unit sphere.
+    pub fn unit(&mut self) -> Vec3 {
+        let z = self.range(-1.0, 1.0);
+        let phi = self.range(0.0, std::f32::consts::TAU);
+        let s = (1.0 - z * z).max(0.0).sqrt();
+        Vec3::new(s * phi.cos(), s * phi.sin(), z)
+    }
+    /// Uniform in the unit ball.
+    pub fn ball(&mut self) -> Vec3 {
+        self.unit() * self.range(0.0, 1.0).cbrt()
+    }
+}
+
+/// The triangle corners of a mesh as the renderer traces them.
+pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
+    lagrt::accel::bench::corners(mesh)
+}
+
+/// Render `mesh` with the scene text `scene` at `size`, as `lagrt render` does.
+pub fn render(mesh: &PolyMesh, scene: &str, size: u32, pass: Pass) -> (Frame, flow::RunRecord) {
+    let cfg = RunConfig {
+        method: None,
+        scene: SceneFile::parse(scene).expect("scene parses"),
+        size: Some((size, size)),
+        threads: 1,
+        pass,
+        ..Default::default()
+    };
+    let out = flow::run(mesh, &cfg, None, None).expect("render runs");
+    (out.frame, out.record)
+}
+
+/// `mesh` moved to world coordinates `scale * p + offset` (through the f64 loader path).
+pub fn transformed(mesh: &PolyMesh, scale: f64, offset: DVec3) -> PolyMesh {
+    let world: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| (p.as_dvec3() + mesh.origin) * scale + offset)
+        .collect();
+    let mut m = PolyMesh::from_world_positions(
+        mesh.name.clone(),
+        &world,
+        mesh.face_starts.clone(),
+        mesh.indices.clone(),
+    );
+    m.face_materials = mesh.face_materials.clone();
+    m.materials = mesh.materials.clone();
+    m
+}
+
+/// A fresh empty directory for files a test writes.
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lagrt-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
