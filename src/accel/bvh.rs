@@ -15,8 +15,15 @@ use crate::geometry::gamma;
 
 /// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
 const MAX_LEAF: usize = 8;
-/// SAH bins per axis.
+/// Most SAH bins per axis; small nodes use fewer ([`bins_for`]).
 const BINS: usize = 16;
+
+/// Bins for a node of `n` triangles (Embree's rule): a few bins resolve a small node as
+/// well as many, and the sweep over them is the fixed cost of every node.
+#[inline]
+fn bins_for(n: usize) -> usize {
+    (4 + n / 20).min(BINS)
+}
 /// Cost of a node visit relative to one triangle test.
 const TRAVERSAL_COST: f32 = 1.0;
 /// Subtrees of more triangles than this are built on two threads.
@@ -416,10 +423,9 @@ fn build_node(refs: &mut [PrimRef], first: usize, depth: usize) -> Build {
             if cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
                 return leaf(refs.len());
             }
-            let (lo, scale) = bin_params(&centroids);
-            partition(refs, |r| {
-                bin_of(r.centroid2()[axis], lo[axis], scale[axis]) <= bin
-            })
+            let nb = bins_for(refs.len());
+            let (lo, scale) = bin_params(&centroids, nb);
+            partition(refs, |r| bins_of(r.centroid2(), lo, scale, nb)[axis] <= bin)
         }
         None => 0,
     };
@@ -457,59 +463,69 @@ fn build_node(refs: &mut [PrimRef], first: usize, depth: usize) -> Build {
 
 /// Bin origin and scale (bins per unit) of each axis; scale 0 on a flat axis.
 #[inline]
-fn bin_params(centroids: &Box3) -> (Vec3A, Vec3A) {
+fn bin_params(centroids: &Box3, nb: usize) -> (Vec3A, Vec3A) {
     let ext = centroids.hi - centroids.lo;
     let scale = Vec3A::select(
         ext.cmpgt(Vec3A::ZERO),
-        Vec3A::splat(BINS as f32) / ext,
+        Vec3A::splat(nb as f32) / ext,
         Vec3A::ZERO,
     );
     (centroids.lo, scale)
 }
 
+/// The bin of a (doubled) centroid on each axis, in `0..nb`. Rounds `x - 0.5` to an
+/// integer by adding 2^23 instead of converting, which is exact and branch-free; binning
+/// and partitioning both call this, so they agree.
 #[inline]
-fn bin_of(c: f32, lo: f32, scale: f32) -> usize {
-    (((c - lo) * scale) as usize).min(BINS - 1)
+fn bins_of(c2: Vec3A, lo: Vec3A, scale: Vec3A, nb: usize) -> [usize; 3] {
+    let top = Vec3A::splat((nb - 1) as f32);
+    let k =
+        ((c2 - lo) * scale - Vec3A::splat(0.5)).clamp(Vec3A::ZERO, top) + Vec3A::splat(8_388_608.0);
+    k.to_array()
+        .map(|f| (f.to_bits() & (BINS as u32 - 1)) as usize)
 }
 
 /// The best binned SAH split over all three axes: (axis, last bin of the left side, cost
 /// in units of one triangle test).
 fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, usize, f32)> {
-    let (lo, scale) = bin_params(centroids);
-    let mut bins = [[(Box3::EMPTY, 0u32); BINS]; 3];
+    let nb = bins_for(refs.len());
+    let (lo, scale) = bin_params(centroids, nb);
+    let mut bounds = [[Box3::EMPTY; BINS]; 3];
+    let mut counts = [[0u32; BINS]; 3];
     for r in refs {
-        let k = ((r.centroid2() - lo) * scale).to_array();
+        let k = bins_of(r.centroid2(), lo, scale, nb);
         for axis in 0..3 {
-            let b = (k[axis] as usize).min(BINS - 1);
-            let bin = &mut bins[axis][b];
-            bin.0.grow(r.lo, r.hi);
-            bin.1 += 1;
+            let b = k[axis];
+            bounds[axis][b].grow(r.lo, r.hi);
+            counts[axis][b] += 1;
         }
     }
     let mut best: Option<(usize, usize, f32)> = None;
     let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
-    for (axis, bins) in bins.iter().enumerate() {
+    for axis in 0..3 {
         if scale[axis] == 0.0 {
             continue;
         }
-        // Sweep from the right to get each suffix's area and count.
-        let mut right = [(0f32, 0u32); BINS];
-        let (mut acc, mut count) = (Box3::EMPTY, 0);
-        for i in (1..BINS).rev() {
-            acc = acc.union(bins[i].0);
-            count += bins[i].1;
-            right[i] = (acc.area(), count);
+        let (bounds, counts) = (&bounds[axis], &counts[axis]);
+        // Sweep from the right to get each suffix's area times count.
+        let mut right = [0f32; BINS];
+        let (mut acc, mut count) = (Box3::EMPTY, 0u32);
+        for i in (1..nb).rev() {
+            acc = acc.union(bounds[i]);
+            count += counts[i];
+            right[i] = if count == 0 {
+                f32::NAN
+            } else {
+                acc.area() * count as f32
+            };
         }
-        let (mut acc, mut count) = (Box3::EMPTY, 0);
-        for i in 0..BINS - 1 {
-            acc = acc.union(bins[i].0);
-            count += bins[i].1;
-            let (ra, rc) = right[i + 1];
-            if count == 0 || rc == 0 {
-                continue;
-            }
-            let cost = TRAVERSAL_COST + (acc.area() * count as f32 + ra * rc as f32) * inv_area;
-            if best.is_none_or(|b| cost < b.2) {
+        let (mut acc, mut count) = (Box3::EMPTY, 0u32);
+        for i in 0..nb - 1 {
+            acc = acc.union(bounds[i]);
+            count += counts[i];
+            // NaN (an empty right side) never compares less.
+            let cost = TRAVERSAL_COST + (acc.area() * count as f32 + right[i + 1]) * inv_area;
+            if count > 0 && best.is_none_or(|b| cost < b.2) {
                 best = Some((axis, i, cost));
             }
         }
