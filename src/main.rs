@@ -215,8 +215,8 @@ fn run(command: Command) -> Result<()> {
                     r.triangle_tests_per_ray
                 );
                 println!(
-                    "  BVH build {:.2} ms, {} nodes",
-                    r.bvh_build_ms, r.bvh_nodes
+                    "  BVH build {:.2} ms ({:.2} ms CPU), {} nodes",
+                    r.bvh_build_ms, r.bvh_build_cpu_ms, r.bvh_nodes
                 );
             }
             Ok(())

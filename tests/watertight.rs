@@ -130,7 +130,7 @@ fn renders_of_a_closed_mesh_have_no_cracks() {
                 }
                 let around = [at(x - 1, y), at(x + 1, y), at(x, y - 1), at(x, y + 1)];
                 assert!(
-                    around.iter().any(|&f| f == NO_FACE),
+                    around.contains(&NO_FACE),
                     "view {view}: background pixel ({x}, {y}) inside the silhouette ({scene})"
                 );
             }

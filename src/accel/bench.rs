@@ -88,11 +88,14 @@ pub struct BenchRecord {
     pub mrays_per_s: f64,
     /// Throughput of every timed pass.
     pub runs_mrays_per_s: Vec<f64>,
-    /// Median throughput per CPU-second of the process's threads (rays / total CPU time
-    /// times threads): what the passes would reach on an idle machine. 0 when unknown.
+    /// Median throughput per CPU-second of the process's threads (rays / CPU time summed
+    /// over threads): what one thread would reach on an idle machine, so on a shared
+    /// machine `threads * mrays_per_cpu_s` is the idle-machine figure. 0 when unknown.
     pub mrays_per_cpu_s: f64,
     /// Median wall time of building the BVH (of [`RUNS`] builds), milliseconds.
     pub bvh_build_ms: f64,
+    /// Median CPU time of a build summed over threads, milliseconds (0 when unknown).
+    pub bvh_build_cpu_ms: f64,
     pub bvh_nodes: usize,
     /// Box and triangle tests per ray.
     pub box_tests_per_ray: f64,
@@ -216,10 +219,15 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     // Build on the same threads the rays are traced with.
     let mut builds = Vec::with_capacity(RUNS);
     let mut bvh = Bvh::default();
+    let mut build_cpu = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
+        let cpu0 = cpu_ns();
         let start = Instant::now();
         bvh = pool.install(|| Bvh::build(&tris));
         builds.push(start.elapsed().as_secs_f64() * 1e3);
+        if let (Some(a), Some(b)) = (cpu0, cpu_ns()) {
+            build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
+        }
     }
     let rays = rays(cfg.rays, &mesh.bounds(), cfg.width, cfg.height);
     let threads = pool.current_num_threads();
@@ -236,7 +244,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
         runs.push(rays.len() as f64 / secs.max(1e-9) * 1e-6);
         if let (Some(a), Some(b)) = (cpu0, cpu1) {
             let cpu_secs = (b.saturating_sub(a) as f64 * 1e-9).max(1e-9);
-            cpu_runs.push(rays.len() as f64 * threads as f64 / cpu_secs * 1e-6);
+            cpu_runs.push(rays.len() as f64 / cpu_secs * 1e-6);
         }
     }
     let n = rays.len() as f64;
@@ -257,8 +265,47 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             median(cpu_runs)
         },
         bvh_build_ms: median(builds),
+        bvh_build_cpu_ms: if build_cpu.is_empty() {
+            0.0
+        } else {
+            median(build_cpu)
+        },
         bvh_nodes: bvh.node_count(),
         box_tests_per_ray: counters.box_tests as f64 / n,
         triangle_tests_per_ray: counters.triangle_tests as f64 / n,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_counts_rays_and_hits_and_is_reproducible() {
+        let mesh = crate::mesh::load("builtin:icosphere:2").unwrap();
+        for rays in [RayKind::Coherent, RayKind::Incoherent] {
+            let cfg = BenchConfig {
+                rays,
+                width: 32,
+                height: 16,
+                threads: 1,
+            };
+            let a = run(&mesh, &cfg).unwrap();
+            let b = run(&mesh, &cfg).unwrap();
+            assert_eq!(a.rays, 512);
+            assert_eq!(a.hits, b.hits);
+            assert!(a.hits > 0 && a.hits < a.rays, "{rays:?}: {} hits", a.hits);
+            assert!(a.mrays_per_s > 0.0 && a.runs_mrays_per_s.len() == RUNS);
+            let json = serde_json::to_value(&a).unwrap();
+            for key in ["mrays_per_s", "bvh_build_ms", "rays", "hits"] {
+                assert!(json.get(key).is_some(), "{key}");
+            }
+        }
+        // Incoherent rays aim into the box: every one starts outside it, on the sphere.
+        let b = mesh.bounds();
+        let r = b.bounding_radius();
+        for ray in rays(RayKind::Incoherent, &b, 8, 8) {
+            assert!(((ray.o - b.centre()).length() - 2.0 * r).abs() < 1e-4);
+        }
+    }
 }

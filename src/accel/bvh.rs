@@ -264,7 +264,7 @@ impl Bvh {
             let t1 = (hi - o) * inv;
             let near = t0.min(t1).max_element().max(0.0);
             let far = t0.max(t1).min_element().min(t_max) * widen;
-            if !(near <= far) {
+            if near > far {
                 return None;
             }
         }
@@ -276,6 +276,8 @@ impl Bvh {
             neg.test(1) as usize,
             neg.test(2) as usize,
         );
+        // Masked to one bit, so the indices are provably in range (no bounds checks).
+        let (nx, ny, nz) = (nx & 1, ny & 1, nz & 1);
         let (near_x, near_y, near_z) = (nx, 2 + ny, 4 + nz);
         let (far_x, far_y, far_z) = (1 - nx, 3 - ny, 5 - nz);
         let (ox, oy, oz) = (Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z));
