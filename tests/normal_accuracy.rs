@@ -27,7 +27,7 @@ fn area_uniform_points(tri: &TriMesh) -> Vec<SurfacePoint> {
         total += 0.5 * (b - a).cross(c - a).length() as f64;
         cdf.push(total);
     }
-    let mut rng = common::Rng(0x5eed_1a9e);
+    let mut rng = common::Rng::new(0x5eed_1a9e);
     (0..SAMPLES)
         .map(|_| {
             let x = rng.next_f64() * total;

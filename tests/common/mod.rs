@@ -1,14 +1,88 @@
-//! Helpers the integration tests share: evaluating a prepared field at chosen points, the
-//! methods under test, and a tiny deterministic random number generator.
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
 
-#![allow(dead_code)] // Each test binary uses its own subset.
-
-use glam::Vec3;
+use glam::{DVec3, Vec3};
+use lagrt::accel::bench::SplitMix64;
+use lagrt::flow::{self, RunConfig};
 use lagrt::mesh::PolyMesh;
 use lagrt::method::Method;
+use lagrt::render::{Frame, Pass, SceneFile};
 use lagrt::smoothing::{
     prepare, Field, FieldVisitor, Prepared, ShadingField, SurfacePoint, TriMesh,
 };
+
+/// A deterministic generator for the tests.
+pub struct Rng(pub SplitMix64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(SplitMix64(seed))
+    }
+    /// Uniform in [0, 1), with f64 resolution.
+    pub fn next_f64(&mut self) -> f64 {
+        (self.0.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.0.next_f32()
+    }
+    /// Uniform on the unit sphere.
+    pub fn unit(&mut self) -> Vec3 {
+        let z = self.range(-1.0, 1.0);
+        let phi = self.range(0.0, std::f32::consts::TAU);
+        let s = (1.0 - z * z).max(0.0).sqrt();
+        Vec3::new(s * phi.cos(), s * phi.sin(), z)
+    }
+    /// Uniform in the unit ball.
+    pub fn ball(&mut self) -> Vec3 {
+        self.unit() * self.range(0.0, 1.0).cbrt()
+    }
+}
+
+/// The triangle corners of a mesh as the renderer traces them.
+pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
+    lagrt::accel::bench::corners(mesh)
+}
+
+/// Render `mesh` with the scene text `scene` at `size`, as `lagrt render` does.
+pub fn render(mesh: &PolyMesh, scene: &str, size: u32, pass: Pass) -> (Frame, flow::RunRecord) {
+    let cfg = RunConfig {
+        method: None,
+        scene: SceneFile::parse(scene).expect("scene parses"),
+        size: Some((size, size)),
+        threads: 1,
+        pass,
+        ..Default::default()
+    };
+    let out = flow::run(mesh, &cfg, None, None).expect("render runs");
+    (out.frame, out.record)
+}
+
+/// `mesh` moved to world coordinates `scale * p + offset` (through the f64 loader path).
+pub fn transformed(mesh: &PolyMesh, scale: f64, offset: DVec3) -> PolyMesh {
+    let world: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| (p.as_dvec3() + mesh.origin) * scale + offset)
+        .collect();
+    let mut m = PolyMesh::from_world_positions(
+        mesh.name.clone(),
+        &world,
+        mesh.face_starts.clone(),
+        mesh.indices.clone(),
+    );
+    m.face_materials = mesh.face_materials.clone();
+    m.materials = mesh.materials.clone();
+    m
+}
+
+/// A fresh empty directory for files a test writes.
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lagrt-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
 
 /// Every method, at small parameters: the hard cases must hold under all of them.
 pub const METHODS: [&str; 11] = [
@@ -56,25 +130,6 @@ pub fn surface_point(mesh: &TriMesh, tri: u32, b: Vec3) -> SurfacePoint {
         tri,
         b,
         p: p0 * b.x + p1 * b.y + p2 * b.z,
-    }
-}
-
-/// SplitMix64: a deterministic generator with no dependency.
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 
