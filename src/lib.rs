@@ -7,6 +7,7 @@
 
 pub mod accel;
 pub mod error;
+pub mod experiment;
 pub mod flow;
 pub mod geometry;
 pub mod measure;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
 use lagrt::method::Method;
@@ -66,6 +67,20 @@ enum Command {
         /// Acceleration: bvh, or brute-force (every ray against every face, as the paper).
         #[arg(long, value_enum, default_value = "bvh")]
         accel: AccelArg,
+    },
+    /// Run experiments: `experiment FILE.toml`, `experiment all` (every file in
+    /// experiments/ into results/<stem>/), or `experiment merge DIR... --out DIR`.
+    Experiment {
+        /// An experiment file (TOML), `all`, or `merge`.
+        target: String,
+        /// With `merge`: the result folders of the shards to join.
+        dirs: Vec<PathBuf>,
+        /// Output folder (default results/<file stem>; required for merge).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run every N-th job starting at the K-th, as K/N (for job arrays).
+        #[arg(long)]
+        shard: Option<Shard>,
     },
     /// Print a mesh's validation report.
     Info {
@@ -155,6 +170,12 @@ fn run(command: Command) -> Result<()> {
             );
             Ok(())
         }
+        Command::Experiment {
+            target,
+            dirs,
+            out,
+            shard,
+        } => run_experiments(&target, &dirs, out, shard),
         Command::Info { mesh, list } => {
             if list || mesh.is_none() {
                 println!("built-in meshes (builtin:NAME[:PARAMS]):");
@@ -171,5 +192,168 @@ fn run(command: Command) -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// `lagrt experiment ...`: a file, `all`, or `merge`.
+fn run_experiments(
+    target: &str,
+    dirs: &[PathBuf],
+    out: Option<PathBuf>,
+    shard: Option<Shard>,
+) -> Result<()> {
+    if target == "merge" {
+        let out =
+            out.ok_or_else(|| Error::new("experiment merge: name the output with --out DIR"))?;
+        if shard.is_some() {
+            return Err(Error::new(
+                "experiment merge: --shard applies to runs, not merges",
+            ));
+        }
+        let files = experiment::merge(dirs, &out)?;
+        eprintln!(
+            "merged {} folder(s) into {}: {} files",
+            dirs.len(),
+            out.display(),
+            files.len()
+        );
+        return Ok(());
+    }
+    if !dirs.is_empty() {
+        return Err(Error::new(format!(
+            "experiment {target}: unexpected extra arguments (only merge takes folders)"
+        )));
+    }
+    let files: Vec<PathBuf> = if target == "all" {
+        if out.is_some() {
+            return Err(Error::new(
+                "experiment all writes results/<stem>/ per file; --out applies to one file",
+            ));
+        }
+        let mut v: Vec<PathBuf> = std::fs::read_dir("experiments")
+            .map_err(|e| Error::new(format!("experiments/: {e} (run from the repository root)")))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        v.sort();
+        v
+    } else {
+        vec![PathBuf::from(target)]
+    };
+    // Check every file before running any, so a typo in the last does not waste the first.
+    let exps = files
+        .iter()
+        .map(|f| experiment::Experiment::load(f))
+        .collect::<Result<Vec<_>>>()?;
+    let mut failures = Vec::new();
+    for e in &exps {
+        let dest = out
+            .clone()
+            .unwrap_or_else(|| experiment::runner::default_out_dir(e));
+        eprintln!("experiment {} -> {}", e.stem, dest.display());
+        let printer = Printer::new();
+        let progress = |ev: &Event| printer.print(ev);
+        let summary = experiment::run(
+            e,
+            &experiment::RunOptions {
+                out_dir: Some(dest),
+                shard,
+                progress: Some(&progress),
+                cancel: None,
+            },
+        )?;
+        eprintln!(
+            "experiment {}: {} jobs run, {} already done, {} over a face limit, {} failed",
+            e.stem,
+            summary.ran,
+            summary.already_done,
+            summary.limited,
+            summary.failures.len()
+        );
+        failures.extend(summary.failures.iter().map(|f| format!("{}: {f}", e.stem)));
+    }
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::new(format!(
+            "{} job(s) failed (their tables have gaps; rerun to retry them): {}",
+            failures.len(),
+            failures.join("; ")
+        )))
+    }
+}
+
+/// Progress lines on stderr: a line rewritten in place per run on a terminal, one plain
+/// line per finished job when piped.
+struct Printer {
+    tty: bool,
+}
+
+impl Printer {
+    fn new() -> Printer {
+        use std::io::IsTerminal;
+        Printer {
+            tty: std::io::stderr().is_terminal(),
+        }
+    }
+
+    fn print(&self, ev: &Event) {
+        use std::io::Write;
+        let eta = |s: Option<f64>| match s {
+            Some(s) if s.is_finite() => {
+                let s = s.round() as u64;
+                format!("ETA {}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+            }
+            _ => "ETA --".into(),
+        };
+        let mut err = std::io::stderr().lock();
+        let clear = if self.tty { "\r\x1b[2K" } else { "" };
+        let _ = match ev {
+            Event::Start { jobs, done } => writeln!(err, "{jobs} jobs, {done} already in runs.csv"),
+            Event::Run {
+                job,
+                jobs,
+                label,
+                run,
+                runs,
+                warmup,
+                total_ms,
+                eta_s,
+            } if self.tty => write!(
+                err,
+                "{clear}[{job}/{jobs}] {label}: run {run}/{runs}{} {total_ms:.1} ms  {}",
+                if *warmup { " (warm-up)" } else { "" },
+                eta(*eta_s)
+            ),
+            Event::Run { .. } => Ok(()),
+            Event::JobDone {
+                job,
+                jobs,
+                label,
+                median_total_ms,
+                elapsed_s,
+                eta_s,
+            } => writeln!(
+                err,
+                "{clear}[{job}/{jobs}] {label}: median total {median_total_ms:.2} ms; elapsed {:.0} s, {}",
+                elapsed_s,
+                eta(*eta_s)
+            ),
+            Event::Skipped {
+                job,
+                jobs,
+                label,
+                why,
+            } => writeln!(err, "{clear}[{job}/{jobs}] {label}: skipped ({why})"),
+            Event::Failed {
+                job,
+                jobs,
+                label,
+                error,
+            } => writeln!(err, "{clear}[{job}/{jobs}] {label}: FAILED: {error}"),
+            Event::Wrote { files } => writeln!(err, "{clear}wrote {} files", files.len()),
+        };
+        let _ = err.flush();
     }
 }

@@ -1,3 +1,5 @@
-//! Measuring: heap bytes (a counting global allocator) and wall-clock phases.
+//! Measuring: heap bytes (a counting global allocator), wall-clock phases and image
+//! metrics against a reference.
 
 pub mod alloc;
+pub mod metrics;

@@ -1,0 +1,614 @@
+//! Tables like the paper's, as a pure function of the rows of `runs.csv`: the same rows
+//! give the same tables, whether they came from one run or from merged shards.
+//!
+//! Columns are named with their units (`render_ms`, `heap_peak_bytes`, `_pct`). Each file
+//! is written to a temporary file and renamed into place.
+
+use std::path::{Path, PathBuf};
+
+use super::plot;
+use super::report;
+use super::runner::{self, accel_name, Job, Row, Set};
+use super::spec::{Experiment, Output};
+use crate::error::{Error, Result};
+use crate::flow::AccelKind;
+use crate::method::Method;
+
+/// The median of `v` (mean of the middle two for an even count); `None` when empty.
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+/// The increase of `v` over `base` in percent, the paper's measure: `(v - base) / base *
+/// 100`. Exactly 0 for `v == base`.
+pub fn increase_pct(v: f64, base: f64) -> Option<f64> {
+    (base > 0.0 && v.is_finite()).then(|| (v - base) / base * 100.0)
+}
+
+/// The measured runs of one job, summarised.
+#[derive(Debug, Clone)]
+pub struct Stats<'a> {
+    pub job: Job,
+    /// The first measured run (faces, image measures, provenance).
+    pub row: &'a Row,
+    /// The most recent date of the runs.
+    pub date: &'a str,
+    pub runs: usize,
+    pub prepare_ms: f64,
+    pub bvh_ms: f64,
+    pub render_ms: f64,
+    pub total_ms: f64,
+    pub heap_peak_bytes: f64,
+    pub heap_retained_bytes: f64,
+    pub peak_rss_bytes: Option<u64>,
+}
+
+impl Stats<'_> {
+    pub fn mesh(&self) -> &str {
+        &self.row.mesh
+    }
+    pub fn method(&self) -> &str {
+        &self.row.method
+    }
+}
+
+/// The jobs of the plan that have rows, in plan order, with medians of their runs.
+pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
+    runner::plan(e)
+        .into_iter()
+        .filter_map(|job| {
+            let runs: Vec<&Row> = rows.iter().filter(|r| job.matches(e, r)).collect();
+            let row = *runs.first()?;
+            let med = |f: fn(&Row) -> f64| {
+                let mut v: Vec<f64> = runs.iter().map(|r| f(r)).collect();
+                median(&mut v).unwrap_or(0.0)
+            };
+            Some(Stats {
+                row,
+                date: runs.iter().map(|r| r.date.as_str()).max().unwrap_or(""),
+                runs: runs.len(),
+                prepare_ms: med(|r| r.prepare_ms),
+                bvh_ms: med(|r| r.bvh_ms),
+                render_ms: med(|r| r.render_ms),
+                total_ms: med(|r| r.total_ms),
+                heap_peak_bytes: med(|r| r.heap_peak_bytes as f64),
+                heap_retained_bytes: med(|r| r.heap_retained_bytes as f64),
+                peak_rss_bytes: runs.iter().filter_map(|r| r.peak_rss_bytes).max(),
+                job,
+            })
+        })
+        .collect()
+}
+
+/// The flat job of the same mesh, set, accelerator and size as `s`.
+pub fn flat_of<'a, 'b>(all: &'b [Stats<'a>], s: &Stats) -> Option<&'b Stats<'a>> {
+    all.iter().find(|o| {
+        o.job.method == Method::Flat
+            && o.job.mesh == s.job.mesh
+            && o.job.set == s.job.set
+            && o.job.accel == s.job.accel
+            && (o.job.width, o.job.height) == (s.job.width, s.job.height)
+    })
+}
+
+/// A number with `d` decimals; empty for none.
+pub fn num(v: Option<f64>, d: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.d$}"),
+        Some(x) if x.is_nan() => String::new(),
+        Some(x) => (if x > 0.0 { "inf" } else { "-inf" }).into(),
+        None => String::new(),
+    }
+}
+
+fn int(v: f64) -> String {
+    format!("{}", v.round() as i64)
+}
+
+fn opt<T: ToString>(v: Option<T>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+/// The provenance columns every table row ends with.
+pub const PROVENANCE: [&str; 9] = [
+    "width", "height", "threads", "repeats", "runs", "commit", "date", "cpu", "cores",
+];
+
+fn provenance(s: &Stats) -> Vec<String> {
+    let r = s.row;
+    vec![
+        r.width.to_string(),
+        r.height.to_string(),
+        r.threads.to_string(),
+        r.repeats.to_string(),
+        s.runs.to_string(),
+        r.commit.clone(),
+        s.date.to_string(),
+        r.cpu.clone(),
+        r.cores.to_string(),
+    ]
+}
+
+fn blank_provenance() -> Vec<String> {
+    vec![String::new(); PROVENANCE.len()]
+}
+
+/// A table: header and rows of strings.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn new(cols: &[&str]) -> Table {
+        Table {
+            header: cols
+                .iter()
+                .chain(PROVENANCE.iter())
+                .map(|s| s.to_string())
+                .collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// The value of column `col` in row `i`.
+    pub fn get(&self, i: usize, col: &str) -> Option<&str> {
+        let c = self.header.iter().position(|h| h == col)?;
+        self.rows.get(i)?.get(c).map(String::as_str)
+    }
+
+    /// Write as CSV through a temporary file renamed into place.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let err = |e: &dyn std::fmt::Display| Error::new(format!("{}: {e}", path.display()));
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(&self.header).map_err(|e| err(&e))?;
+        for r in &self.rows {
+            w.write_record(r).map_err(|e| err(&e))?;
+        }
+        let bytes = w.into_inner().map_err(|e| err(&e))?;
+        runner::write_atomic(path, &bytes)
+    }
+}
+
+/// The means over the meshes that count in averages, per method, of `cols(stats)`
+/// values (one per numeric column, `None` where missing).
+fn averages(
+    e: &Experiment,
+    all: &[Stats],
+    set: Set,
+    accel: AccelKind,
+    cols: &dyn Fn(&Stats) -> Vec<Option<f64>>,
+) -> Vec<(Method, usize, Vec<Option<f64>>)> {
+    let methods: Vec<Method> = match set {
+        Set::Main => e.methods.clone(),
+        Set::Baseline => e
+            .brute_force
+            .as_ref()
+            .map(|b| b.methods.clone())
+            .unwrap_or_default(),
+    };
+    methods
+        .into_iter()
+        .filter_map(|m| {
+            let of: Vec<Vec<Option<f64>>> = all
+                .iter()
+                .filter(|s| {
+                    s.job.method == m
+                        && s.job.set == set
+                        && s.job.accel == accel
+                        && s.row.in_average
+                })
+                .map(cols)
+                .collect();
+            let n = of.len();
+            if n == 0 {
+                return None;
+            }
+            let width = of[0].len();
+            let means = (0..width)
+                .map(|c| {
+                    let v: Vec<f64> = of.iter().filter_map(|r| r[c]).collect();
+                    (v.len() == n).then(|| v.iter().sum::<f64>() / n as f64)
+                })
+                .collect();
+            Some((m, n, means))
+        })
+        .collect()
+}
+
+/// Table 2: faces and triangles per mesh and method.
+pub fn faces(all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "mesh",
+        "source",
+        "method",
+        "faces_in",
+        "faces",
+        "triangles",
+        "face_ratio",
+    ]);
+    for s in all.iter().filter(|s| s.job.set == Set::Main) {
+        let r = s.row;
+        let mut row = vec![
+            r.mesh.clone(),
+            r.source.clone(),
+            r.method.clone(),
+            r.faces_in.to_string(),
+            r.faces.to_string(),
+            r.triangles.to_string(),
+            num(Some(r.faces as f64 / r.faces_in.max(1) as f64), 3),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    t
+}
+
+/// Table 3: median phase times and the increase over flat; average rows at the end.
+pub fn time(e: &Experiment, all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "mesh",
+        "method",
+        "accel",
+        "faces",
+        "triangles",
+        "prepare_ms",
+        "bvh_ms",
+        "render_ms",
+        "total_ms",
+        "render_increase_pct",
+        "total_increase_pct",
+    ]);
+    let incr = |s: &Stats| {
+        let f = flat_of(all, s);
+        (
+            f.and_then(|f| increase_pct(s.render_ms, f.render_ms)),
+            f.and_then(|f| increase_pct(s.total_ms, f.total_ms)),
+        )
+    };
+    for s in all.iter().filter(|s| s.job.set == Set::Main) {
+        let (ri, ti) = incr(s);
+        let mut row = vec![
+            s.row.mesh.clone(),
+            s.row.method.clone(),
+            s.row.accel.clone(),
+            s.row.faces.to_string(),
+            s.row.triangles.to_string(),
+            num(Some(s.prepare_ms), 3),
+            num(Some(s.bvh_ms), 3),
+            num(Some(s.render_ms), 3),
+            num(Some(s.total_ms), 3),
+            num(ri, 2),
+            num(ti, 2),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    for (m, _, v) in averages(e, all, Set::Main, AccelKind::Bvh, &|s| {
+        let (ri, ti) = incr(s);
+        vec![
+            Some(s.prepare_ms),
+            Some(s.bvh_ms),
+            Some(s.render_ms),
+            Some(s.total_ms),
+            ri,
+            ti,
+        ]
+    }) {
+        let mut row = vec![
+            "average".into(),
+            m.to_string(),
+            "bvh".into(),
+            String::new(),
+            String::new(),
+        ];
+        row.extend(v[..4].iter().map(|x| num(*x, 3)));
+        row.extend(v[4..].iter().map(|x| num(*x, 2)));
+        row.extend(blank_provenance());
+        t.rows.push(row);
+    }
+    t
+}
+
+/// Table 4: heap peak and retained bytes (medians), peak RSS, and the increase over flat.
+pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "mesh",
+        "method",
+        "faces",
+        "triangles",
+        "heap_peak_bytes",
+        "heap_retained_bytes",
+        "peak_rss_bytes",
+        "heap_peak_increase_pct",
+        "heap_retained_increase_pct",
+    ]);
+    let incr = |s: &Stats| {
+        let f = flat_of(all, s);
+        (
+            f.and_then(|f| increase_pct(s.heap_peak_bytes, f.heap_peak_bytes)),
+            f.and_then(|f| increase_pct(s.heap_retained_bytes, f.heap_retained_bytes)),
+        )
+    };
+    for s in all.iter().filter(|s| s.job.set == Set::Main) {
+        let (pi, ri) = incr(s);
+        let mut row = vec![
+            s.row.mesh.clone(),
+            s.row.method.clone(),
+            s.row.faces.to_string(),
+            s.row.triangles.to_string(),
+            int(s.heap_peak_bytes),
+            int(s.heap_retained_bytes),
+            opt(s.peak_rss_bytes),
+            num(pi, 2),
+            num(ri, 2),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    for (m, _, v) in averages(e, all, Set::Main, AccelKind::Bvh, &|s| {
+        let (pi, ri) = incr(s);
+        vec![Some(s.heap_peak_bytes), Some(s.heap_retained_bytes), pi, ri]
+    }) {
+        let mut row = vec![
+            "average".into(),
+            m.to_string(),
+            String::new(),
+            String::new(),
+            v[0].map(int).unwrap_or_default(),
+            v[1].map(int).unwrap_or_default(),
+            String::new(),
+            num(v[2], 2),
+            num(v[3], 2),
+        ];
+        row.extend(blank_provenance());
+        t.rows.push(row);
+    }
+    t
+}
+
+/// The brute-force comparison: the same frame with a BVH and with every ray against every
+/// triangle (the paper's renderer), and the increases over flat under each.
+pub fn baseline(e: &Experiment, all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "mesh",
+        "method",
+        "faces",
+        "triangles",
+        "bvh_total_ms",
+        "brute_force_total_ms",
+        "brute_force_over_bvh",
+        "bvh_increase_pct",
+        "brute_force_increase_pct",
+    ]);
+    let pair = |s: &Stats| {
+        let bf = all.iter().find(|o| {
+            o.job.set == Set::Baseline
+                && o.job.accel == AccelKind::BruteForce
+                && o.job.mesh == s.job.mesh
+                && o.job.method == s.job.method
+        });
+        let bi = flat_of(all, s).and_then(|f| increase_pct(s.total_ms, f.total_ms));
+        let fi =
+            bf.and_then(|b| flat_of(all, b).and_then(|f| increase_pct(b.total_ms, f.total_ms)));
+        (bf, bi, fi)
+    };
+    let bvh = |s: &&Stats| s.job.set == Set::Baseline && s.job.accel == AccelKind::Bvh;
+    for s in all.iter().filter(bvh) {
+        let (bf, bi, fi) = pair(s);
+        let mut row = vec![
+            s.row.mesh.clone(),
+            s.row.method.clone(),
+            s.row.faces.to_string(),
+            s.row.triangles.to_string(),
+            num(Some(s.total_ms), 3),
+            num(bf.map(|b| b.total_ms), 3),
+            num(bf.map(|b| b.total_ms / s.total_ms.max(1e-9)), 2),
+            num(bi, 2),
+            num(fi, 2),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    for (m, _, v) in averages(e, all, Set::Baseline, AccelKind::Bvh, &|s| {
+        let (bf, bi, fi) = pair(s);
+        vec![
+            Some(s.total_ms),
+            bf.map(|b| b.total_ms),
+            bf.map(|b| b.total_ms / s.total_ms.max(1e-9)),
+            bi,
+            fi,
+        ]
+    }) {
+        let mut row = vec![
+            "average".into(),
+            m.to_string(),
+            String::new(),
+            String::new(),
+        ];
+        row.extend([
+            num(v[0], 3),
+            num(v[1], 3),
+            num(v[2], 2),
+            num(v[3], 2),
+            num(v[4], 2),
+        ]);
+        row.extend(blank_provenance());
+        t.rows.push(row);
+    }
+    t
+}
+
+/// Error against the analytic surface per mesh, level and method, with what it cost.
+pub fn accuracy(all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "family",
+        "level",
+        "mesh",
+        "method",
+        "faces_in",
+        "faces",
+        "triangles",
+        "angle_mean_deg",
+        "angle_p95_deg",
+        "angle_max_deg",
+        "angle_pixels",
+        "rmse",
+        "psnr_db",
+        "smoothness",
+        "ref_smoothness",
+        "prepare_ms",
+        "bvh_ms",
+        "render_ms",
+        "total_ms",
+        "heap_peak_bytes",
+        "heap_retained_bytes",
+    ]);
+    for s in all
+        .iter()
+        .filter(|s| s.job.set == Set::Main && s.row.angle_mean_deg.is_some())
+    {
+        let r = s.row;
+        let mut row = vec![
+            r.family.clone(),
+            r.level.to_string(),
+            r.mesh.clone(),
+            r.method.clone(),
+            r.faces_in.to_string(),
+            r.faces.to_string(),
+            r.triangles.to_string(),
+            num(r.angle_mean_deg, 4),
+            num(r.angle_p95_deg, 4),
+            num(r.angle_max_deg, 4),
+            opt(r.angle_pixels),
+            num(r.rmse, 6),
+            num(r.psnr_db, 3),
+            num(r.smoothness, 6),
+            num(r.ref_smoothness, 6),
+            num(Some(s.prepare_ms), 3),
+            num(Some(s.bvh_ms), 3),
+            num(Some(s.render_ms), 3),
+            num(Some(s.total_ms), 3),
+            int(s.heap_peak_bytes),
+            int(s.heap_retained_bytes),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    t
+}
+
+/// Time and memory per method as faces grow, with and without a BVH.
+pub fn scaling(all: &[Stats]) -> Table {
+    let mut t = Table::new(&[
+        "family",
+        "level",
+        "mesh",
+        "method",
+        "accel",
+        "faces_in",
+        "faces",
+        "triangles",
+        "prepare_ms",
+        "bvh_ms",
+        "render_ms",
+        "total_ms",
+        "heap_peak_bytes",
+        "heap_retained_bytes",
+        "peak_rss_bytes",
+    ]);
+    for s in all {
+        let r = s.row;
+        let mut row = vec![
+            r.family.clone(),
+            r.level.to_string(),
+            r.mesh.clone(),
+            r.method.clone(),
+            accel_name(s.job.accel).into(),
+            r.faces_in.to_string(),
+            r.faces.to_string(),
+            r.triangles.to_string(),
+            num(Some(s.prepare_ms), 3),
+            num(Some(s.bvh_ms), 3),
+            num(Some(s.render_ms), 3),
+            num(Some(s.total_ms), 3),
+            int(s.heap_peak_bytes),
+            int(s.heap_retained_bytes),
+            opt(s.peak_rss_bytes),
+        ];
+        row.extend(provenance(s));
+        t.rows.push(row);
+    }
+    t
+}
+
+/// Every table, image and plot the experiment asks for, from `rows`, into `out`.
+pub fn write_all(e: &Experiment, rows: &[Row], out: &Path) -> Result<Vec<PathBuf>> {
+    let all = summarize(e, rows);
+    let mut files = vec![out.join(runner::RUNS_CSV)];
+    let mut table = |o: Output, t: Table| -> Result<()> {
+        if e.writes(o) {
+            let p = out.join(o.file());
+            t.write(&p)?;
+            files.push(p);
+        }
+        Ok(())
+    };
+    table(Output::Faces, faces(&all))?;
+    table(Output::Time, time(e, &all))?;
+    table(Output::Memory, memory(e, &all))?;
+    table(Output::Baseline, baseline(e, &all))?;
+    table(Output::Accuracy, accuracy(&all))?;
+    table(Output::Scaling, scaling(&all))?;
+    if e.writes(Output::Table1) {
+        let p = out.join(Output::Table1.file());
+        if plot::contact_sheet(e, &all, out, &p)? {
+            files.push(p);
+        }
+    }
+    if e.writes(Output::AccuracyPlot) {
+        let p = out.join(Output::AccuracyPlot.file());
+        if plot::accuracy_vs_time(&all, &p)? {
+            files.push(p);
+        }
+    }
+    if e.writes(Output::ScalingPlot) {
+        let p = out.join(Output::ScalingPlot.file());
+        if plot::scaling(&all, &p)? {
+            files.push(p);
+        }
+    }
+    if e.writes(Output::Report) {
+        let p = out.join(Output::Report.file());
+        runner::write_atomic(&p, report::markdown(e, &all).as_bytes())?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn medians_and_increases() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(&mut []), None);
+        assert_eq!(increase_pct(7.25, 7.25), Some(0.0));
+        assert_eq!(increase_pct(2.0, 1.0), Some(100.0));
+        assert_eq!(increase_pct(2.0, 0.0), None);
+        assert_eq!(num(Some(0.0), 2), "0.00");
+        assert_eq!(num(Some(f64::INFINITY), 2), "inf");
+    }
+}
