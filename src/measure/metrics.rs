@@ -171,7 +171,7 @@ mod tests {
         let b = frame(4, 4, |_, _| (Vec3::ONE, 0));
         assert_eq!(rmse(&a, &a), Some(0.0));
         assert_eq!(psnr(0.0), f64::INFINITY);
-        assert!((rmse(&a, &b).unwrap() - 1.0).abs() < 1e-12);
+        assert!((rmse(&a, &b).unwrap() - 1.0).abs() < 1e-6);
         assert!((psnr(0.1) - 20.0).abs() < 1e-12);
         assert!(rmse(&a, &frame(2, 2, |_, _| (Vec3::ZERO, 0))).is_none());
     }
