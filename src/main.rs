@@ -336,7 +336,7 @@ impl Printer {
                 eta_s,
             } => writeln!(
                 err,
-                "{clear}[{job}/{jobs}] {label}: median total {median_total_ms:.2} ms; elapsed {:.0} s, {}",
+                "{clear}[{job}/{jobs}] {label}: done, median total {median_total_ms:.2} ms; elapsed {:.0} s, {}",
                 elapsed_s,
                 eta(*eta_s)
             ),

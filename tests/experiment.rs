@@ -469,3 +469,37 @@ fn bad_files_name_the_key() {
     assert!(s.failures[0].contains("gone"), "{:?}", s.failures);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn face_limits_skip_jobs_and_say_so() {
+    let e = Experiment::parse(
+        r#"
+width = 8
+height = 8
+warmup = 0
+repeats = 1
+methods = ["flat", "phong"]
+outputs = ["time", "baseline"]
+brute_force_methods = ["flat"]
+brute_force_max_faces = 100
+[max_faces]
+phong = 100
+[[meshes]]
+source = "builtin:icosphere:1"
+[[meshes]]
+source = "builtin:icosphere:2"
+"#,
+        "limits",
+        Path::new("."),
+    )
+    .unwrap();
+    let out = scratch("limits");
+    let s = run(&e, &out, None);
+    // icosphere:2 (320 faces): no phong, no brute-force comparison (BVH and brute force).
+    assert_eq!((s.ran, s.limited), (5, 3), "{s:?}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap_or_default();
+    assert!(report.is_empty() || report.contains("icosphere:2 phong"));
+    let (_, rows) = read_csv(&out.join("baseline.csv"));
+    assert_eq!(rows.len(), 1 + 1, "one mesh and the average");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -385,7 +385,10 @@ pub fn accuracy_vs_time(all: &[Stats], path: &Path) -> Result<bool> {
 /// family, one line per method, brute-force runs as thin lines with crosses.
 pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
     register_font();
-    let fams = families(all, |_| true);
+    // The baseline's BVH runs duplicate the main runs (at the baseline's size): the
+    // brute-force lines are drawn against the main BVH lines.
+    let shown = |s: &Stats| !(s.job.set == Set::Baseline && s.job.accel == AccelKind::Bvh);
+    let fams = families(all, shown);
     if fams.is_empty() {
         return Ok(false);
     }
@@ -396,7 +399,7 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
         let areas = root.split_evenly((fams.len(), 2));
         for (fi, fam) in fams.iter().enumerate() {
             let mut keys: Vec<(String, AccelKind)> = Vec::new();
-            for s in all.iter().filter(|s| &s.row.family == fam) {
+            for s in all.iter().filter(|s| shown(s) && &s.row.family == fam) {
                 let k = (s.row.method.clone(), s.job.accel);
                 if !keys.contains(&k) {
                     keys.push(k);
@@ -417,7 +420,10 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
                         let mut pts: Vec<(f64, f64)> = all
                             .iter()
                             .filter(|s| {
-                                &s.row.family == fam && &s.row.method == m && s.job.accel == *a
+                                shown(s)
+                                    && &s.row.family == fam
+                                    && &s.row.method == m
+                                    && s.job.accel == *a
                             })
                             .map(|s| (s.row.faces_in as f64, value(s)))
                             .collect();
@@ -426,7 +432,14 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
                         Line {
                             label: match a {
                                 AccelKind::Bvh => m.clone(),
-                                AccelKind::BruteForce => format!("{m} (brute force)"),
+                                AccelKind::BruteForce => {
+                                    let size = all
+                                        .iter()
+                                        .find(|s| s.job.accel == *a)
+                                        .map(|s| format!(", {}x{}", s.job.width, s.job.height))
+                                        .unwrap_or_default();
+                                    format!("{m} (brute force{size})")
+                                }
                             },
                             colour: colour(ci),
                             dashed: *a == AccelKind::BruteForce,

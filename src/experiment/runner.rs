@@ -646,7 +646,9 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
             .iter()
             .find(|(m, _)| *m == job.method)
             .map(|&(_, n)| n);
-        let brute_limit = (job.accel == AccelKind::BruteForce)
+        // The baseline's BVH runs are there to compare with its brute-force runs, so the
+        // limit applies to both.
+        let brute_limit = (job.set == Set::Baseline)
             .then(|| e.brute_force.as_ref().and_then(|b| b.max_faces))
             .flatten();
         if let Some((key, max)) = limit

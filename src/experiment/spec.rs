@@ -126,7 +126,8 @@ pub struct ExperimentFile {
     /// Warm-up and measured runs of the brute-force comparison. Default 1 and 5.
     pub brute_force_warmup: Option<u32>,
     pub brute_force_repeats: Option<u32>,
-    /// Largest input mesh (faces) the brute-force comparison runs on. Default: no limit.
+    /// Largest input mesh (faces) the brute-force comparison (its brute-force and BVH
+    /// runs) runs on. Default: no limit.
     pub brute_force_max_faces: Option<usize>,
 }
 
