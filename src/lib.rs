@@ -14,5 +14,6 @@ pub mod mesh;
 pub mod method;
 pub mod render;
 pub mod smoothing;
+pub mod tui;
 
 pub use error::{Error, Result};

@@ -21,8 +21,17 @@ static ALLOC: CountingAlloc = CountingAlloc;
     about = "A terminal workbench for smooth-shading research in ray tracing"
 )]
 struct Cli {
+    /// Without a command, the workbench TUI opens.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PreviewArg {
+    /// Two pixels per cell with the upper half block.
+    Halfblocks,
+    /// The best this build can do: half blocks.
+    Auto,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -67,6 +76,17 @@ enum Command {
         #[arg(long, value_enum, default_value = "bvh")]
         accel: AccelArg,
     },
+    /// The workbench: pick a mesh and a method, watch it render, compare, export.
+    Tui {
+        /// Directories to list OBJ files from, besides assets/meshes.
+        dirs: Vec<PathBuf>,
+        /// Where `e` writes session tables (default: results).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// How the preview is drawn; sixel and kitty are not in this build.
+        #[arg(long, value_enum, default_value = "auto")]
+        preview: PreviewArg,
+    },
     /// Print a mesh's validation report.
     Info {
         /// An OBJ file or builtin:NAME[:PARAMS].
@@ -94,7 +114,12 @@ fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(cli.command) {
+    let command = cli.command.unwrap_or(Command::Tui {
+        dirs: Vec::new(),
+        out: None,
+        preview: PreviewArg::Auto,
+    });
+    match run(command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("lagrt: {e}");
@@ -155,6 +180,11 @@ fn run(command: Command) -> Result<()> {
             );
             Ok(())
         }
+        Command::Tui {
+            dirs,
+            out,
+            preview: PreviewArg::Halfblocks | PreviewArg::Auto,
+        } => lagrt::tui::run(lagrt::tui::Options { dirs, out }),
         Command::Info { mesh, list } => {
             if list || mesh.is_none() {
                 println!("built-in meshes (builtin:NAME[:PARAMS]):");
