@@ -168,7 +168,7 @@ fn draw_preview(f: &mut Frame, app: &App, area: Rect) {
             app.diff.as_ref().map(|d| &d.image),
             app.diff.as_ref().map(|d| {
                 format!(
-                    " |A-B| heat, white = {:.3}: RMSE {:.4} PSNR {:.2} dB ",
+                    " |A-B| max {:.3} RMSE {:.4} PSNR {:.2} dB ",
                     d.max, d.rmse, d.psnr
                 )
             }),

@@ -1,0 +1,150 @@
+//! The workbench driven as a user would: the real binary in a detached tmux session,
+//! keys sent with `tmux send-keys`, the screen read with `tmux capture-pane`.
+//!
+//! Skipped (with a message) where tmux is not installed.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// A tmux server on its own socket, killed when dropped (also when a check fails).
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> String {
+        let out = Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux runs");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut args = vec!["send-keys", "-t", "e2e"];
+        args.extend_from_slice(keys);
+        self.cmd(&args);
+    }
+
+    fn screen(&self) -> String {
+        self.cmd(&["capture-pane", "-p", "-t", "e2e"])
+    }
+
+    /// Wait until the screen satisfies `ok`; the last screen on timeout.
+    fn wait_for(&self, what: &str, ok: impl Fn(&str) -> bool) -> String {
+        let deadline = Instant::now() + Duration::from_secs(120);
+        loop {
+            let s = self.screen();
+            if ok(&s) {
+                return s;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "timed out waiting for {what}; screen:\n{s}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        self.cmd(&["kill-server"]);
+    }
+}
+
+/// The table row of `mesh` and `method`: a line of the screen holding both.
+fn has_row(screen: &str, mesh: &str, method: &str) -> bool {
+    screen.lines().any(|l| {
+        let cells: Vec<&str> = l.trim_matches('│').split_whitespace().collect();
+        cells.first() == Some(&mesh) && cells.get(1) == Some(&method)
+    })
+}
+
+fn session_file(dir: &Path) -> Option<PathBuf> {
+    std::fs::read_dir(dir.join("results"))
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("session-") && n.ends_with(".csv"))
+        })
+}
+
+#[test]
+fn pick_render_and_export_in_tmux() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        println!("skipping the tmux end-to-end test: tmux is not installed");
+        return;
+    }
+    let id = format!("lagrt-test-{}", std::process::id());
+    let dir = std::env::temp_dir().join(&id);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let tmux = Tmux { socket: id };
+    let bin = env!("CARGO_BIN_EXE_lagrt");
+    tmux.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "120",
+        "-y",
+        "40",
+        "-c",
+        dir.to_str().unwrap(),
+        bin,
+        "tui",
+    ]);
+    tmux.wait_for("the mesh list", |s| s.contains("Meshes"));
+    // Pick the icosphere by filtering for it.
+    tmux.keys(&["/", "i", "c", "o", "Enter"]);
+    tmux.wait_for("the filtered list", |s| s.contains("Meshes /ico"));
+    tmux.wait_for("the flat row", |s| has_row(s, "icosphere:2", "flat"));
+    tmux.keys(&["5"]);
+    tmux.wait_for("the phong row", |s| has_row(s, "icosphere:2", "phong"));
+    // The paper's method: a row once it is merged, until then the error in the status line.
+    tmux.keys(&["4"]);
+    let s = tmux.wait_for("lagrange-curve:16", |s| {
+        has_row(s, "icosphere:2", "lagrange-curve:16") || s.contains("not available in this build")
+    });
+    let lagrange = has_row(&s, "icosphere:2", "lagrange-curve:16");
+    tmux.keys(&["e"]);
+    tmux.wait_for("the export message", |s| s.contains("exported"));
+    let path = session_file(&dir).expect("a session CSV in results/");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("mesh,method,"), "{header}");
+    for col in ["render_ms", "heap_peak_bytes", "normal_error_deg"] {
+        assert!(header.split(',').any(|c| c == col), "{col} in {header}");
+    }
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows
+        .iter()
+        .any(|r| r.starts_with("builtin:icosphere:2,phong,")));
+    assert_eq!(
+        rows.iter()
+            .any(|r| r.starts_with("builtin:icosphere:2,lagrange-curve:16,")),
+        lagrange
+    );
+    let log = std::fs::read_to_string(dir.join("results/tui-log.csv")).unwrap();
+    assert_eq!(log.lines().next(), Some(header));
+    assert!(log.lines().count() > rows.len().min(2));
+    tmux.keys(&["q"]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !tmux.cmd(&["list-sessions"]).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        tmux.cmd(&["list-sessions"]).is_empty(),
+        "q quits the workbench"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
