@@ -306,15 +306,9 @@ pub struct ProgressView {
     pub stage: Stage,
     pub done: usize,
     pub total: usize,
-    pub rays: u64,
+    pub rays_per_second: f64,
+    /// Since the request started.
     pub elapsed: Duration,
-}
-
-impl ProgressView {
-    /// Rays per second so far.
-    pub fn rays_per_second(&self) -> f64 {
-        self.rays as f64 / self.elapsed.as_secs_f64().max(1e-6)
-    }
 }
 
 /// The status line: a message, red when it is an error.
@@ -591,7 +585,11 @@ impl App {
                 self.orbit = Orbit::default();
                 self.render()
             }
-            Action::Cancel => self.active.map(|_| Command::Cancel),
+            Action::Cancel => {
+                self.active?;
+                self.info(format!("cancelling {}", self.active_label));
+                Some(Command::Cancel)
+            }
             Action::MarkA => {
                 match &self.current {
                     Some(s) if !s.coarse => {
@@ -768,7 +766,7 @@ impl App {
                 stage,
                 done,
                 total,
-                rays,
+                rays_per_second,
                 elapsed,
                 ..
             } => {
@@ -776,7 +774,7 @@ impl App {
                     stage,
                     done,
                     total,
-                    rays,
+                    rays_per_second,
                     elapsed,
                 })
             }

@@ -356,16 +356,22 @@ fn draw_gauge(f: &mut Frame, app: &App, area: Rect) {
                 Stage::Error => "normal error",
             };
             let ratio = p.done as f64 / p.total.max(1) as f64;
-            (
-                ratio,
+            let label = if p.total == 0 {
+                format!(
+                    "{} {stage}: preparing and building the BVH  {:.1} s  (Esc cancels)",
+                    app.active_label,
+                    p.elapsed.as_secs_f64()
+                )
+            } else {
                 format!(
                     "{} {stage} {:.0}%  {:.2} Mrays/s  {:.1} s  (Esc cancels)",
                     app.active_label,
                     ratio * 100.0,
-                    p.rays_per_second() / 1e6,
+                    p.rays_per_second / 1e6,
                     p.elapsed.as_secs_f64()
-                ),
-            )
+                )
+            };
+            (ratio, label)
         }
         (None, Some(_)) => (0.0, format!("{} starting", app.active_label)),
         _ => (0.0, "idle".to_string()),
@@ -518,7 +524,7 @@ mod tests {
             stage: Stage::Full,
             done: 3,
             total: 12,
-            rays: 2_500_000,
+            rays_per_second: 2_000_000.0,
             elapsed: std::time::Duration::from_millis(1250),
         });
         insta::assert_snapshot!("error_80x24", screen(&app, 80, 24));

@@ -45,13 +45,14 @@ pub enum Stage {
 pub enum Event {
     /// A low-resolution preview of the request's render.
     Coarse { id: u64, frame: Frame },
-    /// Tiles done so far in a stage.
+    /// Tiles done so far in a stage (`total` 0: preparing, no tile yet); rays per second
+    /// of the stage's tracing; time since the request started.
     Progress {
         id: u64,
         stage: Stage,
         done: usize,
         total: usize,
-        rays: u64,
+        rays_per_second: f64,
         elapsed: Duration,
     },
     /// The flat render of the same settings finished.
@@ -198,6 +199,8 @@ fn serve(shared: &Shared, tx: &Sender<Event>) {
 /// then the error against the analytic surface. Sends every step through `send`.
 pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)) {
     let id = req.id;
+    let start = Instant::now();
+    let stage = |cfg: &RunConfig, which: Stage| stage(req, cfg, which, start, cancel, send);
     let stopped = || cancel.load(Ordering::Relaxed);
     let outcome = (|| -> Result<Option<Event>> {
         let (w, h) = req.config.size.unwrap_or((64, 64));
@@ -205,7 +208,7 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
             size: Some(((w / COARSE_DIVISOR).max(1), (h / COARSE_DIVISOR).max(1))),
             ..req.config.clone()
         };
-        let out = stage(req, &coarse, Stage::Coarse, cancel, send)?;
+        let out = stage(&coarse, Stage::Coarse)?;
         if stopped() || out.record.cancelled {
             return Ok(None);
         }
@@ -219,7 +222,7 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
                 method: Some(Method::Flat),
                 ..req.config.clone()
             };
-            let out = stage(req, &flat, Stage::Baseline, cancel, send)?;
+            let out = stage(&flat, Stage::Baseline)?;
             if stopped() || out.record.cancelled {
                 return Ok(None);
             }
@@ -228,11 +231,11 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
                 record: out.record,
             });
         }
-        let full = stage(req, &req.config, Stage::Full, cancel, send)?;
+        let full = stage(&req.config, Stage::Full)?;
         if stopped() || full.record.cancelled {
             return Ok(None);
         }
-        let angular_error_deg = angular_error(req, cancel, send)?;
+        let angular_error_deg = angular_error(req, &|cfg| stage(cfg, Stage::Error))?;
         if stopped() {
             return Ok(None);
         }
@@ -250,24 +253,38 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
     });
 }
 
-/// One flow run with progress events.
+/// One flow run with progress events: one as it starts, then one per tile.
 fn stage(
     req: &Request,
     cfg: &RunConfig,
     stage: Stage,
+    job_start: Instant,
     cancel: &AtomicBool,
     send: &(dyn Fn(Event) + Sync),
 ) -> Result<flow::RunOutput> {
-    let start = Instant::now();
+    let event = |done, total, rays_per_second| Event::Progress {
+        id: req.id,
+        stage,
+        done,
+        total,
+        rays_per_second,
+        elapsed: job_start.elapsed(),
+    };
+    send(event(0, 0, 0.0));
+    // The rate counts from the first finished tile: preparation and the BVH come before.
+    let first: Mutex<Option<(Instant, u64)>> = Mutex::new(None);
     let progress = |p: crate::render::Progress| {
-        send(Event::Progress {
-            id: req.id,
-            stage,
-            done: p.tiles_done,
-            total: p.tiles_total,
-            rays: p.rays,
-            elapsed: start.elapsed(),
-        })
+        let (t0, r0) = *first
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get_or_insert((Instant::now(), p.rays));
+        let secs = t0.elapsed().as_secs_f64();
+        let rate = if secs > 0.0 {
+            p.rays.saturating_sub(r0) as f64 / secs
+        } else {
+            0.0
+        };
+        send(event(p.tiles_done, p.tiles_total, rate))
     };
     flow::run(&req.mesh, cfg, Some(&progress), Some(cancel))
 }
@@ -277,8 +294,7 @@ fn stage(
 /// the depth pass), over the pixels that see the mesh. `None` without an analytic surface.
 fn angular_error(
     req: &Request,
-    cancel: &AtomicBool,
-    send: &(dyn Fn(Event) + Sync),
+    run: &dyn Fn(&RunConfig) -> Result<flow::RunOutput>,
 ) -> Result<Option<f64>> {
     let Some(analytic) = req.mesh.analytic else {
         return Ok(None);
@@ -287,8 +303,8 @@ fn angular_error(
         pass,
         ..req.config.clone()
     };
-    let normals = stage(req, &pass(Pass::Normal), Stage::Error, cancel, send)?;
-    let depth = stage(req, &pass(Pass::Depth), Stage::Error, cancel, send)?;
+    let normals = run(&pass(Pass::Normal))?;
+    let depth = run(&pass(Pass::Depth))?;
     if normals.record.cancelled || depth.record.cancelled {
         return Ok(None);
     }
@@ -402,9 +418,8 @@ mod tests {
                 mesh: Arc::new(mesh::load(source).unwrap()),
                 ..request(1, "flat", (24, 24))
             };
-            angular_error(&req, &AtomicBool::new(false), &|_| {})
-                .unwrap()
-                .unwrap()
+            let run = |cfg: &RunConfig| flow::run(&req.mesh, cfg, None, None);
+            angular_error(&req, &run).unwrap().unwrap()
         };
         assert!(err("builtin:icosphere:3") < err("builtin:icosphere:1"));
     }
