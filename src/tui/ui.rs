@@ -373,7 +373,13 @@ fn draw_gauge(f: &mut Frame, app: &App, area: Rect) {
             };
             (ratio, label)
         }
-        (None, Some(_)) => (0.0, format!("{} starting", app.active_label)),
+        (None, Some(_)) => (
+            0.0,
+            format!(
+                "{} queued: the previous render stops at its next tile",
+                app.active_label
+            ),
+        ),
         _ => (0.0, "idle".to_string()),
     };
     f.render_widget(

@@ -93,6 +93,8 @@ impl Shared {
 /// The handle of the render thread.
 pub struct Worker {
     shared: Arc<Shared>,
+    /// For the worker's own reports of requests dropped before they ran.
+    tx: Sender<Event>,
     events: Receiver<Event>,
     thread: Option<JoinHandle<()>>,
 }
@@ -104,6 +106,7 @@ impl Worker {
         let (tx, events) = mpsc::channel();
         let thread = {
             let shared = Arc::clone(&shared);
+            let tx = tx.clone();
             std::thread::Builder::new()
                 .name("lagrt-render".into())
                 .spawn(move || serve(&shared, &tx))
@@ -111,25 +114,31 @@ impl Worker {
         };
         Worker {
             shared,
+            tx,
             events,
             thread: Some(thread),
         }
     }
 
-    /// Run `req` next: it replaces any pending request, and the running one is cancelled.
+    /// Run `req` next: it replaces any pending request (reported cancelled), and the
+    /// running one is cancelled.
     pub fn submit(&self, req: Request) {
         let mut slot = self.shared.lock();
-        slot.pending = Some(req);
+        if let Some(old) = slot.pending.replace(req) {
+            let _ = self.tx.send(Event::Cancelled { id: old.id });
+        }
         if let Some(c) = &slot.running {
             c.store(true, Ordering::Relaxed);
         }
         self.shared.wake.notify_one();
     }
 
-    /// Drop the pending request and cancel the running one.
+    /// Drop the pending request (reported cancelled) and cancel the running one.
     pub fn cancel(&self) {
         let mut slot = self.shared.lock();
-        slot.pending = None;
+        if let Some(old) = slot.pending.take() {
+            let _ = self.tx.send(Event::Cancelled { id: old.id });
+        }
         if let Some(c) = &slot.running {
             c.store(true, Ordering::Relaxed);
         }
@@ -472,6 +481,19 @@ mod tests {
         assert!(!events
             .iter()
             .any(|e| matches!(e, Event::Finished { id: 1 | 2, .. })));
+    }
+
+    #[test]
+    fn cancel_reports_a_pending_request_that_never_ran() {
+        let w = Worker::start();
+        w.submit(request(1, "flat", (1600, 1200)));
+        w.submit(request(2, "flat", (16, 16)));
+        w.cancel();
+        let events = events_until_end(&w, 2);
+        assert!(matches!(events.last(), Some(Event::Cancelled { id: 2 })));
+        assert!(!events
+            .iter()
+            .any(|e| matches!(e, Event::Finished { .. } | Event::Coarse { id: 2, .. })));
     }
 
     #[test]
