@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use glam::Vec3;
@@ -368,6 +368,8 @@ pub struct App {
     pub help: bool,
     pub quit: bool,
     next_id: u64,
+    /// When the last progress event came, and the elapsed time it reported.
+    progress_at: Option<(Instant, Duration)>,
 }
 
 impl App {
@@ -400,6 +402,7 @@ impl App {
             help: false,
             quit: false,
             next_id: 0,
+            progress_at: None,
         }
     }
 
@@ -740,6 +743,14 @@ impl App {
         })))
     }
 
+    /// Advance the elapsed time of the running render between progress events (a large
+    /// mesh prepares and builds its BVH for seconds before the first tile).
+    pub fn tick(&mut self) {
+        if let (Some(p), Some((at, elapsed))) = (&mut self.progress, self.progress_at) {
+            p.elapsed = elapsed + at.elapsed();
+        }
+    }
+
     /// Take in what the worker reports; events of superseded requests are dropped.
     pub fn on_event(&mut self, event: Event) {
         let id = match &event {
@@ -770,6 +781,7 @@ impl App {
                 elapsed,
                 ..
             } => {
+                self.progress_at = Some((Instant::now(), elapsed));
                 self.progress = Some(ProgressView {
                     stage,
                     done,
@@ -1180,6 +1192,25 @@ mod tests {
         assert!((d.psnr - 3.0103).abs() < 1e-3);
         assert_eq!(d.image.pixels, vec![[255; 3], [0; 3]]);
         assert!(a.status.text.contains("PSNR"));
+    }
+
+    #[test]
+    fn the_elapsed_time_runs_on_between_progress_events() {
+        let mut a = app();
+        let id = request(a.handle_key(key('5'))).id;
+        a.on_event(Event::Progress {
+            id,
+            stage: Stage::Coarse,
+            done: 0,
+            total: 0,
+            rays_per_second: 0.0,
+            elapsed: Duration::from_secs(2),
+        });
+        std::thread::sleep(Duration::from_millis(20));
+        a.tick();
+        let p = a.progress.unwrap();
+        assert!(p.elapsed >= Duration::from_millis(2020), "{p:?}");
+        assert_eq!(p.stage, Stage::Coarse);
     }
 
     #[test]

@@ -86,6 +86,7 @@ fn event_loop(terminal: &mut DefaultTerminal, app: &mut App) -> Result<()> {
         let size = terminal.size().map_err(io)?;
         let inner = ui::preview_inner(ratatui::layout::Rect::new(0, 0, size.width, size.height));
         execute(&worker, app.resize_preview((inner.width, inner.height)));
+        app.tick();
         terminal.draw(|f| ui::draw(f, app)).map_err(io)?;
         if event::poll(TICK).map_err(io)? {
             if let TermEvent::Key(key) = event::read().map_err(io)? {

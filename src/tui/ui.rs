@@ -236,8 +236,11 @@ fn pct(v: f64) -> String {
 
 fn columns(width: u16) -> Vec<Column> {
     let wide = width >= 112;
-    let name_w = if wide { 22 } else { 12 };
-    let method_w = if wide { 20 } else { 15 };
+    let (name_w, method_w) = match width {
+        140.. => (30, 28),
+        112.. => (22, 20),
+        _ => (12, 15),
+    };
     let mut cols = vec![
         Column {
             header: "mesh",
@@ -535,6 +538,21 @@ mod tests {
         });
         insta::assert_snapshot!("error_80x24", screen(&app, 80, 24));
         insta::assert_snapshot!("error_160x48", screen(&app, 160, 48));
+    }
+
+    #[test]
+    fn compare_view() {
+        let mut app = session();
+        app.apply(crate::tui::app::Action::MarkA);
+        if let Some(b) = app.current.as_mut() {
+            b.label = "icosphere:2 flat".into();
+            b.image.pixels[5] = [0, 0, 0];
+        }
+        app.apply(crate::tui::app::Action::Diff);
+        insta::assert_snapshot!("diff_80x24", screen(&app, 80, 24));
+        app.apply(crate::tui::app::Action::Diff);
+        app.apply(crate::tui::app::Action::Flip);
+        insta::assert_snapshot!("flip_a_80x24", screen(&app, 80, 24));
     }
 
     #[test]
