@@ -541,6 +541,17 @@ mod tests {
     }
 
     #[test]
+    fn tiny_terminals_draw_without_panicking() {
+        let mut app = session();
+        for (w, h) in [(1, 1), (20, 8), (40, 12)] {
+            app.help = false;
+            screen(&app, w, h);
+            app.help = true;
+            screen(&app, w, h);
+        }
+    }
+
+    #[test]
     fn compare_view() {
         let mut app = session();
         app.apply(crate::tui::app::Action::MarkA);
