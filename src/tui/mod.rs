@@ -19,7 +19,6 @@ use ratatui::DefaultTerminal;
 
 use crate::{Error, Result};
 use app::{App, Command, MeshEntry, Settings};
-use preview::ColorMode;
 use worker::Worker;
 
 /// How long the loop waits for a key before it looks at the worker again: well under the
@@ -45,10 +44,7 @@ pub fn run(opts: Options) -> Result<()> {
     let sources = app::discover(&dirs);
     eprintln!("lagrt: loading {} meshes", sources.len());
     let meshes: Vec<MeshEntry> = sources.iter().map(|s| MeshEntry::load(s)).collect();
-    let mut settings = Settings {
-        color_mode: ColorMode::from_env(),
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
     if let Some(out) = opts.out {
         settings.out_dir = out;
     }

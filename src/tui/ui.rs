@@ -400,8 +400,14 @@ fn draw_status(f: &mut Frame, app: &App, area: Rect) {
     } else {
         Style::new()
     };
+    // The key hint gives way to a long message.
+    let hint_w = if app.status.text.chars().count() + 17 <= area.width as usize {
+        17
+    } else {
+        0
+    };
     let [text, hint] =
-        Layout::horizontal([Constraint::Min(10), Constraint::Length(17)]).areas(area);
+        Layout::horizontal([Constraint::Min(10), Constraint::Length(hint_w)]).areas(area);
     f.render_widget(Paragraph::new(app.status.text.as_str()).style(style), text);
     f.render_widget(
         Paragraph::new("? help  q quit")
