@@ -15,5 +15,6 @@ pub mod mesh;
 pub mod method;
 pub mod render;
 pub mod smoothing;
+pub mod tui;
 
 pub use error::{Error, Result};
