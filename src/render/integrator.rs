@@ -88,11 +88,8 @@ impl<S: Surface> Integrator<'_, S> {
         };
         // Equation 1: ambient.
         let mut colour = self.scene.ambient * m.ka;
-        let shadow_from = if SHADOWS && self.shadow_terminator && hit.face != GROUND_FACE {
-            self.surface.shadow_point(&hit)
-        } else {
-            hit.p
-        };
+        // Where shadow rays start, computed at the first light that needs a shadow ray.
+        let mut shadow_from = None;
         for light in &self.scene.lights {
             let to_light = light.position - hit.p;
             let d = to_light.length();
@@ -102,6 +99,13 @@ impl<S: Surface> Integrator<'_, S> {
                 continue;
             }
             if SHADOWS && light.casts_shadows {
+                let shadow_from = *shadow_from.get_or_insert_with(|| {
+                    if self.shadow_terminator && hit.face != GROUND_FACE {
+                        self.surface.shadow_point(&hit)
+                    } else {
+                        hit.p
+                    }
+                });
                 let o =
                     offset_ray_origin(shadow_from, hit.p_error, ng, light.position - shadow_from);
                 let to = light.position - o;

@@ -25,9 +25,12 @@
 //!   triangle on the edge uses its own face normal there. An interpolated normal that
 //!   vanishes falls back to the face normal. Results are always unit and finite.
 //! - Memory and speed: the mid-edge normals are computed once per edge and copied into
-//!   each triangle (three normals, 36 bytes per triangle beyond phong's vertex normals), so
-//!   a hit reads them in one place with no indirection or branch. O(1) per hit, no
-//!   search.
+//!   each triangle, quantised to three 16-bit snorm components each ([`encode_normal`]:
+//!   18 bytes per triangle beyond phong's vertex normals, angular error under 0.002 degrees,
+//!   far below the method's accuracy), so a hit reads them in one place with no
+//!   indirection or branch. Decoding is an integer-to-float conversion: the snorm scale is
+//!   folded into the P2 mid-edge weights, and the normalisation of the interpolated normal
+//!   absorbs the quantised normals' length error (under 3e-5). O(1) per hit, no search.
 //! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's.
 
 use glam::Vec3;
@@ -44,9 +47,42 @@ pub struct LagrangeQuadraticField {
     /// The vertex normals (and the phong corner-normal fallback).
     pub phong: PhongField,
     /// Per triangle, the unit mid-edge normals of its edges from corner 0 to 1, 1 to 2 and
-    /// 2 to 0: the same value in every triangle on an edge, except where the face normals
-    /// across it cancel and each triangle keeps its own.
-    pub mid_edge_normals: Vec<[Vec3; 3]>,
+    /// 2 to 0, [`encode_normal`]d: the same value in every triangle on an edge, except where
+    /// the face normals across it cancel and each triangle keeps its own.
+    pub mid_edge_normals: Vec<[QNormal; 3]>,
+}
+
+/// A unit normal quantised to three 16-bit snorm components (`i16::MAX` is 1).
+pub type QNormal = [i16; 3];
+
+/// The snorm scale of a [`QNormal`] component.
+const Q_SCALE: f32 = i16::MAX as f32;
+
+/// Quantise a normal's direction to a [`QNormal`]: normalised first (robustly for tiny
+/// inputs), each component rounded to the nearest snorm16 step. Zero or non-finite input
+/// encodes `+Z`, so every code decodes to a unit, finite normal.
+pub fn encode_normal(v: Vec3) -> QNormal {
+    let a = v.abs().max_element();
+    let u = if a > 0.0 && a.is_finite() {
+        (v / a).normalize()
+    } else {
+        Vec3::Z
+    };
+    u.to_array()
+        .map(|c| (c.clamp(-1.0, 1.0) * Q_SCALE).round() as i16)
+}
+
+/// The quantised components of `q` as floats, not yet scaled by `1 / i16::MAX`.
+#[inline(always)]
+fn raw(q: QNormal) -> Vec3 {
+    Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32)
+}
+
+/// Decode a [`QNormal`]: unit to within 3e-5 and within 0.002 degrees of the encoded
+/// direction.
+#[inline]
+pub fn decode_normal(q: QNormal) -> Vec3 {
+    raw(q) * Q_SCALE.recip()
 }
 
 impl LagrangeQuadraticField {
@@ -65,11 +101,7 @@ impl LagrangeQuadraticField {
                 let face = tri.face_normal(t as u32);
                 [c[0], c[1], c[2]].map(|e| {
                     let m = edge_normals[e as usize];
-                    if m == Vec3::ZERO {
-                        face
-                    } else {
-                        m
-                    }
+                    encode_normal(if m == Vec3::ZERO { face } else { m })
                 })
             })
             .collect();
@@ -85,10 +117,17 @@ impl LagrangeQuadraticField {
 /// normalisation.
 #[inline]
 pub fn p2_interpolate(w: Vec3, n: [Vec3; 3], m: [Vec3; 3]) -> Vec3 {
+    p2_scaled(w, n, m, 4.0)
+}
+
+/// [`p2_interpolate`] with the mid-edge normals scaled by `mid / 4`, so quantised normals
+/// are decoded by the weight itself.
+#[inline(always)]
+fn p2_scaled(w: Vec3, n: [Vec3; 3], m: [Vec3; 3], mid: f32) -> Vec3 {
     n[0] * (w.x * (2.0 * w.x - 1.0))
         + n[1] * (w.y * (2.0 * w.y - 1.0))
         + n[2] * (w.z * (2.0 * w.z - 1.0))
-        + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * 4.0
+        + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * mid
 }
 
 /// `v / |v|` when `v` is not negligible against `mass` (the summed lengths that made it);
@@ -134,14 +173,18 @@ fn mid_edge_normal(
 }
 
 impl ShadingField for LagrangeQuadraticField {
-    #[inline]
+    #[inline(always)]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
         let n = self.phong.corner_normals(mesh, hit.tri);
-        let m = self.mid_edge_normals[hit.tri as usize];
-        normalize_or(p2_interpolate(hit.b, n, m), mesh.face_normal(hit.tri))
+        let [m0, m1, m2] = &self.mid_edge_normals[hit.tri as usize];
+        let m = [raw(*m0), raw(*m1), raw(*m2)];
+        normalize_or(
+            p2_scaled(hit.b, n, m, 4.0 / Q_SCALE),
+            mesh.face_normal(hit.tri),
+        )
     }
 
-    #[inline]
+    #[inline(always)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
         terminator_point(
             mesh.corners(hit.tri),
@@ -153,7 +196,7 @@ impl ShadingField for LagrangeQuadraticField {
 
     fn heap_bytes(&self) -> usize {
         self.phong.heap_bytes()
-            + self.mid_edge_normals.capacity() * std::mem::size_of::<[Vec3; 3]>()
+            + self.mid_edge_normals.capacity() * std::mem::size_of::<[QNormal; 3]>()
     }
 }
 
@@ -265,11 +308,11 @@ mod tests {
                 let held: Vec<Vec3> = edges
                     .uses(e)
                     .iter()
-                    .map(|u| f.mid_edge_normals[u.face as usize][u.corner as usize])
+                    .map(|u| decode_normal(f.mid_edge_normals[u.face as usize][u.corner as usize]))
                     .collect();
                 assert_eq!(held.len(), 2);
                 assert_eq!(held[0], held[1], "edge {e}");
-                assert!((held[0].length() - 1.0).abs() < 1e-5);
+                assert!((held[0].length() - 1.0).abs() < 3e-5);
             }
         }
     }
@@ -300,5 +343,110 @@ mod tests {
         let n = mid_edge_normal(&tri, &[up, up, up], &edges, e, MidEdgeRule::Pn);
         let d = (pj - pi).normalize();
         assert!((n - (up - 2.0 * d.dot(up) * d)).length() < 1e-5, "{n}");
+    }
+
+    /// Angle in degrees between `a` and `b`, in f64 (atan2 of |a x b| and a.b stays
+    /// accurate for tiny angles).
+    fn angle_deg(a: Vec3, b: Vec3) -> f64 {
+        let (a, b) = (a.as_dvec3(), b.as_dvec3());
+        a.cross(b).length().atan2(a.dot(b)).to_degrees()
+    }
+
+    #[test]
+    fn quantised_normals_decode_unit_finite_and_within_0_002_degrees() {
+        // Directions: the six axes, near-axis and diagonal ones, a Fibonacci sphere, and
+        // the same at tiny and huge scales.
+        let mut dirs = vec![
+            Vec3::X,
+            -Vec3::X,
+            Vec3::Y,
+            -Vec3::Y,
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::ONE,
+            -Vec3::ONE,
+            Vec3::new(1.0, 1e-6, -1e-6),
+            Vec3::new(-1e-7, 1.0, 3e-5),
+            Vec3::new(0.5, -0.5, 1e-4),
+        ];
+        let n = 20_000;
+        for i in 0..n {
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = i as f32 * 2.399_963;
+            dirs.push(Vec3::new(r * phi.cos(), r * phi.sin(), z));
+        }
+        let mut worst = 0.0f64;
+        for d in dirs {
+            for s in [1.0, 1e-30, 1e-42, 3e30] {
+                let v = d * s;
+                let q = decode_normal(encode_normal(v));
+                assert!(q.is_finite(), "{v}");
+                assert!(
+                    (q.length() - 1.0).abs() < 3e-5,
+                    "{v}: |{q}| = {}",
+                    q.length()
+                );
+                let a = angle_deg(q, v);
+                assert!(a < 0.002, "{v}: {a} degrees");
+                worst = worst.max(a);
+            }
+        }
+        assert!(worst > 0.0);
+        // Zero, not-finite and denormal-underflowing inputs decode to a unit normal too.
+        for v in [
+            Vec3::ZERO,
+            -Vec3::ZERO,
+            Vec3::splat(f32::NAN),
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            Vec3::new(1e-45, 0.0, 0.0),
+        ] {
+            let q = decode_normal(encode_normal(v));
+            assert!(q.is_finite() && (q.length() - 1.0).abs() < 3e-5, "{v}: {q}");
+        }
+    }
+
+    #[test]
+    fn hit_normal_matches_unquantised_p2_field() {
+        // The per-hit evaluation (snorm scale folded into the weights) against the f32 P2
+        // field over the decoded normals and over the exact ones.
+        let mesh = primitives::torus(12, 8);
+        let p = prepare(
+            &mesh,
+            crate::method::Method::LagrangeQuadratic(MidEdgeRule::Pn),
+        )
+        .unwrap();
+        let Field::LagrangeQuadratic(f) = &p.field else {
+            panic!("wrong field")
+        };
+        let edges = p.mesh.edge_map();
+        let phong = PhongField::new(&mesh, NormalWeight::Mean);
+        for t in 0..p.mesh.tris.len() as u32 {
+            let c = &edges.corner_edges[3 * t as usize..3 * t as usize + 3];
+            let exact = [0, 1, 2].map(|k| {
+                mid_edge_normal(
+                    &p.mesh,
+                    &phong.vertex_normals,
+                    &edges,
+                    c[k] as usize,
+                    MidEdgeRule::Pn,
+                )
+            });
+            let decoded = f.mid_edge_normals[t as usize].map(decode_normal);
+            let n = f.phong.corner_normals(&p.mesh, t);
+            for w in barycentrics() {
+                let hit = SurfacePoint {
+                    tri: t,
+                    b: w,
+                    p: Vec3::ZERO,
+                };
+                let got = f.shading_normal(&p.mesh, &hit);
+                assert!((got.length() - 1.0).abs() < 1e-5);
+                let want = p2_interpolate(w, n, decoded).normalize();
+                assert!(angle_deg(got, want) < 1e-3, "tri {t} {w}");
+                let exact = p2_interpolate(w, n, exact).normalize();
+                assert!(angle_deg(got, exact) < 0.003, "tri {t} {w}");
+            }
+        }
     }
 }

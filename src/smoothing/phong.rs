@@ -25,17 +25,20 @@ impl PhongField {
 
     /// The three corner normals of `tri`, a cancelled vertex normal replaced by the face
     /// normal.
-    #[inline]
+    ///
+    /// Written out rather than with `[T; 3]::map`: a map whose closure indexes (and so may
+    /// panic) compiles to an out-of-line `try_map` call on the per-hit path.
+    #[inline(always)]
     pub fn corner_normals(&self, mesh: &TriMesh, tri: u32) -> [Vec3; 3] {
         let face = mesh.face_normal(tri);
-        mesh.tris[tri as usize].map(|i| {
-            let n = self.vertex_normals[i as usize];
-            if n == Vec3::ZERO {
-                face
-            } else {
-                n
-            }
-        })
+        let [a, b, c] = mesh.tris[tri as usize];
+        let n = &self.vertex_normals;
+        let or_face = |n: Vec3| if n == Vec3::ZERO { face } else { n };
+        [
+            or_face(n[a as usize]),
+            or_face(n[b as usize]),
+            or_face(n[c as usize]),
+        ]
     }
 }
 
