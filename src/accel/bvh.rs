@@ -15,6 +15,8 @@ use crate::geometry::gamma;
 
 /// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
 const MAX_LEAF: usize = 8;
+/// Subsets this small always become a leaf.
+const MIN_LEAF: usize = 3;
 /// Most SAH bins per axis; small nodes use fewer ([`bins_for`]).
 const BINS: usize = 16;
 
@@ -163,7 +165,8 @@ impl Bvh {
             ..Default::default()
         };
         if !refs.is_empty() {
-            let tree = build_node(&mut refs, 0, 0);
+            let (bounds, centroids) = extents(&refs);
+            let tree = build_node(&mut refs, 0, 0, bounds, centroids);
             let b = tree.bounds();
             bvh.bounds = (b.lo, b.hi);
             bvh.nodes.reserve(tris.len() / 2 + 1);
@@ -397,22 +400,34 @@ impl Intersect for Bvh {
     }
 }
 
-/// Build the binary subtree over `refs`, which start at `first` in the final triangle
-/// order.
-fn build_node(refs: &mut [PrimRef], first: usize, depth: usize) -> Build {
+/// The bounds of `refs` and of their (doubled) centroids.
+fn extents(refs: &[PrimRef]) -> (Box3, Box3) {
     let mut bounds = Box3::EMPTY;
     let mut centroids = Box3::EMPTY;
-    for r in refs.iter() {
+    for r in refs {
         bounds.grow(r.lo, r.hi);
         let c = r.centroid2();
         centroids.grow(c, c);
     }
+    (bounds, centroids)
+}
+
+/// Build the binary subtree over `refs`, which start at `first` in the final triangle
+/// order. `bounds` and `centroids` are [`extents`] of `refs`, handed down from the
+/// parent's split so no node makes a pass of its own for them.
+fn build_node(
+    refs: &mut [PrimRef],
+    first: usize,
+    depth: usize,
+    bounds: Box3,
+    centroids: Box3,
+) -> Build {
     let leaf = |count: usize| Build::Leaf {
         bounds,
         first,
         count,
     };
-    if refs.len() <= 2 {
+    if refs.len() <= MIN_LEAF {
         return leaf(refs.len());
     }
     let split = if depth < SAH_DEPTH {
@@ -420,41 +435,45 @@ fn build_node(refs: &mut [PrimRef], first: usize, depth: usize) -> Build {
     } else {
         None
     };
-    let mid = match split {
-        Some((axis, bin, cost)) => {
-            if cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
-                return leaf(refs.len());
-            }
-            let nb = bins_for(refs.len());
-            let (lo, scale) = bin_params(&centroids, nb);
-            partition(refs, |r| bins_of(r.centroid2(), lo, scale, nb)[axis] <= bin)
-        }
-        None => 0,
-    };
-    let mid = if mid == 0 || mid == refs.len() {
-        if refs.len() <= MAX_LEAF {
+    let mut sides = None;
+    if let Some(s) = split {
+        if s.cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
             return leaf(refs.len());
         }
-        // No useful SAH split (coincident centroids): halve along the widest axis.
-        let axis = (centroids.hi - centroids.lo).max_position();
-        let half = refs.len() / 2;
-        refs.select_nth_unstable_by(half, |a, b| {
-            a.centroid2()[axis].total_cmp(&b.centroid2()[axis])
+        let nb = bins_for(refs.len());
+        let (lo, scale) = bin_params(&centroids, nb);
+        let (mid, cl, cr) = partition(refs, |r| {
+            bins_of(r.centroid2(), lo, scale, nb)[s.axis] <= s.bin
         });
-        half
-    } else {
-        mid
+        if mid > 0 && mid < refs.len() {
+            sides = Some((mid, (s.left, cl), (s.right, cr)));
+        }
+    }
+    let (mid, (lb, lc), (rb, rc)) = match sides {
+        Some(sides) => sides,
+        None => {
+            if refs.len() <= MAX_LEAF {
+                return leaf(refs.len());
+            }
+            // No useful SAH split (coincident centroids): halve along the widest axis.
+            let axis = (centroids.hi - centroids.lo).max_position();
+            let half = refs.len() / 2;
+            refs.select_nth_unstable_by(half, |a, b| {
+                a.centroid2()[axis].total_cmp(&b.centroid2()[axis])
+            });
+            (half, extents(&refs[..half]), extents(&refs[half..]))
+        }
     };
     let (left, right) = refs.split_at_mut(mid);
     let (l, r) = if left.len() + right.len() > PARALLEL_MIN {
         rayon::join(
-            || build_node(left, first, depth + 1),
-            || build_node(right, first + mid, depth + 1),
+            || build_node(left, first, depth + 1, lb, lc),
+            || build_node(right, first + mid, depth + 1, rb, rc),
         )
     } else {
         (
-            build_node(left, first, depth + 1),
-            build_node(right, first + mid, depth + 1),
+            build_node(left, first, depth + 1, lb, lc),
+            build_node(right, first + mid, depth + 1, rb, rc),
         )
     };
     Build::Inner {
@@ -487,9 +506,20 @@ fn bins_of(c2: Vec3A, lo: Vec3A, scale: Vec3A, nb: usize) -> [usize; 3] {
         .map(|f| (f.to_bits() & (BINS as u32 - 1)) as usize)
 }
 
-/// The best binned SAH split over all three axes: (axis, last bin of the left side, cost
-/// in units of one triangle test).
-fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, usize, f32)> {
+/// A split of a node: bins `0..=bin` on `axis` go left.
+#[derive(Clone, Copy)]
+struct Split {
+    axis: usize,
+    bin: usize,
+    /// SAH cost in units of one triangle test.
+    cost: f32,
+    /// Bounds of the two sides.
+    left: Box3,
+    right: Box3,
+}
+
+/// The best binned SAH split over all three axes.
+fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
     let nb = bins_for(refs.len());
     let (lo, scale) = bin_params(centroids, nb);
     let mut bounds = [[Box3::EMPTY; BINS]; 3];
@@ -502,7 +532,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, u
             counts[axis][b] += 1;
         }
     }
-    let mut best: Option<(usize, usize, f32)> = None;
+    let mut best: Option<Split> = None;
     let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
     for axis in 0..3 {
         if scale[axis] == 0.0 {
@@ -511,10 +541,12 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, u
         let (bounds, counts) = (&bounds[axis], &counts[axis]);
         // Sweep from the right to get each suffix's area times count.
         let mut right = [0f32; BINS];
+        let mut right_box = [Box3::EMPTY; BINS];
         let (mut acc, mut count) = (Box3::EMPTY, 0u32);
         for i in (1..nb).rev() {
             acc = acc.union(bounds[i]);
             count += counts[i];
+            right_box[i] = acc;
             right[i] = if count == 0 {
                 f32::NAN
             } else {
@@ -527,26 +559,37 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<(usize, u
             count += counts[i];
             // NaN (an empty right side) never compares less.
             let cost = TRAVERSAL_COST + (acc.area() * count as f32 + right[i + 1]) * inv_area;
-            if count > 0 && best.is_none_or(|b| cost < b.2) {
-                best = Some((axis, i, cost));
+            if count > 0 && best.is_none_or(|b| cost < b.cost) {
+                best = Some(Split {
+                    axis,
+                    bin: i,
+                    cost,
+                    left: acc,
+                    right: right_box[i + 1],
+                });
             }
         }
     }
     best
 }
 
-/// Move the elements satisfying `left` to the front; returns how many there are.
-fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
+/// Move the elements satisfying `left` to the front; returns how many there are and the
+/// (doubled) centroid bounds of the two sides.
+fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> (usize, Box3, Box3) {
     let (mut i, mut j) = (0, refs.len());
+    let (mut cl, mut cr) = (Box3::EMPTY, Box3::EMPTY);
     while i < j {
+        let c = refs[i].centroid2();
         if left(&refs[i]) {
+            cl.grow(c, c);
             i += 1;
         } else {
+            cr.grow(c, c);
             j -= 1;
             refs.swap(i, j);
         }
     }
-    i
+    (i, cl, cr)
 }
 
 #[cfg(test)]
