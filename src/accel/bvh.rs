@@ -287,6 +287,8 @@ impl Bvh {
         let (ix, iy, iz) = (Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z));
 
         let mut hit: Option<Hit> = None;
+        // Counted in registers, added to `counters` on the way out.
+        let (mut box_tests, mut tri_tests) = (0u64, 0u64);
         // Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
         let mut stack = [const { MaybeUninit::<(ChildRef, f32)>::uninit() }; STACK];
         let mut sp = 0usize;
@@ -295,7 +297,7 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let start = ((cur & !LEAF_BIT) >> 4) as usize;
                 let count = (cur & 15) as usize;
-                counters.triangle_tests += count as u64;
+                tri_tests += count as u64;
                 for i in start..start + count {
                     if let Some((t, b)) = triangle::intersect_soa(&pre, &self.tris[i], t_max) {
                         t_max = t;
@@ -305,13 +307,15 @@ impl Bvh {
                             b,
                         });
                         if ANY {
+                            counters.box_tests += box_tests;
+                            counters.triangle_tests += tri_tests;
                             return hit;
                         }
                     }
                 }
             } else {
                 let n = &self.nodes[cur as usize];
-                counters.box_tests += 4;
+                box_tests += 4;
                 let t_near = ((n.b[near_x] - ox) * ix)
                     .max((n.b[near_y] - oy) * iy)
                     .max((n.b[near_z] - oz) * iz)
@@ -368,6 +372,8 @@ impl Bvh {
             // Pop the next subtree that can still hold a closer hit.
             loop {
                 if sp == 0 {
+                    counters.box_tests += box_tests;
+                    counters.triangle_tests += tri_tests;
                     return hit;
                 }
                 sp -= 1;
