@@ -116,8 +116,13 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     let y = qx * r.cy[0] + qy * r.cy[1] + qz * r.cy[2];
     // Edge functions: e_i = x_{i+1} y_{i+2} - y_{i+1} x_{i+2}.
     let e = x.yzx() * y.zxy() - y.yzx() * x.zxy();
+    let zero = e.cmpeq(Vec3A::ZERO).bitmask();
+    if zero == 0 && e.cmplt(Vec3A::ZERO).bitmask() != 0 && e.cmpgt(Vec3A::ZERO).bitmask() != 0 {
+        // Edges of both signs and no zero to reconsider: the common miss, decided early.
+        return None;
+    }
     let mut e = e.to_array();
-    if e[0] == 0.0 || e[1] == 0.0 || e[2] == 0.0 {
+    if zero != 0 {
         // Exact zeros may be rounding: decide in f64.
         let (x, y) = (x.to_array().map(f64::from), y.to_array().map(f64::from));
         e[0] = (x[1] * y[2] - y[1] * x[2]) as f32;
