@@ -3,7 +3,8 @@
 //! worker [`Event`]s fill the preview, the progress and the results table.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
@@ -45,18 +46,166 @@ pub const KEYS: &[(&str, &str)] = &[
     ("J/K", "tilt the camera down/up"),
     ("[ ]", "zoom out / in"),
     ("0", "reset the camera"),
-    ("Esc", "cancel the render (close help, leave filter)"),
+    ("Esc", "cancel the render, else the experiment (close help)"),
     ("c", "mark the current render as A"),
     ("Tab", "flip between A and the current render B"),
     ("d", "difference heat map of A and B, RMSE/PSNR"),
     ("e", "export the table to CSV"),
-    ("E", "run the paper experiment"),
+    ("E", "run the paper experiment in the background"),
     ("?", "this help"),
     ("q", "quit"),
 ];
 
-/// The status line of an `E` press until the experiment runner is merged.
-pub const NO_EXPERIMENT: &str = "experiment runner not available in this build";
+/// The experiment `E` runs, relative to the current directory.
+pub const PAPER_EXPERIMENT: &str = "experiments/paper.toml";
+
+/// What the experiment thread has reported so far.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExperimentProgress {
+    /// Jobs of the experiment.
+    pub jobs: usize,
+    /// Jobs handled (run, skipped as done or over a limit, failed).
+    pub done: usize,
+    pub failed: usize,
+    /// The job running now.
+    pub label: String,
+    pub eta_s: Option<f64>,
+    /// Set when the thread ends: the status line's message, and whether it is an error.
+    pub outcome: Option<(String, bool)>,
+}
+
+/// The paper experiment running on its own thread.
+#[derive(Debug, Clone)]
+pub struct ExperimentRun {
+    /// Where it writes.
+    pub out_dir: PathBuf,
+    /// Set to stop after the current run.
+    pub cancel: Arc<AtomicBool>,
+    pub progress: Arc<Mutex<ExperimentProgress>>,
+}
+
+impl ExperimentRun {
+    /// Load `file` and start running it into `out_dir` on a thread.
+    pub fn start(file: &Path, out_dir: PathBuf) -> crate::Result<ExperimentRun> {
+        if !file.is_file() {
+            return Err(crate::Error::new(format!(
+                "no experiment file {} (start lagrt in the repository root)",
+                file.display()
+            )));
+        }
+        let e = crate::experiment::Experiment::load(file)?;
+        let run = ExperimentRun {
+            out_dir,
+            cancel: Arc::new(AtomicBool::new(false)),
+            progress: Arc::new(Mutex::new(ExperimentProgress::default())),
+        };
+        let (out, cancel, progress) = (
+            run.out_dir.clone(),
+            run.cancel.clone(),
+            run.progress.clone(),
+        );
+        std::thread::Builder::new()
+            .name("lagrt-experiment".into())
+            .spawn(move || {
+                let update = |f: &dyn Fn(&mut ExperimentProgress)| {
+                    if let Ok(mut p) = progress.lock() {
+                        f(&mut p)
+                    }
+                };
+                let on_event = |ev: &crate::experiment::Event| {
+                    use crate::experiment::Event as X;
+                    update(&|p| match ev {
+                        X::Start { jobs, .. } => p.jobs = *jobs,
+                        X::Run {
+                            job, label, eta_s, ..
+                        } => {
+                            p.done = job - 1;
+                            p.label = label.clone();
+                            p.eta_s = *eta_s;
+                        }
+                        X::JobDone { job, eta_s, .. } => {
+                            p.done = *job;
+                            p.eta_s = *eta_s;
+                        }
+                        X::Skipped { job, .. } => p.done = *job,
+                        X::Failed { job, .. } => {
+                            p.done = *job;
+                            p.failed += 1;
+                        }
+                        X::Wrote { .. } => {}
+                    })
+                };
+                let result = crate::experiment::run(
+                    &e,
+                    &crate::experiment::RunOptions {
+                        out_dir: Some(out.clone()),
+                        shard: None,
+                        progress: Some(&on_event),
+                        cancel: Some(&cancel),
+                    },
+                );
+                let outcome = match result {
+                    Ok(s) if s.cancelled => (
+                        format!(
+                            "experiment cancelled: finished jobs kept in {}; E resumes",
+                            out.display()
+                        ),
+                        false,
+                    ),
+                    Ok(s) if !s.failures.is_empty() => (
+                        format!(
+                            "experiment wrote {} ({} jobs failed: {})",
+                            out.display(),
+                            s.failures.len(),
+                            s.failures[0]
+                        ),
+                        true,
+                    ),
+                    Ok(_) => (format!("experiment done: wrote {}", out.display()), false),
+                    Err(err) => (format!("experiment failed: {}", err.0), true),
+                };
+                update(&|p| p.outcome = Some(outcome.clone()));
+            })
+            .map_err(|err| crate::Error::new(format!("cannot start the experiment: {err}")))?;
+        Ok(run)
+    }
+
+    /// A copy of what the thread has reported.
+    pub fn snapshot(&self) -> ExperimentProgress {
+        self.progress.lock().map(|p| p.clone()).unwrap_or_default()
+    }
+
+    /// One line of progress: jobs done/total, the job running, the ETA.
+    pub fn line(&self) -> String {
+        let p = self.snapshot();
+        let eta = p
+            .eta_s
+            .map(|s| format!(", ETA {}", format_eta(s)))
+            .unwrap_or_default();
+        let state = if self.cancel.load(Ordering::Relaxed) {
+            "cancelling after this run"
+        } else {
+            "Esc cancels"
+        };
+        format!(
+            "experiment {}/{} jobs{eta}  {}  -> {}  ({state})",
+            p.done,
+            p.jobs,
+            p.label,
+            self.out_dir.display()
+        )
+    }
+}
+
+/// Seconds as `42 s`, `3 min 5 s` or `1 h 2 min`.
+pub fn format_eta(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..=59 => format!("{s} s"),
+        60..=3599 => format!("{} min {} s", s / 60, s % 60),
+        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
+    }
+}
 
 /// A mesh the list offers: loaded, or the error loading it gave.
 #[derive(Debug, Clone)]
@@ -326,6 +475,8 @@ pub struct Settings {
     /// The running log of finished renders.
     pub log_path: PathBuf,
     pub color_mode: ColorMode,
+    /// The experiment `E` runs; it writes to `out_dir/<its stem>`.
+    pub experiment_file: PathBuf,
 }
 
 impl Default for Settings {
@@ -334,6 +485,7 @@ impl Default for Settings {
             out_dir: PathBuf::from("results"),
             log_path: PathBuf::from(table::LOG_PATH),
             color_mode: ColorMode::from_env(),
+            experiment_file: PathBuf::from(PAPER_EXPERIMENT),
         }
     }
 }
@@ -367,6 +519,8 @@ pub struct App {
     pub active_label: String,
     pub help: bool,
     pub quit: bool,
+    /// The experiment `E` started, while it runs.
+    pub experiment: Option<ExperimentRun>,
     next_id: u64,
     /// When the last progress event came, and the elapsed time it reported.
     progress_at: Option<(Instant, Duration)>,
@@ -401,6 +555,7 @@ impl App {
             active_label: String::new(),
             help: false,
             quit: false,
+            experiment: None,
             next_id: 0,
             progress_at: None,
         }
@@ -589,7 +744,16 @@ impl App {
                 self.render()
             }
             Action::Cancel => {
-                self.active?;
+                if self.active.is_none() {
+                    if let Some(x) = &self.experiment {
+                        x.cancel.store(true, Ordering::Relaxed);
+                        let out = x.out_dir.display().to_string();
+                        self.info(format!(
+                            "cancelling the experiment after the current run ({out})"
+                        ));
+                    }
+                    return None;
+                }
                 self.info(format!("cancelling {}", self.active_label));
                 Some(Command::Cancel)
             }
@@ -640,7 +804,7 @@ impl App {
                 None
             }
             Action::Experiment => {
-                self.error(NO_EXPERIMENT);
+                self.start_experiment();
                 None
             }
             Action::Help => {
@@ -651,6 +815,38 @@ impl App {
                 self.help = false;
                 None
             }
+        }
+    }
+
+    /// The folder `E` writes to: `out_dir/<stem of the experiment file>`.
+    pub fn experiment_out_dir(&self) -> PathBuf {
+        let stem = self
+            .settings
+            .experiment_file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "paper".into());
+        self.settings.out_dir.join(stem)
+    }
+
+    /// Start the experiment on its own thread, unless one runs.
+    fn start_experiment(&mut self) {
+        if let Some(x) = &self.experiment {
+            let line = x.line();
+            self.info(format!("already running: {line}"));
+            return;
+        }
+        let out = self.experiment_out_dir();
+        match ExperimentRun::start(&self.settings.experiment_file, out.clone()) {
+            Ok(x) => {
+                self.info(format!(
+                    "experiment {} started, writing to {}",
+                    self.settings.experiment_file.display(),
+                    out.display()
+                ));
+                self.experiment = Some(x);
+            }
+            Err(e) => self.error(e.0),
         }
     }
 
@@ -746,6 +942,12 @@ impl App {
     /// Advance the elapsed time of the running render between progress events (a large
     /// mesh prepares and builds its BVH for seconds before the first tile).
     pub fn tick(&mut self) {
+        if let Some(x) = &self.experiment {
+            if let Some((text, error)) = x.snapshot().outcome {
+                self.status = Status { text, error };
+                self.experiment = None;
+            }
+        }
         if let (Some(p), Some((at, elapsed))) = (&mut self.progress, self.progress_at) {
             p.elapsed = elapsed + at.elapsed();
         }
@@ -925,6 +1127,7 @@ mod tests {
                 out_dir: dir.join("out"),
                 log_path: dir.join("results/tui-log.csv"),
                 color_mode: ColorMode::TrueColor,
+                experiment_file: dir.join("experiments/paper.toml"),
             },
         );
         app.preview_cells = (16, 8);
@@ -1159,9 +1362,139 @@ mod tests {
         assert_eq!(a.selected_mesh().unwrap().label, "bad.obj");
         assert!(a.status.error);
         assert!(a.status.text.contains("bad.obj"), "{:?}", a.status);
-        a.apply(Action::Experiment);
-        assert_eq!(a.status.text, NO_EXPERIMENT);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn e_without_an_experiment_file_says_so() {
+        let mut a = app();
+        a.apply(Action::Experiment);
+        assert!(a.status.error);
+        assert!(
+            a.status.text.contains("no experiment file") && a.status.text.contains("paper.toml"),
+            "{:?}",
+            a.status
+        );
+        assert!(a.experiment.is_none());
+        // Esc with neither a render nor an experiment does nothing.
+        assert!(a.handle_key(code(KeyCode::Esc)).is_none());
+    }
+
+    /// An app whose `E` runs a tiny experiment file: 1 mesh x 1 method at 16x16.
+    fn app_with_tiny_experiment(name: &str) -> (App, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("lagrt-app-exp-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("tiny.toml");
+        std::fs::write(
+            &file,
+            "name = \"tiny\"\nwidth = 16\nheight = 16\nthreads = 1\nwarmup = 0\nrepeats = 1\n\
+             methods = [\"flat\"]\n[[meshes]]\nname = \"ico\"\nsource = \"builtin:icosphere:1\"\n",
+        )
+        .unwrap();
+        let mut a = app();
+        a.settings.out_dir = dir.join("results");
+        a.settings.experiment_file = file;
+        (a, dir)
+    }
+
+    /// Tick until the experiment thread ends (or a minute passes).
+    fn wait_for_experiment(a: &mut App) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while a.experiment.is_some() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+            a.tick();
+        }
+        assert!(
+            a.experiment.is_none(),
+            "the experiment did not end: {:?}",
+            a.status
+        );
+    }
+
+    #[test]
+    fn e_runs_the_experiment_in_the_background_and_names_the_folder() {
+        let (mut a, dir) = app_with_tiny_experiment("run");
+        let out = dir.join("results/tiny");
+        assert_eq!(a.experiment_out_dir(), out);
+        assert!(a.handle_key(key('E')).is_none());
+        assert!(a.experiment.is_some(), "{:?}", a.status);
+        assert!(a.status.text.contains("started"), "{:?}", a.status);
+        // The UI keeps answering keys; E again says it is running.
+        assert!(a.handle_key(key('5')).is_some());
+        a.handle_key(key('E'));
+        if let Some(x) = &a.experiment {
+            assert!(
+                a.status.text.starts_with("already running"),
+                "{:?}",
+                a.status
+            );
+            assert!(x.line().contains("jobs"));
+        }
+        wait_for_experiment(&mut a);
+        assert!(!a.status.error, "{:?}", a.status);
+        assert!(a.status.text.contains("experiment done"), "{:?}", a.status);
+        assert!(
+            a.status.text.contains(&out.display().to_string()),
+            "{:?}",
+            a.status
+        );
+        let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+        assert_eq!(runs.lines().count(), 2, "header and one run: {runs}");
+        assert!(out.join("faces.csv").exists());
+        // A rerun resumes: the job is done already, and it says where it wrote again.
+        a.handle_key(key('E'));
+        wait_for_experiment(&mut a);
+        assert!(a.status.text.contains("experiment done"), "{:?}", a.status);
+        let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+        assert_eq!(runs.lines().count(), 2, "{runs}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn esc_cancels_the_render_first_then_the_experiment() {
+        let (mut a, dir) = app_with_tiny_experiment("cancel");
+        a.handle_key(key('E'));
+        let x = a.experiment.clone().expect("started");
+        // A render runs: Esc cancels it, not the experiment.
+        request(a.handle_key(key('5')));
+        assert!(matches!(
+            a.handle_key(code(KeyCode::Esc)),
+            Some(Command::Cancel)
+        ));
+        assert!(!x.cancel.load(Ordering::Relaxed));
+        a.on_event(Event::Cancelled {
+            id: a.active.unwrap(),
+        });
+        // No render: Esc cancels the experiment after its current run.
+        assert!(a.handle_key(code(KeyCode::Esc)).is_none());
+        if a.experiment.is_some() {
+            assert!(x.cancel.load(Ordering::Relaxed));
+            assert!(
+                a.status.text.contains("cancelling the experiment"),
+                "{:?}",
+                a.status
+            );
+            assert!(x.line().contains("cancelling after this run"));
+        }
+        wait_for_experiment(&mut a);
+        // Cancelled before its only job, or that job had finished already.
+        assert!(
+            a.status.text.contains("experiment cancelled")
+                || a.status.text.contains("experiment done"),
+            "{:?}",
+            a.status
+        );
+        assert!(a.status.text.contains("results/tiny"), "{:?}", a.status);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn eta_formats() {
+        assert_eq!(format_eta(42.4), "42 s");
+        assert_eq!(format_eta(185.0), "3 min 5 s");
+        assert_eq!(format_eta(3720.0), "1 h 2 min");
+        assert_eq!(format_eta(-1.0), "0 s");
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub const ASSET_DIR: &str = "assets/meshes";
 pub struct Options {
     /// Directories to list OBJ files from, besides `assets/meshes`.
     pub dirs: Vec<PathBuf>,
-    /// Where `e` exports go (default `results`).
+    /// Where `e` exports go (default `results`); `E` writes to `<out>/paper`.
     pub out: Option<PathBuf>,
 }
 

@@ -383,7 +383,13 @@ fn draw_gauge(f: &mut Frame, app: &App, area: Rect) {
                 app.active_label
             ),
         ),
-        _ => (0.0, "idle".to_string()),
+        _ => match &app.experiment {
+            Some(x) => {
+                let p = x.snapshot();
+                (p.done as f64 / p.jobs.max(1) as f64, x.line())
+            }
+            None => (0.0, "idle".to_string()),
+        },
     };
     f.render_widget(
         Gauge::default()
@@ -544,6 +550,30 @@ mod tests {
         });
         insta::assert_snapshot!("error_80x24", screen(&app, 80, 24));
         insta::assert_snapshot!("error_160x48", screen(&app, 160, 48));
+    }
+
+    #[test]
+    fn the_gauge_shows_the_experiment_while_no_render_runs() {
+        let mut app = session();
+        let x = crate::tui::app::ExperimentRun {
+            out_dir: "results/paper".into(),
+            cancel: Default::default(),
+            progress: Default::default(),
+        };
+        {
+            let mut p = x.progress.lock().unwrap();
+            p.jobs = 40;
+            p.done = 3;
+            p.label = "ico phong".into();
+            p.eta_s = Some(125.0);
+        }
+        app.experiment = Some(x);
+        let s = screen(&app, 160, 48);
+        assert!(
+            s.contains("experiment 3/40 jobs, ETA 2 min 5 s  ico phong  -> results/paper"),
+            "{s}"
+        );
+        assert!(!s.contains("idle"));
     }
 
     #[test]
