@@ -109,12 +109,21 @@ fn pick_render_and_export_in_tmux() {
     tmux.wait_for("the flat row", |s| has_row(s, "icosphere:2", "flat"));
     tmux.keys(&["5"]);
     tmux.wait_for("the phong row", |s| has_row(s, "icosphere:2", "phong"));
-    // The paper's method: a row once it is merged, until then the error in the status line.
+    // The paper's method: its row (an error in the status line fails at once, not at the
+    // timeout).
     tmux.keys(&["4"]);
     let s = tmux.wait_for("lagrange-curve:16", |s| {
         has_row(s, "icosphere:2", "lagrange-curve:16") || s.contains("not available in this build")
     });
-    let lagrange = has_row(&s, "icosphere:2", "lagrange-curve:16");
+    assert!(
+        has_row(&s, "icosphere:2", "lagrange-curve:16"),
+        "no lagrange-curve:16 row; screen:\n{s}"
+    );
+    // `E` without experiments/paper.toml in the current directory says so and goes on.
+    tmux.keys(&["E"]);
+    tmux.wait_for("the missing experiment file", |s| {
+        s.contains("no experiment file experiments/paper.toml")
+    });
     tmux.keys(&["e"]);
     tmux.wait_for("the export message", |s| s.contains("exported"));
     let path = session_file(&dir).expect("a session CSV in results/");
@@ -129,10 +138,10 @@ fn pick_render_and_export_in_tmux() {
     assert!(rows
         .iter()
         .any(|r| r.starts_with("builtin:icosphere:2,phong,")));
-    assert_eq!(
+    assert!(
         rows.iter()
             .any(|r| r.starts_with("builtin:icosphere:2,lagrange-curve:16,")),
-        lagrange
+        "a lagrange-curve:16 line in {text}"
     );
     let log = std::fs::read_to_string(dir.join("results/tui-log.csv")).unwrap();
     assert_eq!(log.lines().next(), Some(header));
