@@ -2,8 +2,8 @@
 //! columns and rows, shards merge into the same tables, a rerun resumes, the accuracy
 //! measures rank methods as they must, and bad files name the bad key.
 //!
-//! The methods are the ones every build has (flat, phong, phong:area); once the
-//! subdivision methods exist, a subdivision method belongs in `TINY` too.
+//! The tiny experiment's methods: flat, phong, and simple subdivision (`simple:1`), so the
+//! tables see a method that changes the face count.
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +13,7 @@ use lagrt::experiment::{self, runner, Experiment, RunOptions, Shard};
 #[global_allocator]
 static ALLOC: lagrt::measure::alloc::CountingAlloc = lagrt::measure::alloc::CountingAlloc;
 
-const METHODS: [&str; 3] = ["flat", "phong", "phong:area"];
+const METHODS: [&str; 3] = ["flat", "phong", "simple:1"];
 
 const TINY: &str = r#"
 name = "tiny"
@@ -23,7 +23,7 @@ threads = 1
 warmup = 1
 repeats = 3
 accuracy = true
-methods = ["flat", "phong", "phong:area"]
+methods = ["flat", "phong", "simple:1"]
 brute_force_methods = ["flat", "phong"]
 brute_force_width = 16
 brute_force_height = 16
@@ -132,6 +132,22 @@ fn a_tiny_experiment_writes_every_table() {
         ],
         6,
     );
+    // Subdivision changes the face count: simple:1 splits every face in four.
+    let (fh, fr) = read_csv(&out.join("faces.csv"));
+    let faces_of = |mesh: &str, method: &str| {
+        let r = fr
+            .iter()
+            .find(|r| r[col(&fh, "mesh")] == mesh && r[col(&fh, "method")] == method)
+            .unwrap_or_else(|| panic!("no faces row {mesh} {method}: {fr:?}"));
+        let n = |c: &str| r[col(&fh, c)].parse::<f64>().unwrap();
+        (n("faces_in"), n("faces"), n("triangles"), n("face_ratio"))
+    };
+    // icosphere:1 is 80 triangles; torus:8x6 is 48 quads (96 triangles).
+    assert_eq!(faces_of("ico", "flat"), (80.0, 80.0, 80.0, 1.0));
+    assert_eq!(faces_of("ico", "phong"), (80.0, 80.0, 80.0, 1.0));
+    assert_eq!(faces_of("ico", "simple:1"), (80.0, 320.0, 320.0, 4.0));
+    assert_eq!(faces_of("torus", "flat"), (48.0, 48.0, 96.0, 1.0));
+    assert_eq!(faces_of("torus", "simple:1"), (48.0, 192.0, 384.0, 4.0));
     let (th, tr) = expect(
         "time.csv",
         &[
