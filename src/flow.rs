@@ -56,11 +56,6 @@ pub struct RunRecord {
     pub bvh_ms: f64,
     pub render_ms: f64,
     pub total_ms: f64,
-    /// CPU time of the render phase summed over threads (0 where unknown): steadier than
-    /// wall time on a shared machine.
-    pub render_cpu_ms: f64,
-    /// CPU time of prepare + BVH + render summed over threads (0 where unknown).
-    pub total_cpu_ms: f64,
     pub rays_primary: u64,
     pub rays_shadow: u64,
     pub rays_reflection: u64,
@@ -101,7 +96,6 @@ pub fn run(
     let heap_before = alloc::current();
     alloc::reset_peak();
     let start = Instant::now();
-    let cpu_start = alloc::cpu_ns();
     let prepared = smoothing::prepare(mesh, method)?;
     let bvh_start = Instant::now();
     let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
@@ -119,14 +113,8 @@ pub fn run(
         progress,
         cancel,
     };
-    let cpu_render = alloc::cpu_ns();
     let (frame, stats) = accel.render(&prepared, &scene, &opts)?;
     let total_ms = start.elapsed().as_secs_f64() * 1e3;
-    let cpu_end = alloc::cpu_ns();
-    let cpu_ms = |from: Option<u64>| match (from, cpu_end) {
-        (Some(a), Some(b)) => b.saturating_sub(a) as f64 * 1e-6,
-        _ => 0.0,
-    };
     let heap_peak_bytes = alloc::peak().saturating_sub(heap_before);
     // Retained: what the prepared data and the accelerator hold, without the frame.
     let heap_retained_bytes = if alloc::installed() {
@@ -140,8 +128,6 @@ pub fn run(
     let record = RunRecord {
         heap_peak_bytes,
         heap_retained_bytes,
-        render_cpu_ms: cpu_ms(cpu_render),
-        total_cpu_ms: cpu_ms(cpu_start),
         ..record
     };
     drop(accel);
@@ -175,8 +161,6 @@ fn record(
         bvh_ms,
         render_ms: s.render_ms,
         total_ms,
-        render_cpu_ms: 0.0,
-        total_cpu_ms: 0.0,
         rays_primary: s.rays_primary,
         rays_shadow: s.rays_shadow,
         rays_reflection: s.rays_reflection,

@@ -160,12 +160,8 @@ fn a_tiny_experiment_writes_every_table() {
             "bvh_ms",
             "render_ms",
             "total_ms",
-            "render_cpu_ms",
-            "total_cpu_ms",
             "render_increase_pct",
             "total_increase_pct",
-            "render_cpu_increase_pct",
-            "total_cpu_increase_pct",
         ],
         6 + 3,
     );
@@ -243,12 +239,7 @@ fn a_tiny_experiment_writes_every_table() {
         &th,
         &tr,
         "method",
-        &[
-            "render_increase_pct",
-            "total_increase_pct",
-            "render_cpu_increase_pct",
-            "total_cpu_increase_pct",
-        ],
+        &["render_increase_pct", "total_increase_pct"],
     );
     zero(
         &mh,

@@ -189,6 +189,18 @@ fn trace_all(bvh: &Bvh, rays: &[Ray]) -> (u64, Counters) {
         )
 }
 
+/// CPU time of all the process's threads so far, nanoseconds (Linux; `None` elsewhere).
+/// On a shared machine this measures the work, where wall time also measures the queue.
+pub fn cpu_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = task.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -209,11 +221,11 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let mut bvh = Bvh::default();
     let mut build_cpu = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
-        let cpu0 = crate::measure::alloc::cpu_ns();
+        let cpu0 = cpu_ns();
         let start = Instant::now();
         bvh = pool.install(|| Bvh::build(&tris));
         builds.push(start.elapsed().as_secs_f64() * 1e3);
-        if let (Some(a), Some(b)) = (cpu0, crate::measure::alloc::cpu_ns()) {
+        if let (Some(a), Some(b)) = (cpu0, cpu_ns()) {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
         }
     }
@@ -223,11 +235,11 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let mut runs = Vec::with_capacity(RUNS);
     let mut cpu_runs = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
-        let cpu0 = crate::measure::alloc::cpu_ns();
+        let cpu0 = cpu_ns();
         let start = Instant::now();
         let (h, _) = pool.install(|| trace_all(&bvh, &rays));
         let secs = start.elapsed().as_secs_f64();
-        let cpu1 = crate::measure::alloc::cpu_ns();
+        let cpu1 = cpu_ns();
         debug_assert_eq!(h, hits);
         runs.push(rays.len() as f64 / secs.max(1e-9) * 1e-6);
         if let (Some(a), Some(b)) = (cpu0, cpu1) {

@@ -115,9 +115,6 @@ fn avg_increase(
 fn total(s: &Stats) -> f64 {
     s.total_ms
 }
-fn total_cpu(s: &Stats) -> f64 {
-    s.total_cpu_ms
-}
 fn retained(s: &Stats) -> f64 {
     s.heap_retained_bytes
 }
@@ -283,12 +280,6 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                     render) over `flat` of the same mesh, the paper's measure.\n\n",
         );
         increase_table(&mut o, total, Some(&PAPER_TIME_PCT));
-        o.push_str(
-            "The same increase in CPU time summed over threads (from the threads' scheduler \
-             statistics), which queueing behind other processes on a shared machine does not \
-             inflate:\n\n",
-        );
-        increase_table(&mut o, total_cpu, Some(&PAPER_TIME_PCT));
         o.push_str("Median times in ms (prepare / BVH / render):\n\n");
         let mut h = vec!["mesh".to_string()];
         h.extend(e.methods.iter().map(|m| m.to_string()));

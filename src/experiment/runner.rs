@@ -164,11 +164,6 @@ pub struct Row {
     pub bvh_ms: f64,
     pub render_ms: f64,
     pub total_ms: f64,
-    /// CPU time summed over threads (see `flow::RunRecord`); 0 where unknown.
-    #[serde(default)]
-    pub render_cpu_ms: f64,
-    #[serde(default)]
-    pub total_cpu_ms: f64,
     pub rays_primary: u64,
     pub rays_shadow: u64,
     pub rays_reflection: u64,
@@ -440,8 +435,6 @@ impl Row {
             bvh_ms: 0.0,
             render_ms: 0.0,
             total_ms: 0.0,
-            render_cpu_ms: 0.0,
-            total_cpu_ms: 0.0,
             rays_primary: 0,
             rays_shadow: 0,
             rays_reflection: 0,
@@ -800,8 +793,6 @@ fn run_job(
             bvh_ms: r.bvh_ms,
             render_ms: r.render_ms,
             total_ms: r.total_ms,
-            render_cpu_ms: r.render_cpu_ms,
-            total_cpu_ms: r.total_cpu_ms,
             rays_primary: r.rays_primary,
             rays_shadow: r.rays_shadow,
             rays_reflection: r.rays_reflection,

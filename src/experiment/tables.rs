@@ -47,8 +47,6 @@ pub struct Stats<'a> {
     pub bvh_ms: f64,
     pub render_ms: f64,
     pub total_ms: f64,
-    pub render_cpu_ms: f64,
-    pub total_cpu_ms: f64,
     pub heap_peak_bytes: f64,
     pub heap_retained_bytes: f64,
     pub peak_rss_bytes: Option<u64>,
@@ -82,8 +80,6 @@ pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
                 bvh_ms: med(|r| r.bvh_ms),
                 render_ms: med(|r| r.render_ms),
                 total_ms: med(|r| r.total_ms),
-                render_cpu_ms: med(|r| r.render_cpu_ms),
-                total_cpu_ms: med(|r| r.total_cpu_ms),
                 heap_peak_bytes: med(|r| r.heap_peak_bytes as f64),
                 heap_retained_bytes: med(|r| r.heap_retained_bytes as f64),
                 peak_rss_bytes: runs.iter().filter_map(|r| r.peak_rss_bytes).max(),
@@ -258,9 +254,7 @@ pub fn faces(all: &[Stats]) -> Table {
     t
 }
 
-/// Table 3: median phase times and the increase over flat, in wall time (the paper's
-/// measure) and in CPU time summed over threads (steadier on a shared machine); average
-/// rows at the end.
+/// Table 3: median phase times and the increase over flat; average rows at the end.
 pub fn time(e: &Experiment, all: &[Stats]) -> Table {
     let mut t = Table::new(&[
         "mesh",
@@ -272,48 +266,44 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
         "bvh_ms",
         "render_ms",
         "total_ms",
-        "render_cpu_ms",
-        "total_cpu_ms",
         "render_increase_pct",
         "total_increase_pct",
-        "render_cpu_increase_pct",
-        "total_cpu_increase_pct",
     ]);
     let incr = |s: &Stats| {
         let f = flat_of(all, s);
-        let pct = |a: fn(&Stats) -> f64| f.and_then(|f| increase_pct(a(s), a(f)));
-        [
-            pct(|x| x.render_ms),
-            pct(|x| x.total_ms),
-            pct(|x| x.render_cpu_ms),
-            pct(|x| x.total_cpu_ms),
-        ]
-    };
-    let times = |s: &Stats| {
-        [
-            s.prepare_ms,
-            s.bvh_ms,
-            s.render_ms,
-            s.total_ms,
-            s.render_cpu_ms,
-            s.total_cpu_ms,
-        ]
+        (
+            f.and_then(|f| increase_pct(s.render_ms, f.render_ms)),
+            f.and_then(|f| increase_pct(s.total_ms, f.total_ms)),
+        )
     };
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
+        let (ri, ti) = incr(s);
         let mut row = vec![
             s.row.mesh.clone(),
             s.row.method.clone(),
             s.row.accel.clone(),
             s.row.faces.to_string(),
             s.row.triangles.to_string(),
+            num(Some(s.prepare_ms), 3),
+            num(Some(s.bvh_ms), 3),
+            num(Some(s.render_ms), 3),
+            num(Some(s.total_ms), 3),
+            num(ri, 2),
+            num(ti, 2),
         ];
-        row.extend(times(s).iter().map(|x| num(Some(*x), 3)));
-        row.extend(incr(s).iter().map(|x| num(*x, 2)));
         row.extend(provenance(s));
         t.rows.push(row);
     }
     for (m, _, v) in averages(e, all, Set::Main, AccelKind::Bvh, &|s| {
-        times(s).iter().map(|x| Some(*x)).chain(incr(s)).collect()
+        let (ri, ti) = incr(s);
+        vec![
+            Some(s.prepare_ms),
+            Some(s.bvh_ms),
+            Some(s.render_ms),
+            Some(s.total_ms),
+            ri,
+            ti,
+        ]
     }) {
         let mut row = vec![
             "average".into(),
@@ -322,8 +312,8 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
             String::new(),
             String::new(),
         ];
-        row.extend(v[..6].iter().map(|x| num(*x, 3)));
-        row.extend(v[6..].iter().map(|x| num(*x, 2)));
+        row.extend(v[..4].iter().map(|x| num(*x, 3)));
+        row.extend(v[4..].iter().map(|x| num(*x, 2)));
         row.extend(blank_provenance());
         t.rows.push(row);
     }
