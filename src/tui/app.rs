@@ -13,6 +13,7 @@ use glam::Vec3;
 use super::preview::{ColorMode, Image};
 use super::table::{self, Row, Setting, Table};
 use super::worker::{Event, Request, Stage};
+use crate::experiment::runner::Provenance;
 use crate::flow::RunConfig;
 use crate::mesh::{self, validate, PolyMesh};
 use crate::method::Method;
@@ -477,6 +478,8 @@ pub struct Settings {
     pub color_mode: ColorMode,
     /// The experiment `E` runs; it writes to `out_dir/<its stem>`.
     pub experiment_file: PathBuf,
+    /// Commit and machine, written into every logged row.
+    pub provenance: Provenance,
 }
 
 impl Default for Settings {
@@ -486,6 +489,7 @@ impl Default for Settings {
             log_path: PathBuf::from(table::LOG_PATH),
             color_mode: ColorMode::from_env(),
             experiment_file: PathBuf::from(PAPER_EXPERIMENT),
+            provenance: Provenance::detect(Path::new(".")),
         }
     }
 }
@@ -993,7 +997,7 @@ impl App {
                 })
             }
             Event::Baseline { record, .. } => {
-                let row = Row::new(&record, self.effects(), None);
+                let row = Row::new(&record, self.effects(), None, &self.settings.provenance);
                 self.log(&row);
                 self.table.add_baseline(row);
             }
@@ -1013,7 +1017,12 @@ impl App {
                 self.view = View::Current;
                 let row = self
                     .table
-                    .push(Row::new(&record, self.effects(), angular_error_deg))
+                    .push(Row::new(
+                        &record,
+                        self.effects(),
+                        angular_error_deg,
+                        &self.settings.provenance,
+                    ))
                     .clone();
                 self.info(format!(
                     "rendered {} in {:.1} ms ({} triangles)",
@@ -1128,6 +1137,7 @@ mod tests {
                 log_path: dir.join("results/tui-log.csv"),
                 color_mode: ColorMode::TrueColor,
                 experiment_file: dir.join("experiments/paper.toml"),
+                ..Settings::default()
             },
         );
         app.preview_cells = (16, 8);
@@ -1312,8 +1322,8 @@ mod tests {
             (row.mesh.as_str(), row.method.as_str()),
             ("builtin:icosphere:1", "phong")
         );
-        assert!(row.time_over_flat_pct.is_some());
-        assert!(row.normal_error_deg.is_some());
+        assert!(row.total_increase_pct.is_some());
+        assert!(row.angle_mean_deg.is_some());
         assert!(a.current.as_ref().is_some_and(|s| !s.coarse));
         let log = std::fs::read_to_string(&a.settings.log_path).unwrap();
         assert_eq!(log.lines().count(), 3, "header, baseline, phong: {log}");

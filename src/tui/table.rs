@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::experiment::runner::{utc_iso8601, utc_now, Provenance};
 use crate::flow::RunRecord;
 use crate::{Error, Result};
 
@@ -48,16 +49,27 @@ pub struct Row {
     pub heap_peak_bytes: usize,
     pub heap_retained_bytes: usize,
     /// `total_ms` over flat's at the same setting, minus one, in percent.
-    pub time_over_flat_pct: Option<f64>,
+    pub total_increase_pct: Option<f64>,
     /// `heap_peak_bytes` over flat's at the same setting, minus one, in percent.
-    pub heap_over_flat_pct: Option<f64>,
+    pub heap_peak_increase_pct: Option<f64>,
     /// Mean angle between shading normals and the analytic surface's, degrees.
-    pub normal_error_deg: Option<f64>,
+    pub angle_mean_deg: Option<f64>,
+    /// Provenance, as every experiment row carries it.
+    pub threads: usize,
+    pub commit: String,
+    pub date: String,
+    pub cpu: String,
+    pub cores: usize,
 }
 
 impl Row {
     /// A row from a flow record and the effects it ran with.
-    pub fn new(r: &RunRecord, fx: (bool, bool, bool), normal_error_deg: Option<f64>) -> Row {
+    pub fn new(
+        r: &RunRecord,
+        fx: (bool, bool, bool),
+        angle_mean_deg: Option<f64>,
+        provenance: &Provenance,
+    ) -> Row {
         Row {
             mesh: r.mesh.clone(),
             method: r.method.clone(),
@@ -78,9 +90,14 @@ impl Row {
             rays_reflection: r.rays_reflection,
             heap_peak_bytes: r.heap_peak_bytes,
             heap_retained_bytes: r.heap_retained_bytes,
-            time_over_flat_pct: None,
-            heap_over_flat_pct: None,
-            normal_error_deg,
+            total_increase_pct: None,
+            heap_peak_increase_pct: None,
+            angle_mean_deg,
+            threads: r.threads,
+            commit: provenance.commit.clone(),
+            date: utc_now(),
+            cpu: provenance.cpu.clone(),
+            cores: provenance.cores,
         }
     }
 
@@ -104,8 +121,8 @@ impl Row {
     /// Fill the increases over `flat` (a flat row at the same setting).
     pub fn compare_with(&mut self, flat: &Row) {
         let pct = |a: f64, b: f64| (b > 0.0).then(|| (a / b - 1.0) * 100.0);
-        self.time_over_flat_pct = pct(self.total_ms, flat.total_ms);
-        self.heap_over_flat_pct = pct(self.heap_peak_bytes as f64, flat.heap_peak_bytes as f64);
+        self.total_increase_pct = pct(self.total_ms, flat.total_ms);
+        self.heap_peak_increase_pct = pct(self.heap_peak_bytes as f64, flat.heap_peak_bytes as f64);
     }
 }
 
@@ -161,7 +178,7 @@ fn write_rows<W: Write>(out: W, rows: &[Row], header: bool) -> Result<()> {
 }
 
 /// The CSV header, in [`Row`]'s field order.
-pub const HEADER: [&str; 22] = [
+pub const HEADER: [&str; 27] = [
     "mesh",
     "method",
     "vertices",
@@ -181,9 +198,14 @@ pub const HEADER: [&str; 22] = [
     "rays_reflection",
     "heap_peak_bytes",
     "heap_retained_bytes",
-    "time_over_flat_pct",
-    "heap_over_flat_pct",
-    "normal_error_deg",
+    "total_increase_pct",
+    "heap_peak_increase_pct",
+    "angle_mean_deg",
+    "threads",
+    "commit",
+    "date",
+    "cpu",
+    "cores",
 ];
 
 /// Append `row` to the CSV log at `path`, writing the header when the file is new.
@@ -226,24 +248,12 @@ pub fn export(dir: &Path, rows: &[Row], unix_secs: u64) -> Result<PathBuf> {
 
 /// `YYYYMMDD-HHMMSS` of a Unix time, UTC.
 pub fn timestamp(unix_secs: u64) -> String {
-    let days = (unix_secs / 86_400) as i64;
-    let secs = unix_secs % 86_400;
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
-        secs / 3600,
-        secs / 60 % 60,
-        secs % 60
-    )
+    // 2026-12-14T19:30:05Z -> 20261214-193005
+    utc_iso8601(unix_secs)
+        .chars()
+        .filter(|c| !matches!(c, '-' | ':' | 'Z'))
+        .map(|c| if c == 'T' { '-' } else { c })
+        .collect()
 }
 
 /// Bytes in a short human form: 512 B, 12.3 KiB, 4.5 MiB.
@@ -288,9 +298,14 @@ pub(crate) mod tests {
             rays_reflection: 0,
             heap_peak_bytes: heap,
             heap_retained_bytes: heap / 2,
-            time_over_flat_pct: None,
-            heap_over_flat_pct: None,
-            normal_error_deg: Some(2.5),
+            total_increase_pct: None,
+            heap_peak_increase_pct: None,
+            angle_mean_deg: Some(2.5),
+            threads: 1,
+            commit: "abc1234".into(),
+            date: "2026-12-14T19:30:00Z".into(),
+            cpu: "test cpu".into(),
+            cores: 2,
         }
     }
 
@@ -299,13 +314,13 @@ pub(crate) mod tests {
         let mut t = Table::default();
         t.add_baseline(row("builtin:icosphere:2", "flat", 10.0, 1000));
         let r = t.push(row("builtin:icosphere:2", "phong", 15.0, 1500));
-        assert_eq!(r.time_over_flat_pct, Some(50.0));
-        assert_eq!(r.heap_over_flat_pct, Some(50.0));
+        assert_eq!(r.total_increase_pct, Some(50.0));
+        assert_eq!(r.heap_peak_increase_pct, Some(50.0));
         let mut other = row("builtin:icosphere:2", "phong", 15.0, 1500);
         other.width = 10;
-        assert_eq!(t.push(other).time_over_flat_pct, None);
+        assert_eq!(t.push(other).total_increase_pct, None);
         assert_eq!(
-            t.push(row("cube", "flat", 3.0, 10)).time_over_flat_pct,
+            t.push(row("cube", "flat", 3.0, 10)).total_increase_pct,
             Some(0.0)
         );
         assert_eq!(t.rows.len(), 3);

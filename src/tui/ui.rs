@@ -296,17 +296,17 @@ fn columns(width: u16) -> Vec<Column> {
         Column {
             header: "+time",
             width: 7,
-            cell: |r| opt(r.time_over_flat_pct, pct),
+            cell: |r| opt(r.total_increase_pct, pct),
         },
         Column {
             header: "+heap",
             width: 7,
-            cell: |r| opt(r.heap_over_flat_pct, pct),
+            cell: |r| opt(r.heap_peak_increase_pct, pct),
         },
         Column {
             header: if wide { "err deg" } else { "err" },
             width: if wide { 7 } else { 5 },
-            cell: |r| opt(r.normal_error_deg, |v| format!("{v:.2}")),
+            cell: |r| opt(r.angle_mean_deg, |v| format!("{v:.2}")),
         },
     ]);
     cols
@@ -482,7 +482,7 @@ mod tests {
         });
         app.method.key = 5;
         let mut flat = row("builtin:icosphere:2", "flat", 10.0, 40_000);
-        flat.normal_error_deg = Some(4.12);
+        flat.angle_mean_deg = Some(4.12);
         app.table.push(flat);
         app.table
             .push(row("builtin:icosphere:2", "phong", 12.5, 52_000));
