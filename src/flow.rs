@@ -95,6 +95,7 @@ pub fn run(
     }
     let heap_before = alloc::current();
     alloc::reset_peak();
+    alloc::reset_peak_rss();
     let start = Instant::now();
     let prepared = smoothing::prepare(mesh, method)?;
     let bvh_start = Instant::now();

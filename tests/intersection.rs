@@ -9,6 +9,7 @@ use lagrt::accel::offset::{hit_point, offset_ray_origin};
 use lagrt::accel::triangle::{intersect, RayPre};
 use lagrt::accel::{BruteForce, Bvh, Counters, Intersect, Ray};
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 fn vec3(r: f32) -> impl Strategy<Value = Vec3> {
     (-r..r, -r..r, -r..r).prop_map(|(x, y, z)| Vec3::new(x, y, z))
@@ -51,7 +52,7 @@ fn fatness(p: &[Vec3; 3]) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 4000, failure_persistence: None, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 4000, failure_persistence: None, rng_seed: RngSeed::Fixed(0x1a9e_0002), ..ProptestConfig::default() })]
 
     /// Hit or miss as the f64 reference says, except within a tiny margin of an edge;
     /// t and barycentrics close.
@@ -124,7 +125,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, rng_seed: RngSeed::Fixed(0x1a9e_0003), ..ProptestConfig::default() })]
 
     /// The BVH answers exactly as brute force: the same t, the same triangle up to ties,
     /// the same any-hit answer, on random triangle soups and rays.

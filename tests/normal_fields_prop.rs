@@ -6,13 +6,14 @@ mod common;
 use glam::Vec3;
 use lagrt::mesh::PolyMesh;
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 fn point() -> impl Strategy<Value = Vec3> {
     prop::array::uniform3(-1.0f32..1.0).prop_map(Vec3::from_array)
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(128))]
+    #![proptest_config(ProptestConfig { cases: 128, rng_seed: RngSeed::Fixed(0x1a9e_0004), ..ProptestConfig::default() })]
 
     #[test]
     fn normals_are_unit_and_finite(

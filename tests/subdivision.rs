@@ -3,6 +3,7 @@
 
 use glam::Vec3;
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 use lagrt::accel::{Bvh, Counters, Intersect, Ray};
 use lagrt::flow::{self, RunConfig};
@@ -598,7 +599,7 @@ fn primitive_spec() -> impl Strategy<Value = String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 24, rng_seed: RngSeed::Fixed(0x1a9e_0005), ..ProptestConfig::default() })]
 
     #[test]
     fn random_primitives_subdivide_by_formula(spec in primitive_spec()) {

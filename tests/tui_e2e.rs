@@ -109,11 +109,10 @@ fn pick_render_and_export_in_tmux() {
     tmux.wait_for("the flat row", |s| has_row(s, "icosphere:2", "flat"));
     tmux.keys(&["5"]);
     tmux.wait_for("the phong row", |s| has_row(s, "icosphere:2", "phong"));
-    // The paper's method: its row (an error in the status line fails at once, not at the
-    // timeout).
+    // The paper's method: its row.
     tmux.keys(&["4"]);
     let s = tmux.wait_for("lagrange-curve:16", |s| {
-        has_row(s, "icosphere:2", "lagrange-curve:16") || s.contains("not available in this build")
+        has_row(s, "icosphere:2", "lagrange-curve:16")
     });
     assert!(
         has_row(&s, "icosphere:2", "lagrange-curve:16"),

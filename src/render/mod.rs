@@ -191,46 +191,56 @@ where
     let (w, h) = (scene.width, scene.height);
     let rays = scene.camera.rays(w, h);
     let tiles_x = w.div_ceil(TILE);
-    let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
-        .flat_map(|ty| (0..tiles_x).map(move |tx| (tx * TILE, ty * TILE)))
-        .collect();
+    let tiles_total = (tiles_x * h.div_ceil(TILE)) as usize;
     let done = AtomicUsize::new(0);
     let rays_so_far = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
+    // Pixels are written straight into the frame, a band of TILE rows per task, so the
+    // image is held once: the memory tables then measure the methods, not a copy of it.
+    let mut frame = Frame::new(w, h, scene.background);
+    let band = (w * TILE) as usize;
     let start = Instant::now();
-    let work = || {
-        tiles
-            .par_iter()
-            .map(|&(x0, y0)| {
+    let work = |frame: &mut Frame| {
+        frame
+            .rgb
+            .par_chunks_mut(band)
+            .zip(frame.face.par_chunks_mut(band))
+            .enumerate()
+            .map(|(ty, (rgb, face))| {
                 let mut n = RayCounts::default();
                 let mut nonfinite = 0u64;
-                if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                    cancelled.store(true, Ordering::Relaxed);
-                    return None;
-                }
-                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-                let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
-                for y in y0..y1 {
-                    for x in x0..x1 {
-                        let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-                        n.primary += 1;
-                        let (mut c, face) = shade(&ray, &mut n);
-                        if !c.is_finite() {
-                            nonfinite += 1;
-                            c = Vec3::ZERO;
+                let y0 = ty as u32 * TILE;
+                for x0 in (0..tiles_x).map(|tx| tx * TILE) {
+                    if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                        cancelled.store(true, Ordering::Relaxed);
+                        break;
+                    }
+                    let before = n.primary + n.shadow + n.reflection;
+                    let x1 = (x0 + TILE).min(w);
+                    for y in y0..(y0 + TILE).min(h) {
+                        for x in x0..x1 {
+                            let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                            n.primary += 1;
+                            let (mut c, id) = shade(&ray, &mut n);
+                            if !c.is_finite() {
+                                nonfinite += 1;
+                                c = Vec3::ZERO;
+                            }
+                            let i = ((y - y0) * w + x) as usize;
+                            rgb[i] = c;
+                            face[i] = id;
                         }
-                        px.push((c, face));
+                    }
+                    if let Some(p) = opts.progress {
+                        let traced = n.primary + n.shadow + n.reflection - before;
+                        p(Progress {
+                            tiles_done: done.fetch_add(1, Ordering::Relaxed) + 1,
+                            tiles_total,
+                            rays: rays_so_far.fetch_add(traced, Ordering::Relaxed) + traced,
+                        });
                     }
                 }
-                if let Some(p) = opts.progress {
-                    let total = n.primary + n.shadow + n.reflection;
-                    p(Progress {
-                        tiles_done: done.fetch_add(1, Ordering::Relaxed) + 1,
-                        tiles_total: tiles.len(),
-                        rays: rays_so_far.fetch_add(total, Ordering::Relaxed) + total,
-                    });
-                }
-                Some((x0, y0, px, n, nonfinite))
+                (n, nonfinite)
             })
             .collect::<Vec<_>>()
     };
@@ -240,26 +250,19 @@ where
         opts.threads
     };
     let results = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
-        work()
+        work(&mut frame)
     } else {
         rayon::ThreadPoolBuilder::new()
             .num_threads(opts.threads)
             .build()
             .map_err(|e| Error::new(format!("cannot start {} threads: {e}", opts.threads)))?
-            .install(work)
+            .install(|| work(&mut frame))
     };
-    let mut frame = Frame::new(w, h, scene.background);
     let mut stats = RenderStats {
         threads,
         ..Default::default()
     };
-    for (x0, y0, px, n, nonfinite) in results.into_iter().flatten() {
-        let tw = (x0 + TILE).min(w) - x0;
-        for (i, (c, face)) in px.into_iter().enumerate() {
-            let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
-            frame.rgb[(y * w + x) as usize] = c;
-            frame.face[(y * w + x) as usize] = face;
-        }
+    for (n, nonfinite) in results {
         stats.rays_primary += n.primary;
         stats.rays_shadow += n.shadow;
         stats.rays_reflection += n.reflection;

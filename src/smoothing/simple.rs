@@ -1,7 +1,8 @@
 //! Simple (midpoint) subdivision: the paper's "subdivision" beside Catmull-Clark.
 //!
-//! Method: split every face without moving any point, so the surface stays exactly the
-//! input's and only the faces get smaller (the paper's Table 2 shows 192 -> 768, a 1 -> 4
+//! Method: split every face without moving any point, so planar faces keep their surface
+//! and only get smaller (a non-planar quad's four children follow its centroid, not the
+//! fan triangulation `flat` traces) (the paper's Table 2 shows 192 -> 768, a 1 -> 4
 //! split). The paper does not say how it splits faces other than triangles; the choices
 //! here:
 //!

@@ -537,7 +537,8 @@ mod tests {
         app.filter = "o".into();
         app.filtering = true;
         app.selected = 2;
-        app.status.text = "method lagrange-curve:16 is not available in this build yet".into();
+        app.status.text =
+            "assets/meshes/broken.obj:3: face index 9 is out of range (4 vertices so far)".into();
         app.status.error = true;
         app.active = Some(9);
         app.active_label = "torus:24x12 lagrange-curve:16".into();
