@@ -106,9 +106,16 @@ fn pick_render_and_export_in_tmux() {
     // Pick the icosphere by filtering for it.
     tmux.keys(&["/", "i", "c", "o", "Enter"]);
     tmux.wait_for("the filtered list", |s| s.contains("Meshes /ico"));
-    tmux.wait_for("the flat row", |s| has_row(s, "icosphere:2", "flat"));
+    // Each step waits for its row and for the worker to go idle, so the next key neither
+    // supersedes a pending pass nor has its status message overwritten by one finishing.
+    let idle = |s: &str| s.lines().any(|l| l.trim() == "idle");
+    tmux.wait_for("the flat row", |s| {
+        has_row(s, "icosphere:2", "flat") && idle(s)
+    });
     tmux.keys(&["5"]);
-    tmux.wait_for("the phong row", |s| has_row(s, "icosphere:2", "phong"));
+    tmux.wait_for("the phong row", |s| {
+        has_row(s, "icosphere:2", "phong") && idle(s)
+    });
     // The paper's method: its row.
     tmux.keys(&["4"]);
     let s = tmux.wait_for("lagrange-curve:16", |s| {

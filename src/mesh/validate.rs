@@ -82,21 +82,6 @@ pub fn report(mesh: &PolyMesh) -> Report {
             r.degenerate_faces += 1;
         }
     }
-    // Corners (face-vertex incidences) joined across manifold edges: a vertex whose corners
-    // fall into more than one group has a link that is not a single fan.
-    let mut parent: Vec<u32> = (0..mesh.indices.len() as u32).collect();
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
-    let slot = |u: &super::topology::EdgeUse, offset: u32| {
-        let start = mesh.face_starts[u.face as usize];
-        let n = mesh.face_starts[u.face as usize + 1] - start;
-        start + (u.corner + offset) % n
-    };
     for e in 0..edges.edge_count() {
         let uses = edges.uses(e);
         match uses.len() {
@@ -106,35 +91,14 @@ pub fn report(mesh: &PolyMesh) -> Report {
                 if a.reversed == b.reversed {
                     r.inconsistent_winding_edges += 1;
                 }
-                // Join the corners at each endpoint.
-                for off_a in 0..2 {
-                    let sa = slot(&a, off_a);
-                    let va = mesh.indices[sa as usize];
-                    for off_b in 0..2 {
-                        let sb = slot(&b, off_b);
-                        if mesh.indices[sb as usize] == va {
-                            let (ra, rb) = (find(&mut parent, sa), find(&mut parent, sb));
-                            parent[ra as usize] = rb;
-                        }
-                    }
-                }
             }
             _ => r.non_manifold_edges += 1,
         }
     }
-    let mut groups: Vec<u32> = vec![u32::MAX; mesh.positions.len()];
-    let mut non_manifold = vec![false; mesh.positions.len()];
-    for s in 0..mesh.indices.len() {
-        let v = mesh.indices[s] as usize;
-        let root = find(&mut parent, s as u32);
-        if groups[v] == u32::MAX {
-            groups[v] = root;
-        } else if groups[v] != root {
-            non_manifold[v] = true;
-        }
-    }
-    r.non_manifold_vertices = non_manifold.iter().filter(|&&b| b).count();
-    r.isolated_vertices = groups.iter().filter(|&&g| g == u32::MAX).count();
+    // A vertex whose corners form more than one fan has a link that is not a single disc.
+    let fans = edges.vertex_fans(mesh);
+    r.non_manifold_vertices = fans.iter().filter(|&&n| n > 1).count();
+    r.isolated_vertices = fans.iter().filter(|&&n| n == 0).count();
     let b = mesh.bounds();
     r.bounds_min = mesh.origin + b.min.as_dvec3();
     r.bounds_max = mesh.origin + b.max.as_dvec3();
