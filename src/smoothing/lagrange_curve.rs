@@ -38,7 +38,7 @@
 
 use glam::Vec3;
 
-use super::phong::{normalize_or, terminator_point, PhongField};
+use super::phong::{normalize_or, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
 use crate::mesh::PolyMesh;
 use crate::method::{NodePlacement, NormalWeight};
@@ -190,12 +190,8 @@ impl ShadingField for LagrangeCurveField {
 
     #[inline]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        terminator_point(
-            mesh.corners(hit.tri),
-            self.phong.corner_normals(mesh, hit.tri),
-            hit.b,
-            hit.p,
-        )
+        // The curved surface the vertex normals imply is phong's.
+        self.phong.shadow_point(mesh, hit)
     }
 
     fn heap_bytes(&self) -> usize {
