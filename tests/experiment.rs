@@ -13,6 +13,14 @@ use lagrt::experiment::{self, runner, Experiment, RunOptions, Shard};
 #[global_allocator]
 static ALLOC: lagrt::measure::alloc::CountingAlloc = lagrt::measure::alloc::CountingAlloc;
 
+/// The heap counters are process-wide: tests that measure runs take turns, or one test's
+/// `reset_peak` would cut into another's run.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 const METHODS: [&str; 3] = ["flat", "phong", "simple:1"];
 
 const TINY: &str = r#"
@@ -102,6 +110,7 @@ fn without_timing(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn a_tiny_experiment_writes_every_table() {
+    let _serial = serial();
     let out = scratch("tiny");
     let e = tiny();
     let s = run(&e, &out, None);
@@ -328,6 +337,7 @@ fn a_tiny_experiment_writes_every_table() {
 
 #[test]
 fn shards_merge_into_the_same_tables() {
+    let _serial = serial();
     let e = tiny();
     let whole = scratch("whole");
     run(&e, &whole, None);
@@ -365,6 +375,7 @@ fn shards_merge_into_the_same_tables() {
 
 #[test]
 fn an_interrupted_run_resumes_from_runs_csv() {
+    let _serial = serial();
     let e = tiny();
     let out = scratch("resume");
     // Run half the jobs, as an interrupted run would leave them.
@@ -379,6 +390,7 @@ fn an_interrupted_run_resumes_from_runs_csv() {
 
 #[test]
 fn accuracy_ranks_methods_and_levels() {
+    let _serial = serial();
     let text = r#"
 width = 48
 height = 48
@@ -488,6 +500,7 @@ fn bad_files_name_the_key() {
 
 #[test]
 fn face_limits_skip_jobs_and_say_so() {
+    let _serial = serial();
     let e = Experiment::parse(
         r#"
 width = 8
