@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use lagrt::accel::bench::{self, BenchConfig, RayKind};
+use lagrt::accel::bench::{self, BenchConfig, RayKind, RaySource};
 use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
@@ -96,6 +96,10 @@ enum Command {
         /// Ray set: coherent (one per pixel of the fitted camera) or incoherent (sphere to box).
         #[arg(long, default_value = "coherent")]
         rays: RayKind,
+        /// Trace the rays of this file instead: little-endian f32, 6 per ray (origin xyz,
+        /// direction xyz), as ../shared/bench/side_by_side.py writes them.
+        #[arg(long, conflicts_with_all = ["rays", "size"])]
+        rays_file: Option<PathBuf>,
         /// Rays as WxH.
         #[arg(long, value_parser = parse_size, default_value = "1024x1024")]
         size: (u32, u32),
@@ -251,13 +255,14 @@ fn run(command: Command) -> Result<()> {
         Command::Bench {
             mesh,
             rays,
+            rays_file,
             size,
             threads,
             stats,
         } => {
             let mesh = mesh::load(&mesh)?;
             let cfg = BenchConfig {
-                rays,
+                rays: rays_file.map_or(RaySource::Set(rays), RaySource::File),
                 width: size.0,
                 height: size.1,
                 threads,
@@ -267,18 +272,14 @@ fn run(command: Command) -> Result<()> {
                 let json = serde_json::to_string(&r).map_err(|e| Error::new(e.to_string()))?;
                 println!("{json}");
             } else {
+                let set = match (&r.rays_file, r.width, r.height) {
+                    (Some(file), ..) => format!("rays from {file}"),
+                    (None, Some(w), Some(h)) => format!("{} rays ({w}x{h})", r.ray_set),
+                    _ => format!("{} rays", r.ray_set),
+                };
                 println!(
-                    "{}: {} triangles, {} {} rays ({}x{}), {} thread(s)",
-                    r.mesh,
-                    r.triangles,
-                    r.rays,
-                    match r.ray_set {
-                        RayKind::Coherent => "coherent",
-                        RayKind::Incoherent => "incoherent",
-                    },
-                    r.width,
-                    r.height,
-                    r.threads
+                    "{}: {} triangles, {} {set}, {} thread(s)",
+                    r.mesh, r.triangles, r.rays, r.threads
                 );
                 println!(
                     "  {:.2} Mrays/s (median of {}; {:.2} per CPU-second per thread), {} hits, {:.1} box and {:.1} triangle tests per ray",
@@ -290,8 +291,8 @@ fn run(command: Command) -> Result<()> {
                     r.triangle_tests_per_ray
                 );
                 println!(
-                    "  BVH build {:.2} ms ({:.2} ms CPU), {} nodes",
-                    r.bvh_build_ms, r.bvh_build_cpu_ms, r.bvh_nodes
+                    "  BVH build {:.2} ms ({:.2} ms CPU), {} nodes, {} kernel",
+                    r.bvh_build_ms, r.bvh_build_cpu_ms, r.bvh_nodes, r.kernel
                 );
             }
             Ok(())

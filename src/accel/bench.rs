@@ -4,8 +4,11 @@
 //! scanline order from the fitted camera ([`Camera::fit`]: 40 degree fov, seen from
 //! normalise(0.35, 0.45, 1), +y up); and *incoherent* rays, from points uniform on a sphere
 //! of radius 2r about the bounding-box centre to points uniform in the bounding box, from a
-//! fixed seed. Throughput is the median of five timed passes after one warm-up pass.
+//! fixed seed. Or any rays, read from a file ([`parse_rays`]), so other tracers can be
+//! compared on identical rays. Throughput is the median of five timed passes after one
+//! warm-up pass.
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -37,6 +40,16 @@ pub enum RayKind {
     Incoherent,
 }
 
+impl RayKind {
+    /// The name `--rays` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            RayKind::Coherent => "coherent",
+            RayKind::Incoherent => "incoherent",
+        }
+    }
+}
+
 impl std::str::FromStr for RayKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<RayKind> {
@@ -50,10 +63,20 @@ impl std::str::FromStr for RayKind {
     }
 }
 
+/// Where the rays come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RaySource {
+    /// A generated set of `width * height` rays.
+    Set(RayKind),
+    /// Rays read from a file by [`parse_rays`].
+    File(PathBuf),
+}
+
 /// What to measure.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct BenchConfig {
-    pub rays: RayKind,
+    pub rays: RaySource,
+    /// Size of a generated ray set (unused for a file).
     pub width: u32,
     pub height: u32,
     /// Worker threads; 0 means all cores.
@@ -63,7 +86,7 @@ pub struct BenchConfig {
 impl Default for BenchConfig {
     fn default() -> Self {
         BenchConfig {
-            rays: RayKind::Coherent,
+            rays: RaySource::Set(RayKind::Coherent),
             width: 1024,
             height: 1024,
             threads: 1,
@@ -76,9 +99,13 @@ impl Default for BenchConfig {
 pub struct BenchRecord {
     pub mesh: String,
     pub triangles: usize,
-    pub ray_set: RayKind,
-    pub width: u32,
-    pub height: u32,
+    /// `coherent`, `incoherent`, or `file`.
+    pub ray_set: String,
+    /// The ray file, for `file`.
+    pub rays_file: Option<String>,
+    /// Size of a generated ray set; absent for a file.
+    pub width: Option<u32>,
+    pub height: Option<u32>,
     pub threads: usize,
     /// Rays per pass.
     pub rays: u64,
@@ -97,6 +124,8 @@ pub struct BenchRecord {
     /// Median CPU time of a build summed over threads, milliseconds (0 when unknown).
     pub bvh_build_cpu_ms: f64,
     pub bvh_nodes: usize,
+    /// The traversal kernel the CPU runs (`baseline` or `avx2`).
+    pub kernel: String,
     /// Box and triangle tests per ray.
     pub box_tests_per_ray: f64,
     pub triangle_tests_per_ray: f64,
@@ -164,6 +193,57 @@ pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
     }
 }
 
+/// Bytes per ray in a ray file: origin xyz then direction xyz, little-endian f32.
+pub const RAY_BYTES: usize = 24;
+
+/// Parse a ray file: `N x 6` little-endian f32 values, origin xyz then direction xyz per
+/// ray (as `side_by_side.py` writes them). Rejects a size that is not a multiple of
+/// [`RAY_BYTES`], an empty file, and any ray with a non-finite value or a zero direction,
+/// naming the ray's index; the caller adds the file name.
+pub fn parse_rays(bytes: &[u8]) -> Result<Vec<Ray>> {
+    if !bytes.len().is_multiple_of(RAY_BYTES) {
+        return Err(Error::new(format!(
+            "{} bytes is not a multiple of {RAY_BYTES} (6 little-endian f32 per ray)",
+            bytes.len()
+        )));
+    }
+    if bytes.is_empty() {
+        return Err(Error::new("no rays (empty file)"));
+    }
+    bytes
+        .chunks_exact(RAY_BYTES)
+        .enumerate()
+        .map(|(i, chunk)| {
+            let mut v = [0f32; 6];
+            for (x, b) in v.iter_mut().zip(chunk.chunks_exact(4)) {
+                *x = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            }
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                let what = if k < 3 { "origin" } else { "direction" };
+                return Err(Error::new(format!(
+                    "ray {i}: {what} has a non-finite value ({})",
+                    v[k]
+                )));
+            }
+            let ray = Ray {
+                o: Vec3::new(v[0], v[1], v[2]),
+                d: Vec3::new(v[3], v[4], v[5]),
+            };
+            if ray.d == Vec3::ZERO {
+                return Err(Error::new(format!("ray {i}: zero direction")));
+            }
+            Ok(ray)
+        })
+        .collect()
+}
+
+/// Read and parse a ray file; errors name the file.
+pub fn read_rays(path: &std::path::Path) -> Result<Vec<Ray>> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    parse_rays(&bytes).map_err(|e| Error::new(format!("{}: {e}", path.display())))
+}
+
 /// Closest-hit every ray of `rays`; returns the hit count and the work counters.
 fn trace_all(bvh: &Bvh, rays: &[Ray]) -> (u64, Counters) {
     rays.par_chunks(CHUNK)
@@ -208,6 +288,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Build the BVH over `mesh` and measure closest-hit throughput as `cfg` says.
 pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
+    // Read the rays first: a bad file fails before the builds.
+    let (rays, size, file) = match &cfg.rays {
+        RaySource::Set(kind) => (
+            rays(*kind, &mesh.bounds(), cfg.width, cfg.height),
+            Some((cfg.width, cfg.height)),
+            None,
+        ),
+        RaySource::File(path) => (read_rays(path)?, None, Some(path.display().to_string())),
+    };
     let tris = corners(mesh);
     if tris.is_empty() {
         return Err(Error::new(format!("{}: no traceable triangles", mesh.name)));
@@ -229,7 +318,6 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
         }
     }
-    let rays = rays(cfg.rays, &mesh.bounds(), cfg.width, cfg.height);
     let threads = pool.current_num_threads();
     let (hits, counters) = pool.install(|| trace_all(&bvh, &rays));
     let mut runs = Vec::with_capacity(RUNS);
@@ -251,9 +339,13 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     Ok(BenchRecord {
         mesh: mesh.name.clone(),
         triangles: tris.len(),
-        ray_set: cfg.rays,
-        width: cfg.width,
-        height: cfg.height,
+        ray_set: match &cfg.rays {
+            RaySource::Set(kind) => kind.name().to_string(),
+            RaySource::File(_) => "file".to_string(),
+        },
+        rays_file: file,
+        width: size.map(|s| s.0),
+        height: size.map(|s| s.1),
         threads,
         rays: rays.len() as u64,
         hits,
@@ -271,6 +363,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             median(build_cpu)
         },
         bvh_nodes: bvh.node_count(),
+        kernel: bvh.kernel().name().to_string(),
         box_tests_per_ray: counters.box_tests as f64 / n,
         triangle_tests_per_ray: counters.triangle_tests as f64 / n,
     })
@@ -285,7 +378,7 @@ mod tests {
         let mesh = crate::mesh::load("builtin:icosphere:2").unwrap();
         for rays in [RayKind::Coherent, RayKind::Incoherent] {
             let cfg = BenchConfig {
-                rays,
+                rays: RaySource::Set(rays),
                 width: 32,
                 height: 16,
                 threads: 1,
@@ -295,7 +388,11 @@ mod tests {
             assert_eq!(a.rays, 512);
             assert_eq!(a.hits, b.hits);
             assert!(a.hits > 0 && a.hits < a.rays, "{rays:?}: {} hits", a.hits);
-            assert!(a.mrays_per_s > 0.0 && a.runs_mrays_per_s.len() == RUNS);
+            // The median is one of the passes, and each pass is a finite, positive rate.
+            assert_eq!(a.runs_mrays_per_s.len(), RUNS);
+            assert!(a.runs_mrays_per_s.contains(&a.mrays_per_s));
+            assert!(a.runs_mrays_per_s.iter().all(|r| r.is_finite() && *r > 0.0));
+            assert!(a.triangle_tests_per_ray > 0.0 && a.box_tests_per_ray >= 1.0);
             let json = serde_json::to_value(&a).unwrap();
             for key in ["mrays_per_s", "bvh_build_ms", "rays", "hits"] {
                 assert!(json.get(key).is_some(), "{key}");
@@ -307,5 +404,78 @@ mod tests {
         for ray in rays(RayKind::Incoherent, &b, 8, 8) {
             assert!(((ray.o - b.centre()).length() - 2.0 * r).abs() < 1e-4);
         }
+    }
+
+    fn ray_bytes(v: &[f32]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    #[test]
+    fn ray_files_parse_and_bad_ones_name_the_ray() {
+        let rays = parse_rays(&ray_bytes(&[
+            1.0, 2.0, 3.0, 0.0, 0.0, -1.0, 0.5, 0.5, 0.5, 1.0, 0.0, 0.0,
+        ]))
+        .unwrap();
+        assert_eq!(rays.len(), 2);
+        assert_eq!(rays[0].o, Vec3::new(1.0, 2.0, 3.0));
+        assert_eq!(rays[1].d, Vec3::X);
+        let err = |v: &[u8]| parse_rays(v).unwrap_err().to_string();
+        assert!(err(&[0u8; 25]).contains("25 bytes is not a multiple of 24"));
+        assert!(err(&[]).contains("no rays"));
+        let nan = ray_bytes(&[
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            f32::NAN,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+        ]);
+        assert!(
+            err(&nan).contains("ray 1: origin has a non-finite value"),
+            "{}",
+            err(&nan)
+        );
+        let inf = ray_bytes(&[0.0, 0.0, 0.0, 1.0, f32::INFINITY, 0.0]);
+        assert!(err(&inf).contains("ray 0: direction"));
+        let zero = ray_bytes(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.0, 0.0]);
+        assert!(err(&zero).contains("ray 1: zero direction"));
+    }
+
+    #[test]
+    fn a_ray_file_traces_as_the_same_generated_set() {
+        let mesh = crate::mesh::load("builtin:icosphere:2").unwrap();
+        let set = rays(RayKind::Incoherent, &mesh.bounds(), 16, 16);
+        let flat: Vec<f32> = set
+            .iter()
+            .flat_map(|r| r.o.to_array().into_iter().chain(r.d.to_array()))
+            .collect();
+        let path = std::env::temp_dir().join(format!("lagrt-rays-{}.bin", std::process::id()));
+        std::fs::write(&path, ray_bytes(&flat)).unwrap();
+        let cfg = |rays| BenchConfig {
+            rays,
+            width: 16,
+            height: 16,
+            threads: 1,
+        };
+        let from_file = run(&mesh, &cfg(RaySource::File(path.clone()))).unwrap();
+        let generated = run(&mesh, &cfg(RaySource::Set(RayKind::Incoherent))).unwrap();
+        assert_eq!(from_file.rays, 256);
+        assert_eq!(from_file.hits, generated.hits);
+        assert_eq!(from_file.ray_set, "file");
+        std::fs::write(&path, [0u8; 30]).unwrap();
+        let e = run(&mesh, &cfg(RaySource::File(path.clone())))
+            .unwrap_err()
+            .to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            e.starts_with(&path.display().to_string()) && e.contains("30 bytes"),
+            "{e}"
+        );
     }
 }

@@ -4,19 +4,34 @@
 //! form, so one ray tests all four with a few SIMD operations (glam's `Vec4`, SSE on
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
 //! subtrees that start beyond the closest hit so far.
+//!
+//! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
+//! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
+//! traversal is compiled twice, for baseline x86-64 (SSE2) and for AVX2, and the BVH picks
+//! the widest the CPU runs ([`Kernel::best`]); both give the same answers bit for bit (no
+//! FMA: the operations and their rounding are the same, only the encoding differs).
 
 use std::mem::MaybeUninit;
 
 use glam::{Vec3, Vec3A, Vec4};
 
-use super::triangle::{self, RayPre, TriSoa};
+use super::triangle::{self, RayPre, RayPre4, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
+use crate::error::{Error, Result};
 use crate::geometry::gamma;
 
 /// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
 const MAX_LEAF: usize = 8;
-/// Subsets this small always become a leaf.
-const MIN_LEAF: usize = 3;
+/// Subsets this small always become a leaf (one packet).
+const MIN_LEAF: usize = 4;
+/// Triangles per leaf packet.
+const PACKET: usize = 4;
+
+/// Packets a leaf of `n` triangles needs: the SAH's leaf cost.
+#[inline]
+fn packets(n: u32) -> f32 {
+    n.div_ceil(PACKET as u32) as f32
+}
 /// Most SAH bins per axis; small nodes use fewer ([`bins_for`]).
 const BINS: usize = 16;
 
@@ -26,7 +41,7 @@ const BINS: usize = 16;
 fn bins_for(n: usize) -> usize {
     (4 + n / 20).min(BINS)
 }
-/// Cost of a node visit relative to one triangle test.
+/// Cost of a node visit relative to one packet test.
 const TRAVERSAL_COST: f32 = 1.0;
 /// Subtrees of more triangles than this are built on two threads.
 const PARALLEL_MIN: usize = 4096;
@@ -37,7 +52,7 @@ const SAH_DEPTH: usize = 48;
 /// `SAH_DEPTH + 28` levels.
 const STACK: usize = 3 * (SAH_DEPTH + 28) + 4;
 
-/// A child reference: an interior node's index, or (top bit set) a leaf's first triangle
+/// A child reference: an interior node's index, or (top bit set) a leaf's first packet
 /// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
 type ChildRef = u32;
 const LEAF_BIT: u32 = 1 << 31;
@@ -59,18 +74,76 @@ struct Node {
     child: [ChildRef; 4],
 }
 
+/// The instruction set a traversal is compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// What every CPU of the target runs (SSE2 on x86-64).
+    Baseline,
+    /// AVX2 (x86-64 only, detected at run time).
+    Avx2,
+}
+
+impl Kernel {
+    /// The widest kernel this CPU runs, detected once.
+    pub fn best() -> Kernel {
+        static BEST: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
+        *BEST.get_or_init(|| {
+            if Kernel::Avx2.is_supported() {
+                Kernel::Avx2
+            } else {
+                Kernel::Baseline
+            }
+        })
+    }
+
+    /// True when this CPU can run the kernel.
+    pub fn is_supported(self) -> bool {
+        match self {
+            Kernel::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Kernel::Avx2 => false,
+        }
+    }
+
+    /// Its name, as `lagrt bench` reports it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Baseline => "baseline",
+            Kernel::Avx2 => "avx2",
+        }
+    }
+}
+
 /// The BVH, holding its own copy of the triangles in leaf order for locality.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Bvh {
     nodes: Vec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     root: ChildRef,
     /// Bounds of everything (tested before the root node).
     bounds: (Vec3A, Vec3A),
-    /// Triangle corners in leaf order, transposed.
-    tris: Vec<TriSoa>,
-    /// The caller's index of each triangle in leaf order.
-    ids: Vec<u32>,
+    /// Leaf packets in leaf order.
+    tris: Vec<Tri4>,
+    /// The caller's index of each packet lane's triangle.
+    ids: Vec<[u32; PACKET]>,
+    /// The traversal this BVH runs.
+    kernel: Kernel,
+}
+
+impl Default for Bvh {
+    /// The BVH of no triangles: every ray misses.
+    fn default() -> Bvh {
+        Bvh {
+            nodes: Vec::new(),
+            root: EMPTY,
+            bounds: (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
+            tris: Vec::new(),
+            ids: Vec::new(),
+            kernel: Kernel::best(),
+        }
+    }
 }
 
 /// A triangle's box while building; the triangle's index rides in `lo.w`-free storage.
@@ -159,25 +232,57 @@ impl Bvh {
                 }
             })
             .collect();
-        let mut bvh = Bvh {
-            root: EMPTY,
-            bounds: (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
-            ..Default::default()
-        };
+        let mut bvh = Bvh::default();
         if !refs.is_empty() {
             let (bounds, centroids) = extents(&refs);
             let tree = build_node(&mut refs, 0, 0, bounds, centroids);
             let b = tree.bounds();
             bvh.bounds = (b.lo, b.hi);
             bvh.nodes.reserve(tris.len() / 2 + 1);
-            bvh.root = bvh.flatten(&tree);
+            bvh.tris.reserve(refs.len() / 2 + 1);
+            bvh.ids.reserve(refs.len() / 2 + 1);
+            bvh.root = bvh.flatten(&tree, &refs, tris);
         }
-        bvh.tris = refs
-            .iter()
-            .map(|r| TriSoa::new(&tris[r.id as usize]))
-            .collect();
-        bvh.ids = refs.iter().map(|r| r.id).collect();
         bvh
+    }
+
+    /// Run `kernel` from now on; an error when this CPU cannot run it.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<()> {
+        if !kernel.is_supported() {
+            return Err(Error::new(format!(
+                "this CPU cannot run the {} kernel",
+                kernel.name()
+            )));
+        }
+        self.kernel = kernel;
+        Ok(())
+    }
+
+    /// The kernel the traversal runs.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Emit the leaf `refs[first..first + count]` as packets; returns its ref.
+    fn emit_leaf(
+        &mut self,
+        refs: &[PrimRef],
+        tris: &[[Vec3; 3]],
+        first: usize,
+        count: usize,
+    ) -> ChildRef {
+        let packet = self.tris.len();
+        for chunk in refs[first..first + count].chunks(PACKET) {
+            let mut corners = [[Vec3::ZERO; 3]; PACKET];
+            for (c, r) in corners.iter_mut().zip(chunk) {
+                *c = tris[r.id as usize];
+            }
+            self.tris.push(Tri4::new(&corners[..chunk.len()]));
+            // Spare lanes repeat the last triangle (see `Tri4`).
+            self.ids
+                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)].id));
+        }
+        leaf_ref(packet, count)
     }
 
     /// Number of 4-wide nodes (for statistics).
@@ -185,10 +290,11 @@ impl Bvh {
         self.nodes.len()
     }
 
-    /// Emit `tree` as 4-wide nodes (depth first, parent before children); returns its ref.
-    fn flatten(&mut self, tree: &Build) -> ChildRef {
+    /// Emit `tree` as 4-wide nodes (depth first, parent before children) and its leaves as
+    /// packets of `tris`, in the order of `refs`; returns its ref.
+    fn flatten(&mut self, tree: &Build, refs: &[PrimRef], tris: &[[Vec3; 3]]) -> ChildRef {
         let children = match tree {
-            Build::Leaf { first, count, .. } => return leaf_ref(*first, *count),
+            Build::Leaf { first, count, .. } => return self.emit_leaf(refs, tris, *first, *count),
             Build::Inner { children, .. } => children,
         };
         // Gather up to four children by opening the largest interior child.
@@ -226,15 +332,43 @@ impl Bvh {
                 node.b[2 * axis][k] = b.lo[axis];
                 node.b[2 * axis + 1][k] = b.hi[axis];
             }
-            node.child[k] = self.flatten(c);
+            node.child[k] = self.flatten(c, refs, tris);
         }
         self.nodes[index] = node;
         index as ChildRef
     }
 
-    /// Closest hit or any hit, by one traversal loop.
+    /// Closest hit or any hit, by the kernel chosen at build.
     #[inline]
     fn traverse<const ANY: bool>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        counters: &mut Counters,
+    ) -> Option<Hit> {
+        match self.kernel {
+            // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY>(ray, t_max, counters) },
+            _ => self.traverse_body::<ANY>(ray, t_max, counters),
+        }
+    }
+
+    /// [`Self::traverse_body`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn traverse_avx2<const ANY: bool>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        counters: &mut Counters,
+    ) -> Option<Hit> {
+        self.traverse_body::<ANY>(ray, t_max, counters)
+    }
+
+    /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
+    #[inline(always)]
+    fn traverse_body<const ANY: bool>(
         &self,
         ray: &Ray,
         mut t_max: f32,
@@ -271,7 +405,7 @@ impl Bvh {
                 return None;
             }
         }
-        let pre = RayPre::new(ray);
+        let pre = RayPre4::new(&RayPre::new(ray));
         // The near and far planes per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
         let (nx, ny, nz) = (
@@ -298,12 +432,12 @@ impl Bvh {
                 let start = ((cur & !LEAF_BIT) >> 4) as usize;
                 let count = (cur & 15) as usize;
                 tri_tests += count as u64;
-                for i in start..start + count {
-                    if let Some((t, b)) = triangle::intersect_soa(&pre, &self.tris[i], t_max) {
+                for i in start..start + count.div_ceil(PACKET) {
+                    if let Some((lane, t, b)) = triangle::intersect4(&pre, &self.tris[i], t_max) {
                         t_max = t;
                         hit = Some(Hit {
                             t,
-                            tri: self.ids[i],
+                            tri: self.ids[i][lane],
                             b,
                         });
                         if ANY {
@@ -401,8 +535,8 @@ impl Intersect for Bvh {
 
     fn heap_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
-            + self.tris.capacity() * std::mem::size_of::<TriSoa>()
-            + self.ids.capacity() * 4
+            + self.tris.capacity() * std::mem::size_of::<Tri4>()
+            + self.ids.capacity() * std::mem::size_of::<[u32; PACKET]>()
     }
 }
 
@@ -443,7 +577,7 @@ fn build_node(
     };
     let mut sides = None;
     if let Some(s) = split {
-        if s.cost >= refs.len() as f32 && refs.len() <= MAX_LEAF {
+        if s.cost >= packets(refs.len() as u32) && refs.len() <= MAX_LEAF {
             return leaf(refs.len());
         }
         let nb = bins_for(refs.len());
@@ -556,7 +690,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             right[i] = if count == 0 {
                 f32::NAN
             } else {
-                acc.area() * count as f32
+                acc.area() * packets(count)
             };
         }
         let (mut acc, mut count) = (Box3::EMPTY, 0u32);
@@ -564,7 +698,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             acc = acc.union(bounds[i]);
             count += counts[i];
             // NaN (an empty right side) never compares less.
-            let cost = TRAVERSAL_COST + (acc.area() * count as f32 + right[i + 1]) * inv_area;
+            let cost = TRAVERSAL_COST + (acc.area() * packets(count) + right[i + 1]) * inv_area;
             if count > 0 && best.is_none_or(|b| cost < b.cost) {
                 best = Some(Split {
                     axis,
@@ -602,6 +736,60 @@ fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> (usize, B
 mod tests {
     use super::*;
     use crate::accel::BruteForce;
+
+    #[test]
+    fn the_default_and_the_empty_bvh_miss_every_ray() {
+        let mut c = Counters::default();
+        // Through the origin, where a zeroed root box would sit.
+        let ray = Ray {
+            o: Vec3::new(-1.0, 0.0, 0.0),
+            d: Vec3::X,
+        };
+        for bvh in [Bvh::default(), Bvh::build(&[])] {
+            assert!(bvh.intersect(&ray, f32::INFINITY, &mut c).is_none());
+            assert!(!bvh.occluded(&ray, f32::INFINITY, &mut c));
+            assert_eq!(bvh.node_count(), 0);
+        }
+    }
+
+    /// Every kernel this CPU runs gives the same hits, bit for bit, closest and any hit.
+    #[test]
+    fn every_kernel_answers_the_same() {
+        let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
+        let tris = crate::accel::bench::corners(&mesh);
+        let b = mesh.bounds();
+        let rays = crate::accel::bench::rays(crate::accel::bench::RayKind::Incoherent, &b, 64, 32);
+        let mut bvh = Bvh::build(&tris);
+        let kernels: Vec<Kernel> = [Kernel::Baseline, Kernel::Avx2]
+            .into_iter()
+            .filter(|k| k.is_supported())
+            .collect();
+        let answers: Vec<_> = kernels
+            .iter()
+            .map(|&k| {
+                bvh.set_kernel(k).unwrap();
+                assert_eq!(bvh.kernel(), k);
+                let mut c = Counters::default();
+                let hits: Vec<_> = rays
+                    .iter()
+                    .map(|r| {
+                        let t = 0.5 + r.o.x.abs();
+                        (
+                            bvh.intersect(r, f32::INFINITY, &mut c),
+                            bvh.occluded(r, t, &mut c),
+                        )
+                    })
+                    .collect();
+                (hits, c)
+            })
+            .collect();
+        assert!(answers[0].0.iter().any(|h| h.0.is_some()));
+        for a in &answers[1..] {
+            assert_eq!(a, &answers[0]);
+        }
+        // The widest supported kernel is the one chosen.
+        assert_eq!(Kernel::best(), *kernels.last().unwrap());
+    }
 
     #[test]
     fn agrees_with_brute_force_on_a_grid() {

@@ -5,7 +5,7 @@
 //! that share it, because neighbours evaluate the same edge function with the same
 //! operands (exactly negated); exact zeros are recomputed in f64.
 
-use glam::{Vec3, Vec3A, Vec3Swizzles};
+use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 
 use super::Ray;
 use crate::geometry::gamma;
@@ -27,6 +27,53 @@ impl TriSoa {
             x: Vec3A::new(p[0].x, p[1].x, p[2].x),
             y: Vec3A::new(p[0].y, p[1].y, p[2].y),
             z: Vec3A::new(p[0].z, p[1].z, p[2].z),
+        }
+    }
+}
+
+/// Four triangles transposed across SIMD lanes, for [`intersect4`]: `x[k]` holds corner
+/// `k`'s x coordinate of the four triangles (lanes 0..4), and so on. A leaf of fewer
+/// than four fills the spare lanes with copies of its last triangle, which can only
+/// repeat that triangle's answer.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
+pub struct Tri4 {
+    pub x: [Vec4; 3],
+    pub y: [Vec4; 3],
+    pub z: [Vec4; 3],
+}
+
+impl Tri4 {
+    /// Transpose up to four triangles; `tris` must not be empty.
+    pub fn new(tris: &[[Vec3; 3]]) -> Tri4 {
+        let lane = |i: usize| tris[i.min(tris.len() - 1)];
+        let pick = |k: usize, axis: usize| Vec4::from_array([0, 1, 2, 3].map(|i| lane(i)[k][axis]));
+        Tri4 {
+            x: [0, 1, 2].map(|k| pick(k, 0)),
+            y: [0, 1, 2].map(|k| pick(k, 1)),
+            z: [0, 1, 2].map(|k| pick(k, 2)),
+        }
+    }
+}
+
+/// [`RayPre`] splatted to four lanes, for [`intersect4`].
+#[derive(Debug, Clone, Copy)]
+pub struct RayPre4 {
+    pub o: [Vec4; 3],
+    pub cx: [Vec4; 3],
+    pub cy: [Vec4; 3],
+    pub cz: [Vec4; 3],
+}
+
+impl RayPre4 {
+    #[inline]
+    pub fn new(r: &RayPre) -> RayPre4 {
+        let splat = |v: &[Vec3A; 3]| v.map(|c| Vec4::splat(c.x));
+        RayPre4 {
+            o: [r.ox, r.oy, r.oz].map(|c| Vec4::splat(c.x)),
+            cx: splat(&r.cx),
+            cy: splat(&r.cy),
+            cz: splat(&r.cz),
         }
     }
 }
@@ -163,4 +210,160 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
         return None;
     }
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
+}
+
+/// [`intersect_soa`] on four triangles at once, one per lane: the same operations in the
+/// same order, so each lane's answer is bit for bit the one-triangle answer. Returns the
+/// lane of the nearest hit with `0 < t < t_max` (the lowest such lane on a tie), its `t`
+/// and barycentrics.
+#[inline(always)]
+pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3)> {
+    let mut x = [Vec4::ZERO; 3];
+    let mut y = [Vec4::ZERO; 3];
+    let mut z = [Vec4::ZERO; 3];
+    for k in 0..3 {
+        let (qx, qy, qz) = (p.x[k] - r.o[0], p.y[k] - r.o[1], p.z[k] - r.o[2]);
+        x[k] = qx * r.cx[0] + qy * r.cx[1] + qz * r.cx[2];
+        y[k] = qx * r.cy[0] + qy * r.cy[1] + qz * r.cy[2];
+        z[k] = qx * r.cz[0] + qy * r.cz[1] + qz * r.cz[2];
+    }
+    let mut e = [
+        x[1] * y[2] - y[1] * x[2],
+        x[2] * y[0] - y[2] * x[0],
+        x[0] * y[1] - y[0] * x[1],
+    ];
+    let signs = |e: &[Vec4; 3]| {
+        let neg = e[0].cmplt(Vec4::ZERO) | e[1].cmplt(Vec4::ZERO) | e[2].cmplt(Vec4::ZERO);
+        let pos = e[0].cmpgt(Vec4::ZERO) | e[1].cmpgt(Vec4::ZERO) | e[2].cmpgt(Vec4::ZERO);
+        (neg & pos).bitmask()
+    };
+    let zero = (e[0].cmpeq(Vec4::ZERO) | e[1].cmpeq(Vec4::ZERO) | e[2].cmpeq(Vec4::ZERO)).bitmask();
+    if zero == 0 && signs(&e) == 15 {
+        // Every lane has edges of both signs and no zero to reconsider: the common miss.
+        return None;
+    }
+    if zero != 0 {
+        // Exact zeros may be rounding: decide those lanes in f64, as the one-triangle test.
+        let mut ea = e.map(|v| v.to_array());
+        let (xa, ya) = (x.map(|v| v.to_array()), y.map(|v| v.to_array()));
+        let mut m = zero;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let xd = [xa[0][i], xa[1][i], xa[2][i]].map(f64::from);
+            let yd = [ya[0][i], ya[1][i], ya[2][i]].map(f64::from);
+            ea[0][i] = (xd[1] * yd[2] - yd[1] * xd[2]) as f32;
+            ea[1][i] = (xd[2] * yd[0] - yd[2] * xd[0]) as f32;
+            ea[2][i] = (xd[0] * yd[1] - yd[0] * xd[1]) as f32;
+        }
+        e = ea.map(Vec4::from_array);
+    }
+    let mut miss = signs(&e);
+    let det = e[0] + e[1] + e[2];
+    miss |= det.cmpeq(Vec4::ZERO).bitmask();
+    let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
+    let range = Vec4::splat(t_max) * det;
+    let zero4 = Vec4::ZERO;
+    miss |= (det.cmplt(zero4) & (t_scaled.cmpge(zero4) | t_scaled.cmplt(range))).bitmask();
+    miss |= (det.cmpgt(zero4) & (t_scaled.cmple(zero4) | t_scaled.cmpgt(range))).bitmask();
+    if miss == 15 {
+        return None;
+    }
+    let inv_det = Vec4::ONE / det;
+    let t = t_scaled * inv_det;
+    // Reject hits whose t could be <= 0 once rounding error is accounted for.
+    let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
+    let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
+    let max_y = y[0].abs().max(y[1].abs()).max(y[2].abs());
+    let g = |n: i32| Vec4::splat(gamma(n));
+    let delta_z = g(3) * max_z;
+    let delta_x = g(5) * (max_x + max_z);
+    let delta_y = g(5) * (max_y + max_z);
+    let delta_e = Vec4::splat(2.0) * (g(2) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
+    let delta_t = Vec4::splat(3.0)
+        * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e)
+        * inv_det.abs();
+    miss |= t.cmple(delta_t).bitmask();
+    let mut hits = !miss & 15;
+    if hits == 0 {
+        return None;
+    }
+    let ta = t.to_array();
+    let mut best = hits.trailing_zeros() as usize;
+    hits &= hits - 1;
+    while hits != 0 {
+        let i = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        if ta[i] < ta[best] {
+            best = i;
+        }
+    }
+    let inv = inv_det.to_array()[best];
+    let b = Vec3::new(e[0][best] * inv, e[1][best] * inv, e[2][best] * inv);
+    Some((best, ta[best], b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::bench::SplitMix64;
+
+    /// Each lane of the four-wide test answers exactly as the one-triangle test, including
+    /// rays through shared vertices and edges (exact zeros) and a finite range.
+    #[test]
+    fn four_lanes_answer_bit_for_bit_as_one_triangle() {
+        let mut rng = SplitMix64(7);
+        let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+        let (mut hits, mut cases) = (0, 0);
+        for _ in 0..4000 {
+            // A fan of four triangles about one vertex, so rays through it hit exact zeros.
+            let c = v();
+            let ring = [v(), v(), v(), v(), v()];
+            let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            let o = v() * 3.0;
+            let targets = [
+                c,
+                (c + ring[1]) * 0.5,
+                v(),
+                tris[2][0] * 0.2 + tris[2][1] * 0.3 + tris[2][2] * 0.5,
+            ];
+            for target in targets {
+                let ray = Ray { o, d: target - o };
+                if ray.d == Vec3::ZERO {
+                    continue;
+                }
+                let pre = RayPre::new(&ray);
+                let pre4 = RayPre4::new(&pre);
+                let packet = Tri4::new(&tris);
+                for t_max in [f32::INFINITY, 1.0, 0.5] {
+                    cases += 1;
+                    let one: Vec<_> = tris
+                        .iter()
+                        .map(|t| {
+                            if is_degenerate(t) {
+                                None
+                            } else {
+                                intersect_soa(&pre, &TriSoa::new(t), t_max)
+                            }
+                        })
+                        .collect();
+                    if tris.iter().any(is_degenerate) {
+                        continue;
+                    }
+                    let nearest = (0..4).filter_map(|i| one[i].map(|(t, b)| (i, t, b))).fold(
+                        None,
+                        |best: Option<(usize, f32, Vec3)>, h| match best {
+                            Some(b) if b.1 <= h.1 => Some(b),
+                            _ => Some(h),
+                        },
+                    );
+                    let four = intersect4(&pre4, &packet, t_max);
+                    assert_eq!(four, nearest, "{ray:?} {tris:?} t_max {t_max}");
+                    hits += four.is_some() as usize;
+                }
+            }
+        }
+        assert!(hits > cases / 10, "{hits} hits of {cases}");
+    }
 }
