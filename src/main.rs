@@ -93,7 +93,8 @@ enum Command {
     Bench {
         /// An OBJ file or builtin:NAME[:PARAMS].
         mesh: String,
-        /// Ray set: coherent (one per pixel of the fitted camera) or incoherent (sphere to box).
+        /// Ray set: coherent (one per pixel of the fitted camera), incoherent (sphere to box),
+        /// or packet (the coherent set traced as 4x4-tile packets).
         #[arg(long, default_value = "coherent")]
         rays: RayKind,
         /// Trace the rays of this file instead: little-endian f32, 6 per ray (origin xyz,

@@ -4,7 +4,8 @@
 //! scanline order from the fitted camera ([`Camera::fit`]: 40 degree fov, seen from
 //! normalise(0.35, 0.45, 1), +y up); and *incoherent* rays, from points uniform on a sphere
 //! of radius 2r about the bounding-box centre to points uniform in the bounding box, from a
-//! fixed seed. Or any rays, read from a file ([`parse_rays`]), so other tracers can be
+//! fixed seed. *Packet* traces the coherent set in 4x4 tiles as ray packets
+//! ([`Bvh::intersect_packet`]). Or any rays, read from a file ([`parse_rays`]), so other tracers can be
 //! compared on identical rays. Throughput is the median of five timed passes after one
 //! warm-up pass.
 
@@ -15,7 +16,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Bvh, Counters, Intersect, Ray};
+use super::packet::PACKET_RAYS;
+use super::{Bvh, Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::mesh::PolyMesh;
@@ -38,6 +40,8 @@ pub enum RayKind {
     Coherent,
     /// Sphere-to-box rays in random order.
     Incoherent,
+    /// The coherent set, traced as packets of 4x4 tiles.
+    Packet,
 }
 
 impl RayKind {
@@ -46,6 +50,7 @@ impl RayKind {
         match self {
             RayKind::Coherent => "coherent",
             RayKind::Incoherent => "incoherent",
+            RayKind::Packet => "packet",
         }
     }
 }
@@ -56,8 +61,9 @@ impl std::str::FromStr for RayKind {
         match s {
             "coherent" => Ok(RayKind::Coherent),
             "incoherent" => Ok(RayKind::Incoherent),
+            "packet" => Ok(RayKind::Packet),
             _ => Err(Error::new(format!(
-                "unknown ray set '{s}' (expected coherent or incoherent)"
+                "unknown ray set '{s}' (expected coherent, incoherent or packet)"
             ))),
         }
     }
@@ -163,7 +169,7 @@ pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
 /// The ray set `kind` for a mesh with bounds `bounds`, `width * height` rays.
 pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
     match kind {
-        RayKind::Coherent => {
+        RayKind::Coherent | RayKind::Packet => {
             let cam = Camera::fit(bounds, DEFAULT_VIEW_DIRECTION, DEFAULT_FOV_DEGREES);
             let gen = cam.rays(width, height);
             (0..height)
@@ -244,8 +250,50 @@ pub fn read_rays(path: &std::path::Path) -> Result<Vec<Ray>> {
     parse_rays(&bytes).map_err(|e| Error::new(format!("{}: {e}", path.display())))
 }
 
-/// Closest-hit every ray of `rays`; returns the hit count and the work counters.
-fn trace_all(bvh: &Bvh, rays: &[Ray]) -> (u64, Counters) {
+/// The 4x4 tiles of a `width x height` scanline image, in scanline order of tiles
+/// (partial at the right and bottom edges), each as the indices of its rays.
+pub fn tiles(width: u32, height: u32) -> impl Iterator<Item = impl Iterator<Item = usize>> {
+    let (w, h) = (width as usize, height as usize);
+    (0..h.div_ceil(4)).flat_map(move |ty| {
+        (0..w.div_ceil(4)).map(move |tx| {
+            (4 * ty..(4 * ty + 4).min(h))
+                .flat_map(move |y| (4 * tx..(4 * tx + 4).min(w)).map(move |x| y * w + x))
+        })
+    })
+}
+
+/// Closest-hit every ray of `rays`, one by one, or as packets of the 4x4 tiles of a
+/// `width x height` image (`packets`); returns the hit count and the work counters.
+fn trace_all(bvh: &Bvh, rays: &[Ray], packets: Option<(u32, u32)>) -> (u64, Counters) {
+    let sum = |a: (u64, Counters), b: (u64, Counters)| {
+        (
+            a.0 + b.0,
+            Counters {
+                triangle_tests: a.1.triangle_tests + b.1.triangle_tests,
+                box_tests: a.1.box_tests + b.1.box_tests,
+            },
+        )
+    };
+    if let Some((w, h)) = packets {
+        // A work item is one row of tiles (four scanlines).
+        return (0..h.div_ceil(4))
+            .into_par_iter()
+            .map(|ty| {
+                let mut c = Counters::default();
+                let mut hits = 0u64;
+                let mut tile = Vec::with_capacity(PACKET_RAYS);
+                let mut found = [None::<Hit>; PACKET_RAYS];
+                for t in tiles(w, 4.min(h - 4 * ty)) {
+                    tile.clear();
+                    tile.extend(t.map(|i| rays[(4 * ty * w) as usize + i]));
+                    let found = &mut found[..tile.len()];
+                    bvh.intersect_packet(&tile, f32::INFINITY, found, &mut c);
+                    hits += found.iter().filter(|h| h.is_some()).count() as u64;
+                }
+                (hits, c)
+            })
+            .reduce(|| (0, Counters::default()), sum);
+    }
     rays.par_chunks(CHUNK)
         .map(|chunk| {
             let mut c = Counters::default();
@@ -255,18 +303,7 @@ fn trace_all(bvh: &Bvh, rays: &[Ray]) -> (u64, Counters) {
             }
             (hits, c)
         })
-        .reduce(
-            || (0, Counters::default()),
-            |a, b| {
-                (
-                    a.0 + b.0,
-                    Counters {
-                        triangle_tests: a.1.triangle_tests + b.1.triangle_tests,
-                        box_tests: a.1.box_tests + b.1.box_tests,
-                    },
-                )
-            },
-        )
+        .reduce(|| (0, Counters::default()), sum)
 }
 
 /// CPU time of all the process's threads so far, nanoseconds (Linux; `None` elsewhere).
@@ -319,13 +356,14 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
         }
     }
     let threads = pool.current_num_threads();
-    let (hits, counters) = pool.install(|| trace_all(&bvh, &rays));
+    let packets = (cfg.rays == RaySource::Set(RayKind::Packet)).then_some((cfg.width, cfg.height));
+    let (hits, counters) = pool.install(|| trace_all(&bvh, &rays, packets));
     let mut runs = Vec::with_capacity(RUNS);
     let mut cpu_runs = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
         let cpu0 = cpu_ns();
         let start = Instant::now();
-        let (h, _) = pool.install(|| trace_all(&bvh, &rays));
+        let (h, _) = pool.install(|| trace_all(&bvh, &rays, packets));
         let secs = start.elapsed().as_secs_f64();
         let cpu1 = cpu_ns();
         debug_assert_eq!(h, hits);
@@ -376,7 +414,7 @@ mod tests {
     #[test]
     fn bench_counts_rays_and_hits_and_is_reproducible() {
         let mesh = crate::mesh::load("builtin:icosphere:2").unwrap();
-        for rays in [RayKind::Coherent, RayKind::Incoherent] {
+        for rays in [RayKind::Coherent, RayKind::Incoherent, RayKind::Packet] {
             let cfg = BenchConfig {
                 rays: RaySource::Set(rays),
                 width: 32,
@@ -387,6 +425,22 @@ mod tests {
             let b = run(&mesh, &cfg).unwrap();
             assert_eq!(a.rays, 512);
             assert_eq!(a.hits, b.hits);
+            if rays == RayKind::Packet {
+                // The same rays as the coherent set, so the same hits.
+                let coherent = RaySource::Set(RayKind::Coherent);
+                assert_eq!(
+                    a.hits,
+                    run(
+                        &mesh,
+                        &BenchConfig {
+                            rays: coherent,
+                            ..cfg.clone()
+                        }
+                    )
+                    .unwrap()
+                    .hits
+                );
+            }
             assert!(a.hits > 0 && a.hits < a.rays, "{rays:?}: {} hits", a.hits);
             // The median is one of the passes, and each pass is a finite, positive rate.
             assert_eq!(a.runs_mrays_per_s.len(), RUNS);

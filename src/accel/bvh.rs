@@ -25,7 +25,7 @@ const MAX_LEAF: usize = 8;
 /// Subsets this small always become a leaf (one packet).
 const MIN_LEAF: usize = 4;
 /// Triangles per leaf packet.
-const PACKET: usize = 4;
+pub(super) const PACKET: usize = 4;
 
 /// Packets a leaf of `n` triangles needs: the SAH's leaf cost.
 #[inline]
@@ -52,11 +52,14 @@ const SAH_DEPTH: usize = 48;
 /// `SAH_DEPTH + 28` levels.
 const STACK: usize = 3 * (SAH_DEPTH + 28) + 4;
 
+/// pbrt's conservative slab test: the exit distance is widened by its rounding error.
+pub(super) const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+
 /// A child reference: an interior node's index, or (top bit set) a leaf's first packet
 /// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
-type ChildRef = u32;
-const LEAF_BIT: u32 = 1 << 31;
-const EMPTY: ChildRef = LEAF_BIT;
+pub(super) type ChildRef = u32;
+pub(super) const LEAF_BIT: u32 = 1 << 31;
+pub(super) const EMPTY: ChildRef = LEAF_BIT;
 
 #[inline]
 fn leaf_ref(first: usize, count: usize) -> ChildRef {
@@ -64,14 +67,22 @@ fn leaf_ref(first: usize, count: usize) -> ChildRef {
     LEAF_BIT | ((first as u32) << 4) | count as u32
 }
 
+/// A leaf ref's packet indices and triangle count.
+#[inline(always)]
+pub(super) fn leaf_packets(leaf: ChildRef) -> (std::ops::Range<usize>, usize) {
+    let start = ((leaf & !LEAF_BIT) >> 4) as usize;
+    let count = (leaf & 15) as usize;
+    (start..start + count.div_ceil(PACKET), count)
+}
+
 /// A 4-wide node: `b[2 * axis]` holds the four children's minima on `axis`,
 /// `b[2 * axis + 1]` their maxima. Empty slots have min = +inf, max = -inf, which every
 /// ray misses.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
-struct Node {
-    b: [Vec4; 6],
-    child: [ChildRef; 4],
+pub(super) struct Node {
+    pub(super) b: [Vec4; 6],
+    pub(super) child: [ChildRef; 4],
 }
 
 /// The instruction set a traversal is compiled for.
@@ -119,17 +130,17 @@ impl Kernel {
 /// The BVH, holding its own copy of the triangles in leaf order for locality.
 #[derive(Debug, Clone)]
 pub struct Bvh {
-    nodes: Vec<Node>,
+    pub(super) nodes: Vec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
-    root: ChildRef,
+    pub(super) root: ChildRef,
     /// Bounds of everything (tested before the root node).
-    bounds: (Vec3A, Vec3A),
+    pub(super) bounds: (Vec3A, Vec3A),
     /// Leaf packets in leaf order.
-    tris: Vec<Tri4>,
+    pub(super) tris: Vec<Tri4>,
     /// The caller's index of each packet lane's triangle.
-    ids: Vec<[u32; PACKET]>,
+    pub(super) ids: Vec<[u32; PACKET]>,
     /// The traversal this BVH runs.
-    kernel: Kernel,
+    pub(super) kernel: Kernel,
 }
 
 impl Default for Bvh {
@@ -393,7 +404,7 @@ impl Bvh {
         );
         let o = Vec3A::from(ray.o);
         // pbrt's conservative slab test: widen the exit distance by its rounding error.
-        let widen = 1.0 + 2.0 * gamma(3);
+        let widen = WIDEN;
         counters.box_tests += 1;
         {
             let (lo, hi) = self.bounds;
@@ -423,16 +434,13 @@ impl Bvh {
         let mut hit: Option<Hit> = None;
         // Counted in registers, added to `counters` on the way out.
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        // Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
-        let mut stack = [const { MaybeUninit::<(ChildRef, f32)>::uninit() }; STACK];
-        let mut sp = 0usize;
+        let mut stack = Stack::new();
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
-                let start = ((cur & !LEAF_BIT) >> 4) as usize;
-                let count = (cur & 15) as usize;
+                let (packets, count) = leaf_packets(cur);
                 tri_tests += count as u64;
-                for i in start..start + count.div_ceil(PACKET) {
+                for i in packets {
                     if let Some((lane, t, b)) = triangle::intersect4(&pre, &self.tris[i], t_max) {
                         t_max = t;
                         hit = Some(Hit {
@@ -460,65 +468,99 @@ impl Bvh {
                     .min(Vec4::splat(t_max))
                     * widen;
                 let mask = t_near.cmple(t_far).bitmask();
-                if mask != 0 {
-                    let t = t_near.to_array();
-                    let first = mask.trailing_zeros() as usize;
-                    let rest = mask & (mask - 1);
-                    if rest == 0 {
-                        cur = n.child[first];
-                        continue;
-                    }
-                    let second = rest.trailing_zeros() as usize;
-                    if rest & (rest - 1) == 0 {
-                        // Two children: visit the nearer, push the farther.
-                        let (a, b) = if t[first] <= t[second] {
-                            (first, second)
-                        } else {
-                            (second, first)
-                        };
-                        stack[sp].write((n.child[b], t[b]));
-                        sp += 1;
-                        cur = n.child[a];
-                        continue;
-                    }
-                    // Three or four: push all, sort them farthest first, pop the nearest.
-                    let base = sp;
-                    let mut m = mask;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let entry = (n.child[i], t[i]);
-                        let mut j = sp;
-                        // SAFETY: entries base..sp were written by this loop.
-                        while j > base && unsafe { stack[j - 1].assume_init() }.1 < entry.1 {
-                            stack[j] = stack[j - 1];
-                            j -= 1;
-                        }
-                        stack[j].write(entry);
-                        sp += 1;
-                    }
-                    sp -= 1;
-                    // SAFETY: entry sp was written just above.
-                    cur = unsafe { stack[sp].assume_init() }.0;
+                if let Some(next) = stack.descend(n, mask, t_near) {
+                    cur = next;
                     continue;
                 }
             }
             // Pop the next subtree that can still hold a closer hit.
-            loop {
-                if sp == 0 {
+            match stack.pop(t_max) {
+                Some(next) => cur = next,
+                None => {
                     counters.box_tests += box_tests;
                     counters.triangle_tests += tri_tests;
                     return hit;
                 }
-                sp -= 1;
-                // SAFETY: every entry below sp was written before sp passed it.
-                let (next, t_entry) = unsafe { stack[sp].assume_init() };
-                if t_entry <= t_max {
-                    cur = next;
-                    break;
-                }
             }
         }
+    }
+}
+
+/// The traversal stack: subtrees still to visit with the distance at which their box is
+/// entered. Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
+pub(super) struct Stack {
+    entries: [MaybeUninit<(ChildRef, f32)>; STACK],
+    sp: usize,
+}
+
+impl Stack {
+    #[inline(always)]
+    pub(super) fn new() -> Stack {
+        Stack {
+            entries: [const { MaybeUninit::uninit() }; STACK],
+            sp: 0,
+        }
+    }
+
+    /// After testing node `n`'s children (`mask`: those hit, entered at `t`): the child to
+    /// visit next (the nearest hit), with the others pushed farthest first; `None` when no
+    /// child is hit.
+    #[inline(always)]
+    pub(super) fn descend(&mut self, n: &Node, mask: u32, t: Vec4) -> Option<ChildRef> {
+        if mask == 0 {
+            return None;
+        }
+        let t = t.to_array();
+        let first = mask.trailing_zeros() as usize;
+        let rest = mask & (mask - 1);
+        if rest == 0 {
+            return Some(n.child[first]);
+        }
+        let second = rest.trailing_zeros() as usize;
+        if rest & (rest - 1) == 0 {
+            // Two children: visit the nearer, push the farther.
+            let (a, b) = if t[first] <= t[second] {
+                (first, second)
+            } else {
+                (second, first)
+            };
+            self.entries[self.sp].write((n.child[b], t[b]));
+            self.sp += 1;
+            return Some(n.child[a]);
+        }
+        // Three or four: push all, sort them farthest first, pop the nearest.
+        let base = self.sp;
+        let mut m = mask;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let entry = (n.child[i], t[i]);
+            let mut j = self.sp;
+            // SAFETY: entries base..sp were written by this loop.
+            while j > base && unsafe { self.entries[j - 1].assume_init() }.1 < entry.1 {
+                self.entries[j] = self.entries[j - 1];
+                j -= 1;
+            }
+            self.entries[j].write(entry);
+            self.sp += 1;
+        }
+        self.sp -= 1;
+        // SAFETY: entry sp was written just above.
+        Some(unsafe { self.entries[self.sp].assume_init() }.0)
+    }
+
+    /// The next subtree entered at or before `t_max`, or `None` when there is none.
+    #[inline(always)]
+    pub(super) fn pop(&mut self, t_max: f32) -> Option<ChildRef> {
+        while self.sp > 0 {
+            self.sp -= 1;
+            // SAFETY: every entry below sp was written before sp passed it.
+            let (next, t_entry) = unsafe { self.entries[self.sp].assume_init() };
+            if t_entry <= t_max {
+                return Some(next);
+            }
+        }
+        None
     }
 }
 
