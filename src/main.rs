@@ -157,7 +157,15 @@ fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help and --version print as clap writes them.
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            eprintln!("lagrt: {}", one_line(&e));
+            return ExitCode::from(e.exit_code() as u8);
+        }
+    };
     let command = cli.command.unwrap_or(Command::Tui {
         dirs: Vec::new(),
         out: None,
@@ -170,6 +178,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// A clap error as one line like every other error: its message (the lines before the
+/// first blank one, without clap's `error: `) and the usage of the command.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let joined = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut paragraphs = text.split("\n\n");
+    let message = paragraphs.next().unwrap_or_default();
+    let mut line = joined(message.strip_prefix("error: ").unwrap_or(message));
+    if let Some(usage) = paragraphs.find_map(|p| p.trim().strip_prefix("Usage: ")) {
+        line.push_str(&format!(" (usage: {})", joined(usage)));
+    }
+    line
 }
 
 fn run(command: Command) -> Result<()> {

@@ -31,8 +31,13 @@ fn barycentrics() -> Vec<Vec3> {
     b
 }
 
-/// Check every method on `mesh` as the module says.
+/// Check every method on `mesh` as the module says, rendered from the fitted view.
 fn check(mesh: &PolyMesh) {
+    check_seen_by(mesh, "");
+}
+
+/// [`check`], rendered with the scene text `scene` (a camera that can see the mesh).
+fn check_seen_by(mesh: &PolyMesh, scene: &str) {
     let bary = barycentrics();
     for method in common::METHODS {
         let prepared = common::prepare_method(mesh, method);
@@ -40,6 +45,7 @@ fn check(mesh: &PolyMesh) {
         let points: Vec<_> = (0..tri.tris.len() as u32)
             .flat_map(|t| bary.iter().map(move |&b| common::surface_point(tri, t, b)))
             .collect();
+        assert!(!points.is_empty(), "{} / {method}: no triangle", mesh.name);
         for (hit, (n, shadow)) in points
             .iter()
             .zip(common::evaluate(&prepared.field, tri, &points))
@@ -61,14 +67,17 @@ fn check(mesh: &PolyMesh) {
         }
         let cfg = RunConfig {
             method: Some(method.parse().unwrap()),
+            scene: lagrt::render::SceneFile::parse(scene).unwrap(),
             size: Some((48, 48)),
             threads: 1,
             ..Default::default()
         };
-        let record = flow::run(mesh, &cfg, None, None)
-            .unwrap_or_else(|e| panic!("{} / {method}: {e}", mesh.name))
-            .record;
-        assert_eq!(record.nonfinite_samples, 0, "{} / {method}", mesh.name);
+        let out = flow::run(mesh, &cfg, None, None)
+            .unwrap_or_else(|e| panic!("{} / {method}: {e}", mesh.name));
+        assert_eq!(out.record.nonfinite_samples, 0, "{} / {method}", mesh.name);
+        // An all-background frame has no sample to be non-finite: the mesh must be seen.
+        let seen = common::object_pixels(&out.frame);
+        assert!(seen > 0, "{} / {method}: no pixel sees the mesh", mesh.name);
     }
 }
 
@@ -179,7 +188,12 @@ fn sliver_triangles() {
         8,
         "slivers are traced"
     );
-    check(&m);
+    // 1e-7 is far below a pixel of the fitted view: a camera 1e-4 in front, 1 degree
+    // wide, sees the strip about three pixel rows tall.
+    check_seen_by(
+        &m,
+        "[camera]\neye = [0.7, 5e-8, 1e-4]\ntarget = [0.7, 5e-8, 0.0]\nfov = 1\n",
+    );
 }
 
 #[test]

@@ -147,9 +147,17 @@ proptest! {
         let brute = BruteForce::new(&tris);
         let mut rng = common::Rng::new(seed);
         let mut c = Counters::default();
-        for _ in 0..200 {
+        let mut hits = 0;
+        for i in 0..200 {
             let o = rng.unit() * rng.range(0.0, 3.0);
-            let aim = rng.ball();
+            // Half the rays anywhere, half at a point of some triangle, so some hit.
+            let aim = if i % 2 == 0 {
+                rng.ball()
+            } else {
+                let t = &tris[(rng.0.next_u64() % tris.len() as u64) as usize];
+                let b = common::uniform_barycentric(rng.next_f64(), rng.next_f64());
+                t[0] * b.x + t[1] * b.y + t[2] * b.z
+            };
             let ray = Ray { o, d: aim - o };
             let t_max = if rng.range(0.0, 1.0) < 0.3 { rng.range(0.0, 3.0) } else { f32::INFINITY };
             let a = bvh.intersect(&ray, t_max, &mut c);
@@ -157,6 +165,7 @@ proptest! {
             match (a, b) {
                 (None, None) => {}
                 (Some(a), Some(b)) => {
+                    hits += 1;
                     prop_assert_eq!(a.t, b.t, "t differs: {:?} vs {:?}", a, b);
                     if a.tri != b.tri {
                         // A tie: the other triangle is hit at exactly the same t.
@@ -175,6 +184,7 @@ proptest! {
                 brute.occluded(&ray, t_max, &mut c)
             );
         }
+        prop_assert!(hits > 0, "no ray hit any of {} triangles", tris.len());
     }
 
     /// pbrt-v4's Reintersect: from a hit, rays spawned in any direction from the offset
@@ -192,6 +202,7 @@ proptest! {
             return Ok(());
         };
         let mut rng = common::Rng::new(seed);
+        let mut spawned_from = 0;
         for _ in 0..50 {
             // A ray from somewhere to a random interior point.
             let (u, v) = (rng.range(0.0, 1.0), rng.range(0.0, 1.0));
@@ -203,6 +214,7 @@ proptest! {
                 continue;
             };
             let (hp, err) = hit_point(&p, b);
+            spawned_from += 1;
             for _ in 0..8 {
                 let w = rng.unit();
                 let so = offset_ray_origin(hp, err, ng, w);
@@ -213,6 +225,7 @@ proptest! {
                 );
             }
         }
+        prop_assert!(spawned_from > 0, "no ray aimed at {p:?} hit it");
     }
 }
 

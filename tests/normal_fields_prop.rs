@@ -13,7 +13,7 @@ fn point() -> impl Strategy<Value = Vec3> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, rng_seed: RngSeed::Fixed(0x1a9e_0004), ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, rng_seed: RngSeed::Fixed(0x1a9e_0004), ..ProptestConfig::default() })]
 
     #[test]
     fn normals_are_unit_and_finite(
@@ -41,6 +41,8 @@ proptest! {
                     })
                 })
                 .collect();
+            // Triangle 1-0-3 has random corners: there are points to check.
+            prop_assert!(!points.is_empty(), "{method}: no triangle");
             for (n, s) in common::evaluate(&prepared.field, tri, &points) {
                 prop_assert!(n.is_finite() && (n.length() - 1.0).abs() < 1e-4, "{method}: {n}");
                 prop_assert!(s.is_finite(), "{method}: shadow point {s}");

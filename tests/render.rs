@@ -87,7 +87,8 @@ fn effects_not_called_for_cast_no_rays_and_change_no_pixel() {
     assert_eq!(r_disabled.rays_reflection, 0);
     assert!(r_on.rays_reflection > 0);
     assert_eq!(bits(&never), bits(&disabled));
-    assert_ne!(bits(&never), bits(&on), "reflections change the image");
+    let reflected = common::pixels_differing(&never, &on, 0.01);
+    assert!(reflected > 100, "reflections change {reflected} pixels");
 
     // Shadows: off casts none; off equals a light that never casts.
     let (off, r_off) = render(
@@ -106,14 +107,16 @@ fn effects_not_called_for_cast_no_rays_and_change_no_pixel() {
     assert_eq!(r_no_cast.rays_shadow, 0);
     assert!(r_never.rays_shadow > 0);
     assert_eq!(bits(&off), bits(&no_cast));
-    assert_ne!(bits(&off), bits(&never), "the sphere shadows the ground");
+    let shadowed = common::pixels_differing(&off, &never, 0.01);
+    assert!(shadowed > 50, "the sphere shadows {shadowed} ground pixels");
 
     // Highlights: disabled equals ks = 0.
     let (spec_off, _) = render(&m, "[effects]\nspecular = false", SIZE, Pass::Shaded);
     let (ks0, _) = render(&m, "[material]\nks = 0", SIZE, Pass::Shaded);
     let (spec_on, _) = render(&m, "", SIZE, Pass::Shaded);
     assert_eq!(bits(&spec_off), bits(&ks0));
-    assert_ne!(bits(&spec_off), bits(&spec_on), "the highlight shows");
+    let highlight = common::pixels_differing(&spec_off, &spec_on, 0.05);
+    assert!(highlight > 10, "the highlight shows on {highlight} pixels");
 }
 
 // ---------------------------------------------------------------- scale and offset

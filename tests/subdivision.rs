@@ -1,6 +1,8 @@
 //! Subdivision (simple, Catmull-Clark, Loop): known positions, counts by formula, what
 //! each scheme must preserve, and inputs that must not break it.
 
+mod common;
+
 use glam::Vec3;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -329,8 +331,9 @@ fn plus_phong_prepares_a_smooth_field_and_renders() {
     assert_eq!(a.record.nonfinite_samples, 0);
     assert_eq!(a.record.faces, 80);
     assert_eq!(a.record.method, "loop:1+phong");
-    // Same triangles, different normals: the images differ.
-    assert_ne!(a.frame.rgb, b.frame.rgb);
+    // Same triangles, different normals: the images differ, and not by rounding.
+    let smoothed = common::pixels_differing(&a.frame, &b.frame, 0.01);
+    assert!(smoothed > 100, "{smoothed} pixels differ");
 }
 
 #[test]
@@ -486,6 +489,11 @@ fn hard_inputs_never_panic_and_stay_finite() {
                 };
                 let out = render(&m, method, 16);
                 assert_eq!(out.record.nonfinite_samples, 0, "{method} of {}", m.name);
+                assert!(
+                    common::object_pixels(&out.frame) > 0,
+                    "{method} of {}: the mesh is seen",
+                    m.name
+                );
             }
         }
     }
@@ -546,8 +554,7 @@ fn sharp_features_follow_their_rules() {
 
 #[test]
 fn the_subdivide_command_writes_polygons_in_world_coordinates() {
-    let dir = std::env::temp_dir().join(format!("lagrt-subdivide-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::temp_dir("subdivide");
     let out = dir.join("cube-cc.obj");
     let lagrt = |method: &str| {
         std::process::Command::new(env!("CARGO_BIN_EXE_lagrt"))
@@ -584,7 +591,6 @@ fn the_subdivide_command_writes_polygons_in_world_coordinates() {
     }
     let files: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
     assert_eq!(files.len(), 1, "no temporary file left behind");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 fn primitive_spec() -> impl Strategy<Value = String> {
@@ -599,7 +605,7 @@ fn primitive_spec() -> impl Strategy<Value = String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, rng_seed: RngSeed::Fixed(0x1a9e_0005), ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 24, failure_persistence: None, rng_seed: RngSeed::Fixed(0x1a9e_0005), ..ProptestConfig::default() })]
 
     #[test]
     fn random_primitives_subdivide_by_formula(spec in primitive_spec()) {

@@ -76,12 +76,55 @@ pub fn transformed(mesh: &PolyMesh, scale: f64, offset: DVec3) -> PolyMesh {
     m
 }
 
-/// A fresh empty directory for files a test writes.
-pub fn temp_dir(name: &str) -> std::path::PathBuf {
+/// A fresh empty directory for files a test writes, removed (with its files) when dropped,
+/// also when the test fails.
+pub struct TempDir(std::path::PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for TempDir {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A [`TempDir`] named for the test and the process.
+pub fn temp_dir(name: &str) -> TempDir {
     let dir = std::env::temp_dir().join(format!("lagrt-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
+    TempDir(dir)
+}
+
+/// Pixels of `a` and `b` whose colours differ by more than `by` in some channel: a real
+/// difference, not a rounding one.
+pub fn pixels_differing(a: &Frame, b: &Frame, by: f32) -> usize {
+    assert_eq!(a.rgb.len(), b.rgb.len(), "frames of one size");
+    a.rgb
+        .iter()
+        .zip(&b.rgb)
+        .filter(|(p, q)| (**p - **q).abs().max_element() > by)
+        .count()
+}
+
+/// Pixels of `frame` that see a face of the mesh (not the background, not the ground).
+pub fn object_pixels(frame: &Frame) -> usize {
+    frame
+        .face
+        .iter()
+        .filter(|&&f| f != lagrt::render::NO_FACE && f != lagrt::render::GROUND_FACE)
+        .count()
 }
 
 /// Every method, at small parameters: the hard cases must hold under all of them.

@@ -1,0 +1,64 @@
+//! Thread determinism: a frame is the same, bit for bit, and casts the same rays whatever
+//! the number of worker threads, with reflections, shadows and the paper's method.
+
+use lagrt::flow::{self, RunConfig, RunOutput};
+use lagrt::mesh;
+use lagrt::render::SceneFile;
+
+/// A mirror sphere-ish mesh over a mirror ground: primary, shadow and reflection rays.
+const SCENE: &str = "max_depth = 3\n[material]\nreflectivity = 0.4\n[ground]\nreflectivity = 0.3\n";
+
+fn run(mesh: &mesh::PolyMesh, method: &str, threads: usize) -> RunOutput {
+    let cfg = RunConfig {
+        method: Some(method.parse().unwrap()),
+        scene: SceneFile::parse(SCENE).unwrap(),
+        size: Some((40, 32)),
+        threads,
+        ..Default::default()
+    };
+    flow::run(mesh, &cfg, None, None).unwrap_or_else(|e| panic!("{method}: {e}"))
+}
+
+#[test]
+fn frames_and_ray_counts_do_not_depend_on_the_thread_count() {
+    let m = mesh::load("builtin:icosphere:2").unwrap();
+    for method in ["lagrange-curve:16", "phong"] {
+        let one = run(&m, method, 1);
+        let (f, r) = (&one.frame, &one.record);
+        assert_eq!(r.threads, 1);
+        assert!(
+            r.rays_reflection > 0 && r.rays_shadow > 0,
+            "{method}: {r:?}"
+        );
+        assert!(
+            f.face.contains(&lagrt::render::GROUND_FACE),
+            "the ground is seen"
+        );
+        let bits = |o: &RunOutput| -> Vec<[u32; 3]> {
+            o.frame
+                .rgb
+                .iter()
+                .map(|c| c.to_array().map(f32::to_bits))
+                .collect()
+        };
+        // 0 is all cores; 3 splits the rows unevenly on any machine.
+        for threads in [2, 3, 0] {
+            let other = run(&m, method, threads);
+            let o = &other.record;
+            assert!(threads == 0 || o.threads == threads, "{method}: {o:?}");
+            assert_eq!(bits(&one), bits(&other), "{method}: {threads} threads");
+            assert_eq!(f.face, other.frame.face, "{method}: {threads} threads");
+            let counts = |r: &flow::RunRecord| {
+                (
+                    r.rays_primary,
+                    r.rays_shadow,
+                    r.rays_reflection,
+                    r.triangle_tests,
+                    r.box_tests,
+                    r.nonfinite_samples,
+                )
+            };
+            assert_eq!(counts(r), counts(o), "{method}: {threads} threads");
+        }
+    }
+}
