@@ -128,6 +128,11 @@ fn far_and_tiny_meshes_render_like_the_unit_mesh() {
     let unit = mesh::load("builtin:icosphere:3").unwrap();
     let scene = "[ground]\n[material]\nreflectivity = 0.3";
     let (reference, _) = render(&unit, scene, SIZE, Pass::Shaded);
+    let seen = common::object_pixels(&reference);
+    assert!(
+        seen > SIZE as usize * SIZE as usize / 10,
+        "{seen} sphere pixels"
+    );
     for (scale, offset) in [
         (1.0, DVec3::new(1e6, -2e6, 1e6)),
         (1e-5, DVec3::ZERO),
