@@ -9,6 +9,7 @@ pub mod plot;
 pub mod report;
 pub mod runner;
 pub mod spec;
+pub mod surface_error;
 pub mod tables;
 
 pub use runner::{merge, run, run_file, Event, RunOptions, Shard, Summary};

@@ -125,7 +125,7 @@ pub fn angular_error(normals: &Frame, reference: &Frame) -> Option<AngularError>
     if normals.width != reference.width || normals.height != reference.height {
         return None;
     }
-    let mut angles: Vec<f64> = normals
+    let angles: Vec<f64> = normals
         .rgb
         .iter()
         .zip(&normals.face)
@@ -133,20 +133,27 @@ pub fn angular_error(normals: &Frame, reference: &Frame) -> Option<AngularError>
         .filter(|((_, &fa), (_, &fb))| is_object(fa) && is_object(fb))
         .map(|((a, _), (b, _))| angle_deg(*a, *b))
         .collect();
-    if angles.is_empty() {
-        return None;
+    AngularError::from_angles(angles)
+}
+
+impl AngularError {
+    /// Mean, 95th percentile and maximum of `angles` (degrees); `None` when empty.
+    pub fn from_angles(mut angles: Vec<f64>) -> Option<AngularError> {
+        if angles.is_empty() {
+            return None;
+        }
+        angles.sort_by(|a, b| a.total_cmp(b));
+        let n = angles.len();
+        let mean_deg = angles.iter().sum::<f64>() / n as f64;
+        // Nearest rank: the smallest value with at least 95 % of the values at or below it.
+        let rank = ((0.95 * n as f64).ceil() as usize).clamp(1, n);
+        Some(AngularError {
+            mean_deg,
+            p95_deg: angles[rank - 1],
+            max_deg: angles[n - 1],
+            pixels: n,
+        })
     }
-    angles.sort_by(|a, b| a.total_cmp(b));
-    let n = angles.len();
-    let mean_deg = angles.iter().sum::<f64>() / n as f64;
-    // Nearest rank: the smallest value with at least 95 % of the values at or below it.
-    let rank = ((0.95 * n as f64).ceil() as usize).clamp(1, n);
-    Some(AngularError {
-        mean_deg,
-        p95_deg: angles[rank - 1],
-        max_deg: angles[n - 1],
-        pixels: n,
-    })
 }
 
 #[cfg(test)]
