@@ -81,6 +81,38 @@ impl Aabb {
     }
 }
 
+/// What a view is fitted to: a point set's bounding box, and the radius of the smallest
+/// sphere about the box centre that holds every point. For a sphere mesh that radius is
+/// the sphere's (the box's half diagonal would be 1.73 times it), so a fitted view is
+/// filled by the object, not by the corners of its box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub aabb: Aabb,
+    /// Largest distance of a point from the box centre; zero for no points.
+    pub radius: f32,
+}
+
+impl Bounds {
+    /// The bounds of `points`.
+    pub fn of_points(points: &[Vec3]) -> Bounds {
+        let aabb = Aabb::from_points(points);
+        let c = aabb.centre();
+        let r2 = points
+            .iter()
+            .map(|p| p.distance_squared(c))
+            .fold(0.0f32, f32::max);
+        Bounds {
+            aabb,
+            radius: r2.sqrt(),
+        }
+    }
+
+    /// The centre of the box (and of the sphere).
+    pub fn centre(&self) -> Vec3 {
+        self.aabb.centre()
+    }
+}
+
 /// `gamma(n)` of Higham / pbrt: a bound on the relative error of `n` floating-point
 /// operations, `n u / (1 - n u)` with `u` the unit roundoff.
 #[inline]

@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::{Bvh, Counters, Intersect, Ray};
 use crate::error::{Error, Result};
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 use crate::mesh::PolyMesh;
 use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::smoothing::TriMesh;
@@ -132,7 +132,7 @@ pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
 }
 
 /// The ray set `kind` for a mesh with bounds `bounds`, `width * height` rays.
-pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
+pub fn rays(kind: RayKind, bounds: &Bounds, width: u32, height: u32) -> Vec<Ray> {
     match kind {
         RayKind::Coherent => {
             let cam = Camera::fit(bounds, DEFAULT_VIEW_DIRECTION, DEFAULT_FOV_DEGREES);
@@ -142,6 +142,7 @@ pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
                 .collect()
         }
         RayKind::Incoherent => {
+            let bounds = &bounds.aabb;
             let c = bounds.centre();
             let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
             let ext = bounds.extent();
@@ -229,7 +230,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
         }
     }
-    let rays = rays(cfg.rays, &mesh.bounds(), cfg.width, cfg.height);
+    let rays = rays(cfg.rays, &mesh.view_bounds(), cfg.width, cfg.height);
     let threads = pool.current_num_threads();
     let (hits, counters) = pool.install(|| trace_all(&bvh, &rays));
     let mut runs = Vec::with_capacity(RUNS);
@@ -304,7 +305,7 @@ mod tests {
         // Incoherent rays aim into the box: every one starts outside it, on the sphere.
         let b = mesh.bounds();
         let r = b.bounding_radius();
-        for ray in rays(RayKind::Incoherent, &b, 8, 8) {
+        for ray in rays(RayKind::Incoherent, &mesh.view_bounds(), 8, 8) {
             assert!(((ray.o - b.centre()).length() - 2.0 * r).abs() < 1e-4);
         }
     }

@@ -81,7 +81,7 @@ pub fn reference(
             mesh.name
         ))
     })?;
-    let mut scene = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+    let mut scene = scene.resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials);
     (scene.width, scene.height) = size;
     let surface = AnalyticSurface { analytic };
     let go = |pass| {

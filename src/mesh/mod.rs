@@ -13,7 +13,7 @@ pub mod validate;
 use glam::{DVec3, Vec3};
 
 use crate::error::{Error, Result};
-use crate::geometry::{newell_normal, Aabb};
+use crate::geometry::{newell_normal, Aabb, Bounds};
 pub use analytic::Analytic;
 
 /// A material as a mesh file states it (MTL), before the scene resolves it.
@@ -113,6 +113,11 @@ impl PolyMesh {
     /// Bounding box of the local positions.
     pub fn bounds(&self) -> Aabb {
         Aabb::from_points(&self.positions)
+    }
+
+    /// The bounds a view is fitted to: the box and the bounding sphere about its centre.
+    pub fn view_bounds(&self) -> Bounds {
+        Bounds::of_points(&self.positions)
     }
 
     /// Move the local origin to the bounding-box centre, so f32 positions are small.

@@ -3,7 +3,7 @@
 use glam::Vec3;
 
 use crate::accel::Ray;
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 
 /// Where the default view looks from, relative to the mesh centre (the bench's view).
 pub const DEFAULT_VIEW_DIRECTION: Vec3 = Vec3::new(0.35, 0.45, 1.0);
@@ -21,12 +21,12 @@ pub struct Camera {
 }
 
 impl Camera {
-    /// The view that fits `bounds` (its bounding sphere) in a `fov`-degree frustum, seen
-    /// from `direction`.
-    pub fn fit(bounds: &Aabb, direction: Vec3, fov_degrees: f32) -> Camera {
-        let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
-        let half = (fov_degrees * 0.5).to_radians();
-        let distance = 1.05 * r / half.sin();
+    /// The view that fits the bounding sphere of `bounds` (about the box centre, through
+    /// the farthest vertex) in a `fov`-degree frustum with 5 % to spare, seen from
+    /// `direction`: a sphere mesh covers about 70 % of a square image.
+    pub fn fit(bounds: &Bounds, direction: Vec3, fov_degrees: f32) -> Camera {
+        let r = bounds.radius.max(f32::MIN_POSITIVE);
+        let distance = Self::fit_distance(r, fov_degrees);
         let c = bounds.centre();
         Camera {
             eye: c + direction.normalize() * distance,
@@ -34,6 +34,12 @@ impl Camera {
             up: Vec3::Y,
             fov_degrees,
         }
+    }
+
+    /// How far from its centre a sphere of radius `r` must be seen to fit a
+    /// `fov`-degree frustum with 5 % to spare (the TUI's orbit divides it by its zoom).
+    pub fn fit_distance(r: f32, fov_degrees: f32) -> f32 {
+        1.05 * r / (fov_degrees * 0.5).to_radians().sin()
     }
 
     /// The camera's basis for a `width x height` image.
@@ -80,5 +86,43 @@ impl RayGen {
             o: self.eye,
             d: (self.forward + self.right * sx + self.up * sy).normalize(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::primitives;
+
+    /// The fraction of pixel-centre rays of a `size x size` image that hit the unit sphere.
+    fn unit_sphere_coverage(camera: &Camera, size: u32) -> f64 {
+        let gen = camera.rays(size, size);
+        let mut hits = 0;
+        for y in 0..size {
+            for x in 0..size {
+                let r = gen.ray(x as f32 + 0.5, y as f32 + 0.5);
+                // |o + t d| = 1 has a real root when the ray passes within 1 of the centre.
+                let b = r.o.dot(r.d);
+                if b * b - (r.o.length_squared() - 1.0) >= 0.0 && b < 0.0 {
+                    hits += 1;
+                }
+            }
+        }
+        hits as f64 / (size * size) as f64
+    }
+
+    #[test]
+    fn default_view_is_filled_by_a_sphere() {
+        let sphere = primitives::icosphere(3);
+        let bounds = Bounds::of_points(&sphere.positions);
+        assert!((bounds.radius - 1.0).abs() < 1e-5, "{}", bounds.radius);
+        let cam = Camera::fit(&bounds, DEFAULT_VIEW_DIRECTION, DEFAULT_FOV_DEGREES);
+        // Disc of angular radius asin(sin(20 deg) / 1.05) in a square of half-angle
+        // 20 deg: (tan 19.0 / tan 20)^2 pi / 4 = 0.70.
+        let f = unit_sphere_coverage(&cam, 128);
+        assert!((0.66..=0.74).contains(&f), "coverage {f}");
+        // A cube's bounding sphere is its half diagonal: the corners stay in view.
+        let cube = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        assert!((cube.radius - 3f32.sqrt()).abs() < 1e-6);
     }
 }

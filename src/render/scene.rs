@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 use super::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::error::{Error, Result};
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 use crate::mesh::MeshMaterial;
 
 /// How a light's contribution falls off with distance `d`.
@@ -298,7 +298,12 @@ impl SceneFile {
     }
 
     /// Resolve against a mesh: its bounds (local frame), world origin and MTL materials.
-    pub fn resolve(&self, bounds: &Aabb, origin: DVec3, mesh_materials: &[MeshMaterial]) -> Scene {
+    pub fn resolve(
+        &self,
+        bounds: &Bounds,
+        origin: DVec3,
+        mesh_materials: &[MeshMaterial],
+    ) -> Scene {
         let local = |p: [f64; 3]| (DVec3::from_array(p) - origin).as_vec3();
         let cam_file = self.camera.clone().unwrap_or_default();
         let fov = cam_file.fov.unwrap_or(DEFAULT_FOV_DEGREES);
@@ -314,7 +319,7 @@ impl SceneFile {
         }
         let falloff = self.falloff.unwrap_or_default();
         let centre = bounds.centre();
-        let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
+        let r = bounds.aabb.bounding_radius().max(f32::MIN_POSITIVE);
         let default_light = centre + Vec3::new(-0.5, 1.0, 0.8).normalize() * 3.0 * r;
         let lights = match &self.lights {
             Some(ls) => ls.clone(),
@@ -354,7 +359,7 @@ impl SceneFile {
                 height: g
                     .height
                     .map(|h| (h - origin.y) as f32)
-                    .unwrap_or(bounds.min.y),
+                    .unwrap_or(bounds.aabb.min.y),
                 material: material(None, &grey, Some(&g.material)),
             }
         });
@@ -459,7 +464,7 @@ mod tests {
 
     #[test]
     fn effects_follow_materials_and_lights() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[]);
         let fx = s.effects();
         assert!(fx.shadows && fx.specular && !fx.reflections);
@@ -473,7 +478,7 @@ mod tests {
 
     #[test]
     fn mtl_illum_is_honoured() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let mtl = |illum| MeshMaterial {
             name: "m".into(),
             ka: None,

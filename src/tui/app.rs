@@ -17,7 +17,7 @@ use crate::experiment::runner::Provenance;
 use crate::flow::RunConfig;
 use crate::mesh::{self, validate, PolyMesh};
 use crate::method::Method;
-use crate::render::camera::{DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
+use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::render::scene::{CameraFile, EffectsFile};
 use crate::render::SceneFile;
 
@@ -359,9 +359,9 @@ impl Default for Orbit {
 impl Orbit {
     /// The camera (world eye and target) looking at `mesh` from this orbit.
     pub fn camera(&self, mesh: &PolyMesh) -> CameraFile {
-        let b = mesh.bounds();
-        let r = b.bounding_radius().max(f32::MIN_POSITIVE);
-        let distance = 1.05 * r / (DEFAULT_FOV_DEGREES * 0.5).to_radians().sin() / self.zoom;
+        let b = mesh.view_bounds();
+        let r = b.radius.max(f32::MIN_POSITIVE);
+        let distance = Camera::fit_distance(r, DEFAULT_FOV_DEGREES) / self.zoom;
         let (yaw, pitch) = (self.yaw_deg.to_radians(), self.pitch_deg.to_radians());
         let dir = Vec3::new(
             pitch.cos() * yaw.sin(),
@@ -1276,8 +1276,9 @@ mod tests {
             camera: Some(Orbit::default().camera(&mesh)),
             ..Default::default()
         };
-        let ours = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
-        let theirs = SceneFile::default().resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+        let ours = scene.resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials);
+        let theirs =
+            SceneFile::default().resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials);
         assert!(ours.camera.eye.distance(theirs.camera.eye) < 1e-4);
         assert!(ours.camera.target.distance(theirs.camera.target) < 1e-6);
     }
