@@ -48,8 +48,10 @@ pub enum Scheme {
     Simple,
     /// Catmull-Clark on general polygon meshes.
     CatmullClark,
-    /// Loop on triangle meshes.
+    /// Loop on triangle meshes, with Loop's original weights (as OpenSubdiv).
     Loop,
+    /// Loop with Warren's simplified vertex weights.
+    LoopWarren,
 }
 
 /// A shading method and its parameters.
@@ -119,7 +121,7 @@ impl fmt::Display for Scheme {
         f.write_str(match self {
             Scheme::Simple => "simple",
             Scheme::CatmullClark => "catmull-clark",
-            Scheme::Loop => "loop",
+            Scheme::Loop | Scheme::LoopWarren => "loop",
         })
     }
 }
@@ -135,7 +137,15 @@ impl fmt::Display for Method {
                 scheme,
                 levels,
                 smooth,
-            } => write!(f, "{scheme}:{levels}{}", if smooth { "+phong" } else { "" }),
+            } => {
+                let weights = if scheme == Scheme::LoopWarren {
+                    ":warren"
+                } else {
+                    ""
+                };
+                let smooth = if smooth { "+phong" } else { "" };
+                write!(f, "{scheme}:{levels}{weights}{smooth}")
+            }
             Method::LagrangeCurve { samples, nodes } => {
                 write!(f, "lagrange-curve:{samples}")?;
                 match nodes {
@@ -153,8 +163,9 @@ impl fmt::Display for Method {
 }
 
 /// The method strings, for help texts and error messages.
-pub const SYNTAX: &str = "flat, phong[:area|angle], simple:N, catmull-clark:N, loop:N (each \
-optionally +phong), lagrange-curve:K[:chord], lagrange-quadratic[:pn|average|faces]";
+pub const SYNTAX: &str = "flat, phong[:area|angle], simple:N, catmull-clark:N, \
+loop:N[:warren] (each optionally +phong), lagrange-curve:K[:chord], \
+lagrange-quadratic[:pn|average|faces]";
 
 impl FromStr for Method {
     type Err = Error;
@@ -204,12 +215,14 @@ impl FromStr for Method {
                 })
             }
             "simple" | "catmull-clark" | "loop" => {
-                at_most(1)?;
+                at_most(if name == "loop" { 2 } else { 1 })?;
                 Method::Subdivide {
-                    scheme: match name {
-                        "simple" => Scheme::Simple,
-                        "catmull-clark" => Scheme::CatmullClark,
-                        _ => Scheme::Loop,
+                    scheme: match (name, params.get(1).copied()) {
+                        ("simple", _) => Scheme::Simple,
+                        ("catmull-clark", _) => Scheme::CatmullClark,
+                        (_, None | Some("loop")) => Scheme::Loop,
+                        (_, Some("warren")) => Scheme::LoopWarren,
+                        (_, Some(w)) => return Err(bad(&format!("unknown Loop weights '{w}'"))),
                     },
                     levels: number(params.first(), "level", 0, 8)?,
                     smooth,
@@ -256,6 +269,8 @@ mod tests {
             "catmull-clark:2",
             "catmull-clark:2+phong",
             "loop:3",
+            "loop:2:warren",
+            "loop:1:warren+phong",
             "simple:1+phong",
             "lagrange-curve:16",
             "lagrange-curve:8:chord",
@@ -277,30 +292,17 @@ mod tests {
 
     #[test]
     fn bad_strings_say_why() {
-        assert!("gouraud"
-            .parse::<Method>()
-            .unwrap_err()
-            .0
-            .contains("unknown method"));
-        assert!("simple"
-            .parse::<Method>()
-            .unwrap_err()
-            .0
-            .contains("missing level"));
-        assert!("loop:x"
-            .parse::<Method>()
-            .unwrap_err()
-            .0
-            .contains("not a whole number"));
-        assert!("phong+phong"
-            .parse::<Method>()
-            .unwrap_err()
-            .0
-            .contains("+phong"));
-        assert!("lagrange-quadratic:foo"
-            .parse::<Method>()
-            .unwrap_err()
-            .0
-            .contains("foo"));
+        for (s, why) in [
+            ("gouraud", "unknown method"),
+            ("simple", "missing level"),
+            ("loop:x", "not a whole number"),
+            ("phong+phong", "+phong"),
+            ("loop:1:foo", "foo"),
+            ("catmull-clark:1:warren", "too many"),
+            ("lagrange-quadratic:foo", "foo"),
+        ] {
+            let e = s.parse::<Method>().unwrap_err().0;
+            assert!(e.contains(why), "{s}: {e}");
+        }
     }
 }

@@ -19,6 +19,7 @@ fn one_level(scheme: Scheme, mesh: &PolyMesh) -> PolyMesh {
         Scheme::Simple => simple::subdivide(mesh),
         Scheme::CatmullClark => catmull_clark::subdivide(mesh),
         Scheme::Loop => loop_subdivision::subdivide(mesh),
+        Scheme::LoopWarren => subdivision::subdivide(mesh, scheme, 1).unwrap(),
     }
 }
 
@@ -44,7 +45,7 @@ fn expected_counts(scheme: Scheme, m: &PolyMesh) -> (usize, usize, usize) {
             4 * tris + (sum_n - 3 * tris),
         ),
         // Loop counts are those of the fan triangulation: n - 3 diagonals per polygon.
-        Scheme::Loop => {
+        Scheme::Loop | Scheme::LoopWarren => {
             let (e_t, f_t) = (e + sum_n - 3 * f, m.triangle_count());
             (v + e_t, 2 * e_t + 3 * f_t, 4 * f_t)
         }

@@ -123,6 +123,22 @@ impl EdgeMap {
     /// more; an isolated vertex has none. Subdivision keeps vertices of several fans fixed,
     /// since no single ring of neighbours describes the surface there.
     pub fn vertex_fans(&self, mesh: &PolyMesh) -> Vec<u32> {
+        let fan = self.corner_fans(mesh, |_| true);
+        // Each fan has one root corner, a corner of its vertex.
+        let mut fans = vec![0u32; mesh.positions.len()];
+        for (s, &root) in fan.iter().enumerate() {
+            if root as usize == s {
+                fans[mesh.indices[s] as usize] += 1;
+            }
+        }
+        fans
+    }
+
+    /// The fan of every face corner (laid out like `PolyMesh::indices`), named by one of
+    /// its corners: corners of a vertex are joined across the edges `joins` accepts among
+    /// those that exactly two faces share. Smooth-by-angle splits vertices by these fans,
+    /// with the creases left out of `joins`.
+    pub fn corner_fans(&self, mesh: &PolyMesh, joins: impl Fn(usize) -> bool) -> Vec<u32> {
         let mut parent: Vec<u32> = (0..mesh.indices.len() as u32).collect();
         fn find(p: &mut [u32], mut x: u32) -> u32 {
             while p[x as usize] != x {
@@ -138,6 +154,9 @@ impl EdgeMap {
         };
         for e in 0..self.edge_count() {
             let &[a, b] = self.uses(e) else { continue };
+            if !joins(e) {
+                continue;
+            }
             for off_a in 0..2 {
                 let sa = slot(&a, off_a);
                 let va = mesh.indices[sa as usize];
@@ -150,13 +169,9 @@ impl EdgeMap {
                 }
             }
         }
-        // Unions only join corners of one vertex, so each root is one fan of its vertex.
-        let mut fans = vec![0u32; mesh.positions.len()];
-        for s in 0..mesh.indices.len() as u32 {
-            if find(&mut parent, s) == s {
-                fans[mesh.indices[s as usize] as usize] += 1;
-            }
-        }
-        fans
+        // Unions only join corners of one vertex, so each root is a corner of its vertex.
+        (0..mesh.indices.len() as u32)
+            .map(|s| find(&mut parent, s))
+            .collect()
     }
 }

@@ -8,8 +8,9 @@
 //!
 //! - Face point: the mean of the face's vertices.
 //! - Edge point, edge of exactly two faces: the mean of its two endpoints and the two face
-//!   points. Sharp edges (a boundary, one face; a non-manifold fin, three or more faces)
-//!   take their midpoint, so a fin does not pull its faces together.
+//!   points. Sharp edges (a boundary, one face; a non-manifold fin, three or more faces;
+//!   a crease of smooth-by-angle, see [`super::crease`]) take their midpoint, so a fin does
+//!   not pull its faces together.
 //! - Vertex point, smooth vertex of valence n (edges around it):
 //!   `(Q + 2R + (n - 3) S) / n`, Q the mean of the adjacent face points, R the mean of the
 //!   ORIGINAL midpoints of the adjacent edges (not the new edge points: averaging those
@@ -32,14 +33,21 @@
 
 use glam::Vec3;
 
+use super::crease::Creases;
 use super::subdivision::{child, child_materials, crease_point, vertex_rules, VertexRule};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
 
 /// One level of Catmull-Clark subdivision of `mesh`.
 pub fn subdivide(mesh: &PolyMesh) -> PolyMesh {
+    subdivide_creased(mesh, &Creases::default()).0
+}
+
+/// One level with `creases` sharp, and the creases of the result.
+pub fn subdivide_creased(mesh: &PolyMesh, creases: &Creases) -> (PolyMesh, Creases) {
     let edges = EdgeMap::new(mesh);
-    let rules = vertex_rules(mesh, &edges, true);
+    let sharp = creases.sharp_edges(&edges);
+    let rules = vertex_rules(mesh, &edges, &sharp, true);
     let p = &mesh.positions;
     let (v_count, e_count, f_count) = (p.len(), edges.edge_count(), mesh.face_count());
 
@@ -69,7 +77,7 @@ pub fn subdivide(mesh: &PolyMesh) -> PolyMesh {
             r_count[v as usize] += 1;
         }
         positions.push(match edges.uses(e) {
-            [u, w] => {
+            [u, w] if !sharp[e] => {
                 0.5 * mid + 0.25 * (face_points[u.face as usize] + face_points[w.face as usize])
             }
             _ => mid,
@@ -108,5 +116,9 @@ pub fn subdivide(mesh: &PolyMesh) -> PolyMesh {
         }
     }
     let face_materials = child_materials(mesh, |f| mesh.face(f).len());
-    child(mesh, positions, face_starts, indices, face_materials)
+    let child_creases = creases.children(&edges, v_count);
+    (
+        child(mesh, positions, face_starts, indices, face_materials),
+        child_creases,
+    )
 }

@@ -5,6 +5,7 @@
 //! [`ShadingField`] trait the renderer is generic over, and the dispatch from [`Method`].
 
 pub mod catmull_clark;
+pub mod crease;
 pub mod flat;
 pub mod lagrange_curve;
 pub mod lagrange_quadratic;
@@ -24,6 +25,8 @@ use crate::mesh::topology::EdgeMap;
 use crate::mesh::validate::is_degenerate;
 use crate::mesh::PolyMesh;
 use crate::method::Method;
+use crease::Creases;
+pub use crease::SmoothAngle;
 
 /// Triangles ready for tracing: the polygons of a mesh fan-triangulated, degenerate
 /// faces and triangles left out.
@@ -186,6 +189,8 @@ impl Field {
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub method: Method,
+    /// The smooth angle it was prepared with (off: the paper's rule).
+    pub smooth_angle: SmoothAngle,
     pub mesh: TriMesh,
     pub field: Field,
     /// Polygons of the mesh as the method left it (after any subdivision).
@@ -208,26 +213,48 @@ impl Prepared {
     }
 }
 
-/// Prepare `mesh` for rendering with `method`.
+/// Prepare `mesh` for rendering with `method`, normals averaged across every edge (the
+/// paper's rule).
 pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
+    prepare_with(mesh, method, SmoothAngle::OFF)
+}
+
+/// Prepare `mesh` for rendering with `method`, the edges sharper than `smooth_angle`
+/// creases (see [`crease`]): split normals for the smooth modes, sharp edges for
+/// subdivision.
+pub fn prepare_with(
+    mesh: &PolyMesh,
+    method: Method,
+    smooth_angle: SmoothAngle,
+) -> Result<Prepared> {
     let start = Instant::now();
+    let creases = if smooth_angle.is_off() {
+        Creases::default()
+    } else {
+        Creases::by_angle(mesh, &EdgeMap::new(mesh), smooth_angle)
+    };
     // Subdivision changes the mesh, then shades it like any other: flat, as the paper
     // does, or with `+phong` the vertex normals of the finer mesh.
-    let (poly, shading) = match method {
+    let (mut poly, creases, shading) = match method {
         Method::Subdivide {
             scheme,
             levels,
             smooth,
-        } => (
-            Cow::Owned(subdivision::subdivide(mesh, scheme, levels)?),
-            if smooth {
+        } => {
+            let (sub, creases) = subdivision::subdivide_creased(mesh, scheme, levels, creases)?;
+            let shading = if smooth {
                 Method::Phong(crate::method::NormalWeight::Mean)
             } else {
                 Method::Flat
-            },
-        ),
-        m => (Cow::Borrowed(mesh), m),
+            };
+            (Cow::Owned(sub), creases, shading)
+        }
+        m => (Cow::Borrowed(mesh), creases, m),
     };
+    // Normals split along the creases; flat shading has no vertex normals to split.
+    if shading != Method::Flat && !creases.is_empty() {
+        poly = Cow::Owned(crease::split_at_creases(&poly, &creases).into_owned());
+    }
     let tri = TriMesh::from_poly(&poly);
     let field = match shading {
         Method::Flat | Method::Subdivide { .. } => Field::Flat(flat::FlatField),
@@ -241,6 +268,7 @@ pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
     };
     Ok(Prepared {
         method,
+        smooth_angle,
         faces: poly.face_count(),
         vertices: poly.positions.len(),
         mesh: tri,

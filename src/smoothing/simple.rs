@@ -22,12 +22,19 @@
 
 use glam::Vec3;
 
+use super::crease::Creases;
 use super::subdivision::{child, child_materials};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
 
 /// One level of midpoint subdivision of `mesh`.
 pub fn subdivide(mesh: &PolyMesh) -> PolyMesh {
+    subdivide_creased(mesh, &Creases::default()).0
+}
+
+/// One level, and the halves of `creases` (nothing moves, so they only matter to a
+/// `+phong` pass).
+pub fn subdivide_creased(mesh: &PolyMesh, creases: &Creases) -> (PolyMesh, Creases) {
     let edges = EdgeMap::new(mesh);
     let v_count = mesh.positions.len();
     let e_base = v_count as u32;
@@ -80,5 +87,8 @@ pub fn subdivide(mesh: &PolyMesh) -> PolyMesh {
             n
         }
     });
-    child(mesh, positions, face_starts, indices, face_materials)
+    (
+        child(mesh, positions, face_starts, indices, face_materials),
+        creases.children(&edges, v_count),
+    )
 }

@@ -7,6 +7,8 @@
 
 use glam::Vec3;
 
+use super::crease::Creases;
+use super::loop_subdivision::LoopWeights;
 use super::{catmull_clark, loop_subdivision, simple};
 use crate::error::Result;
 use crate::mesh::topology::EdgeMap;
@@ -21,6 +23,17 @@ pub const MAX_CORNERS: u64 = 1 << 28;
 /// Subdivide `mesh` `levels` times with `scheme`. Fails before any work when the result
 /// would exceed [`MAX_CORNERS`].
 pub fn subdivide(mesh: &PolyMesh, scheme: Scheme, levels: u32) -> Result<PolyMesh> {
+    Ok(subdivide_creased(mesh, scheme, levels, Creases::default())?.0)
+}
+
+/// [`subdivide`] with `creases` kept infinitely sharp at every level; also returns the
+/// creases of the result (for a shading pass that splits its normals along them).
+pub fn subdivide_creased(
+    mesh: &PolyMesh,
+    scheme: Scheme,
+    levels: u32,
+    creases: Creases,
+) -> Result<(PolyMesh, Creases)> {
     let corners = predicted_corners(mesh, scheme, levels);
     if corners > MAX_CORNERS {
         return Err(crate::err!(
@@ -29,14 +42,15 @@ pub fn subdivide(mesh: &PolyMesh, scheme: Scheme, levels: u32) -> Result<PolyMes
             mesh.name
         ));
     }
-    let step = match scheme {
-        Scheme::Simple => simple::subdivide,
-        Scheme::CatmullClark => catmull_clark::subdivide,
-        Scheme::Loop => loop_subdivision::subdivide,
-    };
-    let mut out = mesh.clone();
+    let mut out = (mesh.clone(), creases);
     for _ in 0..levels {
-        out = step(&out);
+        let (m, c) = &out;
+        out = match scheme {
+            Scheme::Simple => simple::subdivide_creased(m, c),
+            Scheme::CatmullClark => catmull_clark::subdivide_creased(m, c),
+            Scheme::Loop => loop_subdivision::subdivide_creased(m, c, LoopWeights::Loop),
+            Scheme::LoopWarren => loop_subdivision::subdivide_creased(m, c, LoopWeights::Warren),
+        };
     }
     Ok(out)
 }
@@ -48,7 +62,7 @@ fn predicted_corners(mesh: &PolyMesh, scheme: Scheme, levels: u32) -> u64 {
         return mesh.indices.len() as u64;
     }
     let first = match scheme {
-        Scheme::Loop => 12 * mesh.triangle_count() as u64,
+        Scheme::Loop | Scheme::LoopWarren => 12 * mesh.triangle_count() as u64,
         Scheme::Simple | Scheme::CatmullClark => 4 * mesh.indices.len() as u64,
     };
     first.saturating_mul(4u64.saturating_pow(levels - 1))
@@ -74,14 +88,20 @@ pub fn is_sharp(edges: &EdgeMap, e: usize) -> bool {
     edges.uses(e).len() != 2
 }
 
-/// The rule of every vertex of `mesh`. With `fix_corners`, a crease vertex that belongs to a
+/// The rule of every vertex of `mesh`, `sharp` telling for each edge whether it is sharp
+/// (see [`Creases::sharp_edges`]). With `fix_corners`, a crease vertex that belongs to a
 /// single face stays fixed (Catmull-Clark's corner rule, which keeps a quad patch's corners).
-pub fn vertex_rules(mesh: &PolyMesh, edges: &EdgeMap, fix_corners: bool) -> Vec<VertexRule> {
+pub fn vertex_rules(
+    mesh: &PolyMesh,
+    edges: &EdgeMap,
+    sharp_edges: &[bool],
+    fix_corners: bool,
+) -> Vec<VertexRule> {
     let n = mesh.positions.len();
     let mut sharp = vec![0u32; n];
     let mut along = vec![[u32::MAX; 2]; n];
     for (e, &[a, b]) in edges.edges.iter().enumerate() {
-        if !is_sharp(edges, e) {
+        if !sharp_edges[e] {
             continue;
         }
         for (v, other) in [(a, b), (b, a)] {
