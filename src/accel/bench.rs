@@ -19,7 +19,7 @@ use serde::Serialize;
 use super::packet::PACKET_RAYS;
 use super::{Bvh, Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 use crate::mesh::PolyMesh;
 use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::smoothing::TriMesh;
@@ -167,7 +167,7 @@ pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
 }
 
 /// The ray set `kind` for a mesh with bounds `bounds`, `width * height` rays.
-pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
+pub fn rays(kind: RayKind, bounds: &Bounds, width: u32, height: u32) -> Vec<Ray> {
     match kind {
         RayKind::Coherent | RayKind::Packet => {
             let cam = Camera::fit(bounds, DEFAULT_VIEW_DIRECTION, DEFAULT_FOV_DEGREES);
@@ -177,6 +177,7 @@ pub fn rays(kind: RayKind, bounds: &Aabb, width: u32, height: u32) -> Vec<Ray> {
                 .collect()
         }
         RayKind::Incoherent => {
+            let bounds = &bounds.aabb;
             let c = bounds.centre();
             let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
             let ext = bounds.extent();
@@ -328,7 +329,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     // Read the rays first: a bad file fails before the builds.
     let (rays, size, file) = match &cfg.rays {
         RaySource::Set(kind) => (
-            rays(*kind, &mesh.bounds(), cfg.width, cfg.height),
+            rays(*kind, &mesh.view_bounds(), cfg.width, cfg.height),
             Some((cfg.width, cfg.height)),
             None,
         ),
@@ -455,7 +456,7 @@ mod tests {
         // Incoherent rays aim into the box: every one starts outside it, on the sphere.
         let b = mesh.bounds();
         let r = b.bounding_radius();
-        for ray in rays(RayKind::Incoherent, &b, 8, 8) {
+        for ray in rays(RayKind::Incoherent, &mesh.view_bounds(), 8, 8) {
             assert!(((ray.o - b.centre()).length() - 2.0 * r).abs() < 1e-4);
         }
     }
@@ -504,7 +505,7 @@ mod tests {
     #[test]
     fn a_ray_file_traces_as_the_same_generated_set() {
         let mesh = crate::mesh::load("builtin:icosphere:2").unwrap();
-        let set = rays(RayKind::Incoherent, &mesh.bounds(), 16, 16);
+        let set = rays(RayKind::Incoherent, &mesh.view_bounds(), 16, 16);
         let flat: Vec<f32> = set
             .iter()
             .flat_map(|r| r.o.to_array().into_iter().chain(r.d.to_array()))

@@ -799,7 +799,7 @@ mod tests {
     fn every_kernel_answers_the_same() {
         let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
         let tris = crate::accel::bench::corners(&mesh);
-        let b = mesh.bounds();
+        let b = mesh.view_bounds();
         let rays = crate::accel::bench::rays(crate::accel::bench::RayKind::Incoherent, &b, 64, 32);
         let mut bvh = Bvh::build(&tris);
         let kernels: Vec<Kernel> = [Kernel::Baseline, Kernel::Avx2]

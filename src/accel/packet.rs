@@ -181,8 +181,8 @@ mod tests {
         let tris = bench::corners(&mesh);
         let mut bvh = Bvh::build(&tris);
         let (w, h) = (48, 32);
-        let coherent = bench::rays(RayKind::Coherent, &mesh.bounds(), w, h);
-        let incoherent = bench::rays(RayKind::Incoherent, &mesh.bounds(), 16, 16);
+        let coherent = bench::rays(RayKind::Coherent, &mesh.view_bounds(), w, h);
+        let incoherent = bench::rays(RayKind::Incoherent, &mesh.view_bounds(), 16, 16);
         let mut shared = 0;
         for kernel in [Kernel::Baseline, Kernel::Avx2] {
             if !kernel.is_supported() {
