@@ -88,7 +88,7 @@ pub fn run(
     let method = cfg.method.unwrap_or(Method::Flat);
     let mut scene = cfg
         .scene
-        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials)?;
     if let Some((w, h)) = cfg.size {
         scene.width = w;
         scene.height = h;

@@ -159,7 +159,8 @@ fn pixels_match_the_papers_equations() {
     let (frame, _) = render(&m, text, SIZE, Pass::Shaded);
     let scene = SceneFile::parse(text)
         .unwrap()
-        .resolve(&m.bounds(), m.origin, &m.materials);
+        .resolve(&m.bounds(), m.origin, &m.materials)
+        .unwrap();
     let prepared = smoothing::prepare(&m, Method::Flat).unwrap();
     let tris: Vec<[Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
         .map(|t| prepared.mesh.corners(t))

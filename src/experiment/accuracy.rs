@@ -53,7 +53,7 @@ impl Surface for AnalyticSurface {
         self.hit(ray, t_max).is_some()
     }
 
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
         hit.p
     }
 }
@@ -81,7 +81,7 @@ pub fn reference(
             mesh.name
         ))
     })?;
-    let mut scene = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+    let mut scene = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials)?;
     (scene.width, scene.height) = size;
     let surface = AnalyticSurface { analytic };
     let go = |pass| {

@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::scene::{Material, Scene};
+use super::scene::{Material, Scene, MAX_DEPTH};
 use super::surface::{Surface, SurfaceHit};
 use crate::accel::offset::offset_ray_origin;
 use crate::accel::{Counters, Ray};
@@ -80,7 +80,8 @@ impl<S: Surface> Integrator<'_, S> {
         let v = -ray.d;
         // Face both normals to the viewer: open and inconsistently wound meshes show their
         // back sides lit like their front sides.
-        let ng = if hit.ng.dot(v) < 0.0 { -hit.ng } else { hit.ng };
+        let back_facing = hit.ng.dot(v) < 0.0;
+        let ng = if back_facing { -hit.ng } else { hit.ng };
         let ns = if hit.ns.dot(ng) < 0.0 {
             -hit.ns
         } else {
@@ -101,7 +102,7 @@ impl<S: Surface> Integrator<'_, S> {
             if SHADOWS && light.casts_shadows {
                 let shadow_from = *shadow_from.get_or_insert_with(|| {
                     if self.shadow_terminator && hit.face != GROUND_FACE {
-                        self.surface.shadow_point(&hit)
+                        self.surface.shadow_point(&hit, back_facing)
                     } else {
                         hit.p
                     }
@@ -130,7 +131,9 @@ impl<S: Surface> Integrator<'_, S> {
             }
         }
         // Equation 4: the mirror ray.
-        if REFLECT && m.reflectivity > 0.0 && depth < self.scene.max_depth {
+        // The depth is capped here too: a scene built in code skips the file's check, and
+        // each bounce is a stack frame.
+        if REFLECT && m.reflectivity > 0.0 && depth < self.scene.max_depth.min(MAX_DEPTH) {
             let d = (ray.d - 2.0 * ray.d.dot(ns) * ns).normalize();
             let o = offset_ray_origin(hit.p, hit.p_error, ng, d);
             n.reflection += 1;
@@ -138,5 +141,281 @@ impl<S: Surface> Integrator<'_, S> {
             colour += m.reflectivity * seen;
         }
         (colour, hit.face)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::DVec3;
+
+    use super::*;
+    use crate::accel::Counters;
+    use crate::flow::{self, RunConfig};
+    use crate::geometry::Aabb;
+    use crate::mesh::{self, PolyMesh};
+    use crate::method::Method;
+    use crate::render::scene::{Falloff, SceneFile};
+    use crate::render::{Frame, Pass};
+    use crate::smoothing::phong::PhongField;
+    use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
+
+    /// Mirror planes `z = 0` (facing +z) and, with `two`, `z = 2` (facing -z): a ray
+    /// between them bounces until the depth limit.
+    struct Mirrors {
+        two: bool,
+    }
+
+    impl Surface for Mirrors {
+        fn intersect(&self, ray: &Ray, t_max: f32, _: &mut Counters) -> Option<SurfaceHit> {
+            let planes: &[(f32, f32)] = if self.two {
+                &[(0.0, 1.0), (2.0, -1.0)]
+            } else {
+                &[(0.0, 1.0)]
+            };
+            planes
+                .iter()
+                .map(|&(z, nz)| ((z - ray.o.z) / ray.d.z, nz))
+                .filter(|&(t, _)| t > 1e-4 && t < t_max)
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(t, nz)| SurfaceHit {
+                    t,
+                    p: ray.o + ray.d * t,
+                    p_error: Vec3::splat(1e-6),
+                    ng: Vec3::new(0.0, 0.0, nz),
+                    ns: Vec3::new(0.0, 0.0, nz),
+                    tri: 0,
+                    b: Vec3::ZERO,
+                    face: 0,
+                    material: 0,
+                })
+        }
+        fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+            self.intersect(ray, t_max, c).is_some()
+        }
+        fn shadow_point(&self, hit: &SurfaceHit, _: bool) -> Vec3 {
+            hit.p
+        }
+    }
+
+    fn scene(text: &str) -> Scene {
+        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        SceneFile::parse(text)
+            .unwrap()
+            .resolve(&b, DVec3::ZERO, &[])
+            .unwrap()
+    }
+
+    fn trace(surface: &impl Surface, scene: &Scene, ray: Ray) -> (Vec3, RayCounts) {
+        let it = Integrator {
+            surface,
+            scene,
+            shadow_terminator: true,
+        };
+        let mut n = RayCounts::default();
+        let (c, _) = it.trace::<true, true, true>(&ray, 0, &mut n);
+        (c, n)
+    }
+
+    /// Equation 2 with each falloff, by hand: a light at distance 5 from the hit, at
+    /// `cos = 0.8` to the normal, radiance 2, `kd = 0.5` white, ambient `0.1 * 0.2`.
+    #[test]
+    fn falloff_modes_match_the_equation_by_hand() {
+        let ray = Ray {
+            o: Vec3::new(0.0, 0.0, 5.0),
+            d: Vec3::NEG_Z,
+        };
+        for (mode, factor) in [
+            ("linear", 1.0 / 5.0),
+            ("none", 1.0),
+            ("inverse-square", 1.0 / 25.0),
+        ] {
+            let s = scene(&format!(
+                "falloff = \"{mode}\"\nambient = [0.2, 0.2, 0.2]\n\
+                 [material]\ncolor = [1.0, 1.0, 1.0]\nka = 0.1\nkd = 0.5\nks = 0\n\
+                 [[lights]]\nposition = [3.0, 0.0, 4.0]\nintensity = 2.0\n"
+            ));
+            let (c, n) = trace(&Mirrors { two: false }, &s, ray);
+            let want = 0.1 * 0.2 + 2.0 * 0.5 * 0.8 * factor;
+            assert!(
+                (c - Vec3::splat(want)).abs().max_element() < 1e-6,
+                "{mode}: {c} vs {want}"
+            );
+            assert_eq!(n.shadow, 1, "{mode}");
+        }
+        assert_eq!(Falloff::InverseSquare.factor(4.0), 1.0 / 16.0);
+    }
+
+    /// Between two mirrors with ambient light only, the ray sees `ia ka` at every bounce,
+    /// weighted by `r^k`, for bounces `0..=max_depth`.
+    #[test]
+    fn reflection_depth_matches_the_sum_by_hand() {
+        let ray = Ray {
+            o: Vec3::new(0.0, 0.0, 1.0),
+            d: Vec3::new(0.6, 0.0, -0.8),
+        };
+        for depth in [0u32, 1, 2, 5] {
+            let s = scene(&format!(
+                "max_depth = {depth}\nambient = [1.0, 1.0, 1.0]\nlights = []\n\
+                 [material]\ncolor = [1.0, 1.0, 1.0]\nka = 0.25\nkd = 0\nks = 0\n\
+                 reflectivity = 0.5\n"
+            ));
+            let (c, n) = trace(&Mirrors { two: true }, &s, ray);
+            let want: f32 = (0..=depth).map(|k| 0.25 * 0.5f32.powi(k as i32)).sum();
+            assert!((c.x - want).abs() < 1e-6, "depth {depth}: {c} vs {want}");
+            assert_eq!(n.reflection, depth as u64);
+        }
+    }
+
+    /// A scene file cannot ask for a recursion deeper than the cap, and a scene built in
+    /// code that does is traced to the cap: neither overflows the stack.
+    #[test]
+    fn reflection_depth_is_bounded() {
+        let e = SceneFile::parse("max_depth = 100000\n[material]\nreflectivity = 1.0")
+            .unwrap_err()
+            .0;
+        assert!(e.contains("max_depth") && e.contains("64"), "{e}");
+        let mut s = scene("lights = []\n[material]\nreflectivity = 1.0\n");
+        s.max_depth = 100_000;
+        let (c, n) = trace(
+            &Mirrors { two: true },
+            &s,
+            Ray {
+                o: Vec3::new(0.0, 0.0, 1.0),
+                d: Vec3::NEG_Z,
+            },
+        );
+        assert_eq!(n.reflection, MAX_DEPTH as u64);
+        assert!(c.is_finite());
+    }
+
+    /// The upper half of `icosphere:1`: an open cap, wound outward.
+    fn open_cap() -> PolyMesh {
+        let sphere = mesh::load("builtin:icosphere:1").unwrap();
+        let faces: Vec<Vec<u32>> = sphere
+            .faces()
+            .filter(|f| {
+                f.iter()
+                    .map(|&i| sphere.positions[i as usize].y)
+                    .sum::<f32>()
+                    > 0.0
+            })
+            .map(|f| f.to_vec())
+            .collect();
+        PolyMesh::from_faces("cap", sphere.positions.clone(), &faces)
+    }
+
+    fn render(m: &PolyMesh, method: Method, scene: &str) -> Frame {
+        let cfg = RunConfig {
+            method: Some(method),
+            scene: SceneFile::parse(scene).unwrap(),
+            size: Some((48, 48)),
+            threads: 1,
+            pass: Pass::Shaded,
+            ..Default::default()
+        };
+        flow::run(m, &cfg, None, None).unwrap().frame
+    }
+
+    fn differing(a: &Frame, b: &Frame) -> usize {
+        a.rgb.iter().zip(&b.rgb).filter(|(x, y)| x != y).count()
+    }
+
+    /// Seen and lit from inside, nothing can shadow the cap (the segment from an inner
+    /// light to the sphere stays inside it): shadows must change no pixel. The terminator
+    /// point from the normals as wound lies outside the cap, behind it from the viewer.
+    #[test]
+    fn back_facing_hits_do_not_shadow_themselves() {
+        let m = open_cap();
+        let view = "[camera]\neye = [0.0, -0.3, 0.0]\ntarget = [0.0, 1.0, 0.1]\nfov = 120\n\
+                    [[lights]]\nposition = [0.2, -0.1, 0.1]\n";
+        let on = render(&m, Method::Phong(Default::default()), view);
+        let off = render(
+            &m,
+            Method::Phong(Default::default()),
+            &format!("[effects]\nshadows = false\n{view}"),
+        );
+        let object = on.face.iter().filter(|&&f| f != NO_FACE).count();
+        assert!(object > 1000, "{object} object pixels");
+        assert_eq!(differing(&on, &off), 0);
+    }
+
+    fn phong_of(name: &str) -> (TriMesh, PhongField) {
+        let m = mesh::load(name).unwrap();
+        (
+            TriMesh::from_poly(&m),
+            PhongField::new(&m, Default::default()),
+        )
+    }
+
+    /// At a corner the terminator point is the corner. Inside a curved triangle it lies
+    /// above the flat triangle and moves towards (or past) every corner's tangent plane.
+    /// It need not clear all three planes: Hanika's point blends the three projections
+    /// barycentrically, and at the centroids of `icosphere:1` it stays about 0.002 below
+    /// each plane, which this test also pins down.
+    #[test]
+    fn terminator_point_is_the_corner_at_corners_and_moves_towards_every_tangent_plane() {
+        let (tm, field) = phong_of("builtin:icosphere:1");
+        let (mut lifted, mut below_a_plane) = (0, 0);
+        for tri in 0..tm.tris.len() as u32 {
+            let c = tm.corners(tri);
+            let normals = field.corner_normals(&tm, tri);
+            for k in 0..3 {
+                let mut b = Vec3::ZERO;
+                b[k] = 1.0;
+                let hit = SurfacePoint { tri, b, p: c[k] };
+                assert_eq!(field.shadow_point(&tm, &hit, false), c[k]);
+            }
+            for b in [
+                Vec3::splat(1.0 / 3.0),
+                Vec3::new(0.6, 0.3, 0.1),
+                Vec3::new(0.1, 0.1, 0.8),
+                Vec3::new(0.5, 0.5, 0.0),
+            ] {
+                let p = c[0] * b.x + c[1] * b.y + c[2] * b.z;
+                let q = field.shadow_point(&tm, &SurfacePoint { tri, b, p }, false);
+                for k in 0..3 {
+                    let (before, after) = ((p - c[k]).dot(normals[k]), (q - c[k]).dot(normals[k]));
+                    assert!(
+                        after > before,
+                        "tri {tri} b {b}: plane {k} {before} -> {after}"
+                    );
+                    below_a_plane += usize::from(after < -1e-4);
+                }
+                let lift = (q - p).dot(tm.face_normal(tri));
+                assert!(lift > 0.0, "tri {tri} b {b}: {lift}");
+                lifted += usize::from(lift > 1e-3);
+            }
+        }
+        assert_eq!(lifted, 4 * tm.tris.len());
+        assert!(
+            below_a_plane > 0,
+            "the blend clears every plane: tighten the doc"
+        );
+    }
+
+    /// A light grazing `icosphere:1`: phong shading lights points the flat facets put in
+    /// their own shadow. The terminator fix removes most of those; flat shading has no
+    /// curved surface, so the fix changes none of its bits.
+    #[test]
+    fn the_terminator_fix_reduces_self_shadowing_and_leaves_flat_alone() {
+        let m = mesh::load("builtin:icosphere:1").unwrap();
+        let light = "[camera]\neye = [0.0, 0.0, 3.0]\n[[lights]]\nposition = [40.0, 0.0, 3.0]\n";
+        let fix = |on: bool, shadows: bool| {
+            format!("[effects]\nshadow_terminator = {on}\nshadows = {shadows}\n{light}")
+        };
+        let phong = Method::Phong(Default::default());
+        let unshadowed = render(&m, phong, &fix(true, false));
+        let with_fix = differing(&render(&m, phong, &fix(true, true)), &unshadowed);
+        let without = differing(&render(&m, phong, &fix(false, true)), &unshadowed);
+        assert!(
+            without > 20,
+            "{without} self-shadowed pixels without the fix"
+        );
+        assert!(
+            with_fix * 2 < without,
+            "{with_fix} with the fix, {without} without"
+        );
+        let flat = |on| render(&m, Method::Flat, &fix(on, true));
+        assert_eq!(flat(true), flat(false));
     }
 }

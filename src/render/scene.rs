@@ -16,6 +16,45 @@ use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::mesh::MeshMaterial;
 
+/// The deepest mirror recursion a scene may ask for. The Whitted tracer recurses once per
+/// bounce, so this bounds its stack; beyond a few bounces a mirror adds nothing visible.
+pub const MAX_DEPTH: u32 = 64;
+/// The most lights a scene may have: each costs a shadow ray per hit.
+pub const MAX_LIGHTS: usize = 256;
+/// The largest image side, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+/// The most pixels an image may have (8192 x 8192): a frame holds colour, normals, depth
+/// and polygon ids per pixel, so this keeps one frame to a few GB at most.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
+
+/// Check an image size against [`MAX_IMAGE_SIDE`] and [`MAX_IMAGE_PIXELS`] before any
+/// frame is allocated.
+pub fn check_image_size(width: u32, height: u32) -> std::result::Result<(), String> {
+    let pixels = width as u64 * height as u64;
+    if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        Err(format!(
+            "{width}x{height}: each side must be in 1..={MAX_IMAGE_SIDE}"
+        ))
+    } else if pixels > MAX_IMAGE_PIXELS {
+        Err(format!(
+            "{width}x{height} is {pixels} pixels, at most {MAX_IMAGE_PIXELS}"
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// An error naming `key` when one of `values` is NaN or infinite.
+fn finite<'a, T: Copy + Into<f64> + std::fmt::Display + 'a>(
+    key: &str,
+    values: impl IntoIterator<Item = &'a T>,
+) -> Result<()> {
+    match values.into_iter().find(|&&v| !v.into().is_finite()) {
+        Some(v) => Err(Error::new(format!("{key}: {v} is not a finite number"))),
+        None => Ok(()),
+    }
+}
+
 /// How a light's contribution falls off with distance `d`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -254,19 +293,46 @@ impl SceneFile {
             _ => Ok(()),
         };
         for (key, v) in [("width", self.width), ("height", self.height)] {
-            if v == Some(0) || v.is_some_and(|v| v > 16384) {
-                return Err(Error::new(format!("{key} must be in 1..=16384")));
+            if v == Some(0) || v.is_some_and(|v| v > MAX_IMAGE_SIDE) {
+                return Err(Error::new(format!("{key} must be in 1..={MAX_IMAGE_SIDE}")));
             }
         }
+        check_image_size(self.width.unwrap_or(512), self.height.unwrap_or(512))
+            .map_err(|e| Error::new(format!("width x height: {e}")))?;
+        if let Some(d) = self.max_depth.filter(|&d| d > MAX_DEPTH) {
+            return Err(Error::new(format!(
+                "max_depth must be at most {MAX_DEPTH}, not {d}"
+            )));
+        }
+        finite("background", self.background.iter().flatten())?;
+        finite("ambient", self.ambient.iter().flatten())?;
         if let Some(c) = &self.camera {
+            finite("camera.eye", c.eye.iter().flatten())?;
+            finite("camera.target", c.target.iter().flatten())?;
+            finite("camera.up", c.up.iter().flatten())?;
             if c.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
                 return Err(Error::new("camera.fov must be in (0, 180) degrees"));
             }
         }
-        for (i, l) in self.lights.iter().flatten().enumerate() {
+        let lights = self.lights.as_deref().unwrap_or_default();
+        if lights.len() > MAX_LIGHTS {
+            return Err(Error::new(format!(
+                "lights: {} lights, at most {MAX_LIGHTS}",
+                lights.len()
+            )));
+        }
+        for (i, l) in lights.iter().enumerate() {
+            finite(
+                &format!("lights[{i}].position"),
+                l.position.iter().flatten(),
+            )?;
+            finite(&format!("lights[{i}].color"), l.color.iter().flatten())?;
             if l.intensity.is_some_and(|x| !(x.is_finite() && x >= 0.0)) {
                 return Err(Error::new(format!("lights[{i}].intensity must be >= 0")));
             }
+        }
+        if let Some(g) = &self.ground {
+            finite("ground.height", g.height.iter())?;
         }
         let mats = self
             .material
@@ -284,6 +350,7 @@ impl SceneFile {
                     .map(|g| ("ground".to_string(), &g.material)),
             );
         for (key, m) in mats {
+            finite(&format!("{key}.color"), m.color.iter().flatten())?;
             positive(&format!("{key}.n"), m.n)?;
             for (field, v) in [("ka", m.ka), ("kd", m.kd), ("ks", m.ks)] {
                 if v.is_some_and(|x| !(x.is_finite() && x >= 0.0)) {
@@ -298,7 +365,15 @@ impl SceneFile {
     }
 
     /// Resolve against a mesh: its bounds (local frame), world origin and MTL materials.
-    pub fn resolve(&self, bounds: &Aabb, origin: DVec3, mesh_materials: &[MeshMaterial]) -> Scene {
+    /// Fails on a degenerate camera (the eye at the target, `up` zero or along the view)
+    /// and on positions or default intensities that overflow once moved into the mesh's
+    /// frame.
+    pub fn resolve(
+        &self,
+        bounds: &Aabb,
+        origin: DVec3,
+        mesh_materials: &[MeshMaterial],
+    ) -> Result<Scene> {
         let local = |p: [f64; 3]| (DVec3::from_array(p) - origin).as_vec3();
         let cam_file = self.camera.clone().unwrap_or_default();
         let fov = cam_file.fov.unwrap_or(DEFAULT_FOV_DEGREES);
@@ -312,6 +387,7 @@ impl SceneFile {
         if let Some(u) = cam_file.up {
             camera.up = Vec3::from_array(u);
         }
+        check_camera(&camera)?;
         let falloff = self.falloff.unwrap_or_default();
         let centre = bounds.centre();
         let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
@@ -322,17 +398,24 @@ impl SceneFile {
         };
         let lights = lights
             .iter()
-            .map(|l| {
+            .enumerate()
+            .map(|(i, l)| {
                 let position = l.position.map(local).unwrap_or(default_light);
                 let d = (position - centre).length().max(f32::MIN_POSITIVE);
                 let intensity = l.intensity.unwrap_or(1.0 / falloff.factor(d));
-                Light {
+                let light = Light {
                     position,
                     radiance: Vec3::from_array(l.color.unwrap_or([1.0; 3])) * intensity,
                     casts_shadows: l.shadows.unwrap_or(true),
+                };
+                if !(light.position.is_finite() && light.radiance.is_finite()) {
+                    return Err(Error::new(format!(
+                        "lights[{i}]: position or intensity out of range (too far from the mesh)"
+                    )));
                 }
+                Ok(light)
             })
-            .collect();
+            .collect::<Result<Vec<_>>>()?;
         let overrides = self.material.clone().unwrap_or_default();
         let mut materials: Vec<Material> = mesh_materials
             .iter()
@@ -358,8 +441,13 @@ impl SceneFile {
                 material: material(None, &grey, Some(&g.material)),
             }
         });
+        if ground.is_some_and(|g| !g.height.is_finite()) {
+            return Err(Error::new(
+                "ground.height is out of range (too far from the mesh)",
+            ));
+        }
         let fx = self.effects.clone().unwrap_or_default();
-        Scene {
+        Ok(Scene {
             width: self.width.unwrap_or(512),
             height: self.height.unwrap_or(512),
             camera,
@@ -376,8 +464,36 @@ impl SceneFile {
                 reflections: fx.reflections.unwrap_or(true),
                 shadow_terminator: fx.shadow_terminator.unwrap_or(true),
             },
-        }
+        })
     }
+}
+
+/// Reject cameras with no view direction or no up direction to build an image plane
+/// from; a silent fallback would render a view nobody asked for.
+fn check_camera(c: &Camera) -> Result<()> {
+    let forward = c.target - c.eye;
+    if !(c.eye.is_finite() && c.target.is_finite()) {
+        return Err(Error::new(
+            "camera.eye and camera.target are out of range (too far from the mesh)",
+        ));
+    }
+    if forward.length_squared() < f32::MIN_POSITIVE {
+        return Err(Error::new(format!(
+            "camera.eye equals camera.target ({}): no view direction",
+            c.eye
+        )));
+    }
+    if c.up.length_squared() < f32::MIN_POSITIVE {
+        return Err(Error::new("camera.up is zero"));
+    }
+    if forward.normalize().cross(c.up.normalize()).length() < 1e-4 {
+        return Err(Error::new(format!(
+            "camera.up {} is parallel to the view direction {}; give another camera.up",
+            c.up,
+            forward.normalize()
+        )));
+    }
+    Ok(())
 }
 
 /// Combine an MTL material with the scene's overrides (`base`, then `named`).
@@ -405,12 +521,8 @@ fn material(
     let tint = mtl_kd.unwrap_or(default_color);
     let mut m = Material {
         ka: scalar(|m| m.ka, mtl.and_then(|m| m.ka), 0.1, tint),
-        kd: scalar(
-            |m| m.kd,
-            mtl_kd,
-            0.9,
-            if mtl_kd.is_some() { Vec3::ONE } else { tint },
-        ),
+        // A scene kd scales the MTL colour, as a scene ka does.
+        kd: scalar(|m| m.kd, mtl_kd, 0.9, tint),
         // The highlight is the light's colour: the base colour tints ka and kd only.
         ks: pick(|m| m.ks)
             .map(Vec3::splat)
@@ -423,10 +535,6 @@ fn material(
         reflectivity: pick(|m| m.reflectivity).unwrap_or(0.0),
         unlit: false,
     };
-    // A kd given by the MTL file is already the colour: don't tint it twice.
-    if pick(|m| m.kd).is_none() && mtl_kd.is_some() && color.is_none() {
-        m.kd = mtl_kd.unwrap_or(default_color);
-    }
     // MTL illum: 0 colour only, 1 no highlight, 2 highlight, 3 highlight + reflection.
     match mtl.and_then(|m| m.illum) {
         Some(0) => m.unlit = true,
@@ -450,7 +558,7 @@ mod tests {
         let e = SceneFile::parse("[camera]\nfov = 200").unwrap_err().0;
         assert!(e.contains("camera.fov"), "{e}");
         let e = SceneFile::parse("falloff = \"cubic\"").unwrap_err().0;
-        assert!(e.contains("cubic") || e.contains("falloff"), "{e}");
+        assert!(e.contains("falloff") && e.contains("cubic"), "{e}");
         let e = SceneFile::parse("[material]\nreflectivity = 2")
             .unwrap_err()
             .0;
@@ -460,13 +568,14 @@ mod tests {
     #[test]
     fn effects_follow_materials_and_lights() {
         let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
-        let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[]);
+        let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[]).unwrap();
         let fx = s.effects();
         assert!(fx.shadows && fx.specular && !fx.reflections);
         let s =
             SceneFile::parse("[material]\nks = 0\nreflectivity = 0.5\n[[lights]]\nshadows = false")
                 .unwrap()
-                .resolve(&b, DVec3::ZERO, &[]);
+                .resolve(&b, DVec3::ZERO, &[])
+                .unwrap();
         let fx = s.effects();
         assert!(!fx.shadows && !fx.specular && fx.reflections);
     }
@@ -482,13 +591,120 @@ mod tests {
             ns: Some(10.0),
             illum: Some(illum),
         };
-        let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[mtl(1)]);
+        let s = SceneFile::default()
+            .resolve(&b, DVec3::ZERO, &[mtl(1)])
+            .unwrap();
         assert_eq!(s.materials[0].kd, Vec3::new(0.5, 0.2, 0.1));
         assert!(!s.effects().specular);
-        let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[mtl(3)]);
+        let s = SceneFile::default()
+            .resolve(&b, DVec3::ZERO, &[mtl(3)])
+            .unwrap();
         assert!(s.effects().reflections && s.effects().specular);
         assert!(s.materials[0].reflectivity > 0.0);
-        let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[mtl(0)]);
+        let s = SceneFile::default()
+            .resolve(&b, DVec3::ZERO, &[mtl(0)])
+            .unwrap();
         assert!(s.materials[0].unlit && !s.effects().specular);
+    }
+
+    #[test]
+    fn non_finite_numbers_are_errors_naming_the_key() {
+        for (text, key) in [
+            ("background = [nan, 0, 0]", "background"),
+            ("ambient = [0, inf, 0]", "ambient"),
+            ("[camera]\neye = [nan, 0, 0]", "camera.eye"),
+            ("[camera]\ntarget = [0, 0, -inf]", "camera.target"),
+            ("[camera]\nup = [0, nan, 0]", "camera.up"),
+            ("[camera]\nfov = nan", "camera.fov"),
+            ("[[lights]]\nposition = [nan, 0, 0]", "lights[0].position"),
+            ("[[lights]]\ncolor = [1, 1, inf]", "lights[0].color"),
+            (
+                "[[lights]]\n[[lights]]\nintensity = nan",
+                "lights[1].intensity",
+            ),
+            ("[material]\ncolor = [nan, 1, 1]", "material.color"),
+            ("[material]\nn = inf", "material.n"),
+            ("[materials.steel]\nkd = nan", "materials.steel.kd"),
+            ("[material]\nreflectivity = nan", "material.reflectivity"),
+            ("[ground]\nheight = nan", "ground.height"),
+            ("[ground]\nks = -inf", "ground.ks"),
+        ] {
+            let e = SceneFile::parse(text).unwrap_err().0;
+            assert!(e.starts_with(key), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn sizes_depths_and_light_counts_are_bounded() {
+        let e = SceneFile::parse("max_depth = 100000").unwrap_err().0;
+        assert!(e.contains("max_depth") && e.contains("64"), "{e}");
+        assert!(SceneFile::parse("max_depth = 64").is_ok());
+        let e = SceneFile::parse("width = 16384\nheight = 16384")
+            .unwrap_err()
+            .0;
+        assert!(e.contains("pixels"), "{e}");
+        assert!(SceneFile::parse("width = 8192\nheight = 8192").is_ok());
+        assert!(check_image_size(16385, 1).is_err() && check_image_size(0, 5).is_err());
+        let lights = "[[lights]]\n".repeat(MAX_LIGHTS + 1);
+        let e = SceneFile::parse(&lights).unwrap_err().0;
+        assert!(e.starts_with("lights:") && e.contains("257"), "{e}");
+    }
+
+    #[test]
+    fn degenerate_cameras_and_far_lights_are_errors() {
+        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let resolve = |text: &str| {
+            SceneFile::parse(text)
+                .unwrap()
+                .resolve(&b, DVec3::ZERO, &[])
+                .map(|_| ())
+                .map_err(|e| e.0)
+        };
+        let e = resolve("[camera]\neye = [1, 2, 3]\ntarget = [1, 2, 3]").unwrap_err();
+        assert!(e.contains("camera.eye equals camera.target"), "{e}");
+        // The default target is the bounding-box centre.
+        assert!(resolve("[camera]\neye = [0, 0, 0]").is_err());
+        let e = resolve("[camera]\nup = [0, 0, 0]").unwrap_err();
+        assert!(e.contains("camera.up is zero"), "{e}");
+        let e = resolve("[camera]\neye = [0, 5, 0]\ntarget = [0, 0, 0]").unwrap_err();
+        assert!(e.contains("camera.up") && e.contains("parallel"), "{e}");
+        assert!(resolve("[camera]\neye = [0, 5, 0]\ntarget = [0, 0, 0]\nup = [0, 0, 1]").is_ok());
+        let e = resolve("[[lights]]\nposition = [1e300, 0, 0]").unwrap_err();
+        assert!(e.starts_with("lights[0]"), "{e}");
+        let e = resolve("falloff = \"inverse-square\"\n[[lights]]\nposition = [1e30, 0, 0]")
+            .unwrap_err();
+        assert!(e.starts_with("lights[0]"), "{e}");
+        let e = resolve("[ground]\nheight = 1e300").unwrap_err();
+        assert!(e.starts_with("ground.height"), "{e}");
+    }
+
+    /// A scene `kd` scales the MTL colour, as a scene `ka` does; without one the MTL
+    /// values stand as they are.
+    #[test]
+    fn a_scene_kd_keeps_the_mtl_colour() {
+        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let colour = Vec3::new(0.5, 0.2, 0.1);
+        let mtl = MeshMaterial {
+            name: "m".into(),
+            ka: None,
+            kd: Some(colour),
+            ks: None,
+            ns: None,
+            illum: None,
+        };
+        let resolve = |text: &str| {
+            SceneFile::parse(text)
+                .unwrap()
+                .resolve(&b, DVec3::ZERO, std::slice::from_ref(&mtl))
+                .unwrap()
+                .materials[0]
+        };
+        let m = resolve("[material]\nka = 0.2\nkd = 0.5");
+        assert!((m.kd - colour * 0.5).abs().max_element() < 1e-7, "{}", m.kd);
+        assert!((m.ka - colour * 0.2).abs().max_element() < 1e-7, "{}", m.ka);
+        let m = resolve("");
+        assert_eq!(m.kd, colour);
+        let m = resolve("[materials.m]\nkd = 1.0\ncolor = [0, 1, 0]");
+        assert_eq!(m.kd, Vec3::Y);
     }
 }

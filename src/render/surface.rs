@@ -32,8 +32,9 @@ pub struct SurfaceHit {
 pub trait Surface: Sync {
     fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit>;
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool;
-    /// Where shadow rays from `hit` start (before the offset off the surface).
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3;
+    /// Where shadow rays from `hit` start (before the offset off the surface);
+    /// `back_facing` when the viewer sees the side opposite the winding.
+    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3;
 }
 
 /// A triangle mesh, its acceleration structure and its shading field.
@@ -75,12 +76,12 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
     }
 
     #[inline]
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3 {
         let sp = SurfacePoint {
             tri: hit.tri,
             b: hit.b,
             p: hit.p,
         };
-        self.field.shadow_point(self.mesh, &sp)
+        self.field.shadow_point(self.mesh, &sp, back_facing)
     }
 }

@@ -189,9 +189,9 @@ impl ShadingField for LagrangeCurveField {
     }
 
     #[inline]
-    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
         // The curved surface the vertex normals imply is phong's.
-        self.phong.shadow_point(mesh, hit)
+        self.phong.shadow_point(mesh, hit, back_facing)
     }
 
     fn heap_bytes(&self) -> usize {

@@ -131,9 +131,12 @@ pub trait ShadingField: Sync {
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3;
 
     /// Where shadow rays from `hit` start. The flat hit point, unless the field implies a
-    /// curved surface (the shadow-terminator fix of Hanika 2021).
+    /// curved surface (the shadow-terminator fix of Hanika 2021). `back_facing`: the hit is
+    /// seen from the side opposite the winding, where the curved surface is the one the
+    /// negated normals imply (the normals as wound would move the point through the
+    /// triangle, away from the viewer's side).
     #[inline]
-    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         hit.p
     }
 

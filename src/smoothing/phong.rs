@@ -79,10 +79,12 @@ impl ShadingField for PhongField {
     }
 
     #[inline]
-    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
+        let normals = self.corner_normals(mesh, hit.tri);
+        let side = if back_facing { -1.0 } else { 1.0 };
         terminator_point(
             mesh.corners(hit.tri),
-            self.corner_normals(mesh, hit.tri),
+            normals.map(|n| n * side),
             hit.b,
             hit.p,
         )

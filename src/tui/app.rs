@@ -1276,8 +1276,12 @@ mod tests {
             camera: Some(Orbit::default().camera(&mesh)),
             ..Default::default()
         };
-        let ours = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
-        let theirs = SceneFile::default().resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+        let ours = scene
+            .resolve(&mesh.bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
+        let theirs = SceneFile::default()
+            .resolve(&mesh.bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
         assert!(ours.camera.eye.distance(theirs.camera.eye) < 1e-4);
         assert!(ours.camera.target.distance(theirs.camera.target) < 1e-6);
     }

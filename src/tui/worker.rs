@@ -321,7 +321,7 @@ fn angular_error(
     let mut scene = req
         .config
         .scene
-        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials)?;
     let (w, h) = (normals.frame.width, normals.frame.height);
     (scene.width, scene.height) = (w, h);
     let rays = scene.camera.rays(w, h);

@@ -116,7 +116,12 @@ pub fn evaluate(field: &Field, mesh: &TriMesh, points: &[SurfacePoint]) -> Vec<(
         fn visit<F: ShadingField>(self, f: &F) -> Self::Output {
             self.points
                 .iter()
-                .map(|h| (f.shading_normal(self.mesh, h), f.shadow_point(self.mesh, h)))
+                .map(|h| {
+                    (
+                        f.shading_normal(self.mesh, h),
+                        f.shadow_point(self.mesh, h, false),
+                    )
+                })
                 .collect()
         }
     }
