@@ -47,7 +47,9 @@ fn load_pyramid(dir: &Path, mtl_text: Option<&str>) -> PolyMesh {
 }
 
 fn scene(m: &PolyMesh) -> Scene {
-    SceneFile::default().resolve(&m.bounds(), m.origin, &m.materials)
+    SceneFile::default()
+        .resolve(&m.view_bounds(), m.origin, &m.materials)
+        .unwrap()
 }
 
 fn render(m: &PolyMesh) -> flow::RunOutput {
