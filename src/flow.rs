@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::accel::patch::PatchBvh;
 use crate::accel::{BruteForce, Bvh, Intersect};
 use crate::error::Result;
 use crate::measure::alloc;
@@ -99,14 +100,22 @@ pub fn run(
     let start = Instant::now();
     let prepared = smoothing::prepare(mesh, method)?;
     let bvh_start = Instant::now();
-    let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
-        .map(|t| prepared.mesh.corners(t))
-        .collect();
-    let accel: Box<dyn AccelVisit> = match cfg.accel {
-        AccelKind::Bvh => Box::new(Bvh::build(&corners)),
-        AccelKind::BruteForce => Box::new(BruteForce::new(&corners)),
+    let corners = || -> Vec<[glam::Vec3; 3]> {
+        (0..prepared.mesh.tris.len() as u32)
+            .map(|t| prepared.mesh.corners(t))
+            .collect()
     };
-    drop(corners);
+    let accel: Box<dyn AccelVisit> = match (&prepared.field, cfg.accel) {
+        // Curved patches are traced as patches, over their own BVH.
+        (smoothing::Field::LagrangeSurface(f), AccelKind::Bvh) => {
+            Box::new(PatchBvh::build(&f.patches))
+        }
+        (smoothing::Field::LagrangeSurface(f), AccelKind::BruteForce) => {
+            Box::new(PatchBvh::brute_force(&f.patches))
+        }
+        (_, AccelKind::Bvh) => Box::new(Bvh::build(&corners())),
+        (_, AccelKind::BruteForce) => Box::new(BruteForce::new(&corners())),
+    };
     let bvh_ms = bvh_start.elapsed().as_secs_f64() * 1e3;
     let opts = RenderOptions {
         threads: cfg.threads,
@@ -183,6 +192,27 @@ trait AccelVisit {
         scene: &render::Scene,
         opts: &RenderOptions,
     ) -> Result<(Frame, RenderStats)>;
+}
+
+impl AccelVisit for PatchBvh {
+    fn render(
+        &self,
+        p: &Prepared,
+        scene: &render::Scene,
+        opts: &RenderOptions,
+    ) -> Result<(Frame, RenderStats)> {
+        let smoothing::Field::LagrangeSurface(field) = &p.field else {
+            return Err(crate::error::Error::new(
+                "a patch BVH renders lagrange-surface only",
+            ));
+        };
+        let surface = render::surface::PatchSurface {
+            mesh: &p.mesh,
+            accel: self,
+            field,
+        };
+        render::render(&surface, scene, opts)
+    }
 }
 
 impl<A: Intersect> AccelVisit for A {

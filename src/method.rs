@@ -52,6 +52,16 @@ pub enum Scheme {
     Loop,
 }
 
+/// How `lagrange-surface` shades its curved patches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum PatchShading {
+    /// The patch's own normal, from its derivatives.
+    #[default]
+    Geometric,
+    /// The `lagrange-quadratic` normal field over the patch's barycentrics.
+    Quadratic,
+}
+
 /// A shading method and its parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
@@ -70,6 +80,12 @@ pub enum Method {
     LagrangeCurve { samples: u32, nodes: NodePlacement },
     /// The 6-node quadratic Lagrange triangle over barycentrics.
     LagrangeQuadratic(MidEdgeRule),
+    /// The quadratic Lagrange triangle (Phong Tessellation nodes) traced as a curved
+    /// surface; the shape factor is held in thousandths so the method stays `Eq + Hash`.
+    LagrangeSurface {
+        alpha_milli: u16,
+        shading: PatchShading,
+    },
 }
 
 impl Method {
@@ -104,11 +120,18 @@ impl Method {
         },
     ];
 
+    /// The shape factor of [`Method::LagrangeSurface`].
+    pub fn alpha(alpha_milli: u16) -> f32 {
+        f32::from(alpha_milli) / 1000.0
+    }
+
     /// True when shading interpolates normals (so shadow-terminator handling applies).
     pub fn interpolates_normals(&self) -> bool {
         match self {
             Method::Flat => false,
             Method::Subdivide { smooth, .. } => *smooth,
+            // Curved geometry: shadows start on the traced surface.
+            Method::LagrangeSurface { .. } => false,
             _ => true,
         }
     }
@@ -148,13 +171,32 @@ impl fmt::Display for Method {
                 MidEdgeRule::Average => "lagrange-quadratic:average",
                 MidEdgeRule::Faces => "lagrange-quadratic:faces",
             }),
+            Method::LagrangeSurface {
+                alpha_milli,
+                shading,
+            } => {
+                f.write_str("lagrange-surface")?;
+                let default = alpha_milli == LAGRANGE_SURFACE_ALPHA_MILLI;
+                if !default || shading == PatchShading::Quadratic {
+                    write!(f, ":{}", Method::alpha(alpha_milli))?;
+                }
+                match shading {
+                    PatchShading::Geometric => Ok(()),
+                    PatchShading::Quadratic => f.write_str(":quadratic"),
+                }
+            }
         }
     }
 }
 
 /// The method strings, for help texts and error messages.
 pub const SYNTAX: &str = "flat, phong[:area|angle], simple:N, catmull-clark:N, loop:N (each \
-optionally +phong), lagrange-curve:K[:chord], lagrange-quadratic[:pn|average|faces]";
+optionally +phong), lagrange-curve:K[:chord], lagrange-quadratic[:pn|average|faces], \
+lagrange-surface[:ALPHA[:quadratic]]";
+
+/// The default shape factor of `lagrange-surface`, 0.75 (Boubekeur and Alexa's), in
+/// thousandths.
+pub const LAGRANGE_SURFACE_ALPHA_MILLI: u16 = 750;
 
 impl FromStr for Method {
     type Err = Error;
@@ -235,6 +277,32 @@ impl FromStr for Method {
                     Some(r) => return Err(bad(&format!("unknown mid-edge rule '{r}'"))),
                 })
             }
+            "lagrange-surface" => {
+                at_most(2)?;
+                let alpha_milli = match params.first() {
+                    None => LAGRANGE_SURFACE_ALPHA_MILLI,
+                    Some(a) => {
+                        let v: f64 = a
+                            .parse()
+                            .map_err(|_| bad(&format!("shape factor '{a}' is not a number")))?;
+                        let milli = (v * 1000.0).round();
+                        if !(0.0..=1.0).contains(&v) || (v * 1000.0 - milli).abs() > 1e-6 {
+                            return Err(bad(&format!(
+                                "shape factor {a} is not in 0..=1 with at most 3 decimals"
+                            )));
+                        }
+                        milli as u16
+                    }
+                };
+                Method::LagrangeSurface {
+                    alpha_milli,
+                    shading: match params.get(1).copied() {
+                        None | Some("geometric") => PatchShading::Geometric,
+                        Some("quadratic") => PatchShading::Quadratic,
+                        Some(n) => return Err(bad(&format!("unknown patch shading '{n}'"))),
+                    },
+                }
+            }
             _ => return Err(bad("unknown method")),
         };
         Ok(method)
@@ -262,6 +330,12 @@ mod tests {
             "lagrange-quadratic",
             "lagrange-quadratic:average",
             "lagrange-quadratic:faces",
+            "lagrange-surface",
+            "lagrange-surface:0.5",
+            "lagrange-surface:0",
+            "lagrange-surface:1",
+            "lagrange-surface:0.125",
+            "lagrange-surface:0.75:quadratic",
         ] {
             let m: Method = s.parse().unwrap();
             assert_eq!(m.to_string(), s);
@@ -273,6 +347,12 @@ mod tests {
         for m in Method::ALL {
             assert_eq!(m.to_string().parse::<Method>().unwrap(), m);
         }
+        assert_eq!(
+            "lagrange-surface:0.750:geometric"
+                .parse::<Method>()
+                .unwrap(),
+            "lagrange-surface".parse::<Method>().unwrap()
+        );
     }
 
     #[test]
@@ -297,6 +377,17 @@ mod tests {
             .unwrap_err()
             .0
             .contains("+phong"));
+        for bad in [
+            "lagrange-surface:1.5",
+            "lagrange-surface:-0.1",
+            "lagrange-surface:0.0001",
+            "lagrange-surface:x",
+            "lagrange-surface:NaN",
+            "lagrange-surface:0.5:flat",
+            "lagrange-surface:0.5:quadratic:1",
+        ] {
+            assert!(bad.parse::<Method>().is_err(), "{bad}");
+        }
         assert!("lagrange-quadratic:foo"
             .parse::<Method>()
             .unwrap_err()

@@ -7,6 +7,7 @@ pub mod bench;
 pub mod brute;
 pub mod bvh;
 pub mod offset;
+pub mod patch;
 pub mod triangle;
 
 use glam::Vec3;

@@ -5,8 +5,10 @@
 use glam::Vec3;
 
 use crate::accel::offset::hit_point;
+use crate::accel::patch::{self, PatchBvh};
 use crate::accel::{Counters, Intersect, Ray};
 use crate::geometry::triangle_normal;
+use crate::smoothing::lagrange_surface::LagrangeSurfaceField;
 use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
 
 /// A shading-ready hit.
@@ -82,5 +84,47 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
             p: hit.p,
         };
         self.field.shadow_point(self.mesh, &sp)
+    }
+}
+
+/// The curved patches of `lagrange-surface`, traced as patches (not as their triangles).
+pub struct PatchSurface<'a> {
+    pub mesh: &'a TriMesh,
+    pub accel: &'a PatchBvh,
+    pub field: &'a LagrangeSurfaceField,
+}
+
+impl Surface for PatchSurface<'_> {
+    #[inline]
+    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+        let h = self.accel.intersect(&self.field.patches, ray, t_max, c)?;
+        let net = &self.field.patches[h.patch as usize];
+        let sp = SurfacePoint {
+            tri: h.patch,
+            b: h.b,
+            p: patch::eval(net, h.b),
+        };
+        Some(SurfaceHit {
+            t: h.t,
+            p: sp.p,
+            p_error: patch::hit_error(net, h.b),
+            ng: self.field.patch_normal(self.mesh, h.patch, h.b),
+            ns: self.field.shading_normal(self.mesh, &sp),
+            tri: h.patch,
+            b: h.b,
+            face: self.mesh.tri_face[h.patch as usize],
+            material: self.mesh.material(h.patch),
+        })
+    }
+
+    #[inline]
+    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        self.accel.occluded(&self.field.patches, ray, t_max, c)
+    }
+
+    /// The hit itself: it is on the curved surface already.
+    #[inline]
+    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+        hit.p
     }
 }

@@ -8,6 +8,7 @@ pub mod catmull_clark;
 pub mod flat;
 pub mod lagrange_curve;
 pub mod lagrange_quadratic;
+pub mod lagrange_surface;
 pub mod loop_subdivision;
 pub mod normals;
 pub mod phong;
@@ -148,6 +149,8 @@ pub enum Field {
     Phong(phong::PhongField),
     LagrangeCurve(lagrange_curve::LagrangeCurveField),
     LagrangeQuadratic(lagrange_quadratic::LagrangeQuadraticField),
+    /// Curved patches, traced by `accel::patch` rather than as the flat triangles.
+    LagrangeSurface(lagrange_surface::LagrangeSurfaceField),
 }
 
 /// Something to run with the concrete field type: how generic code (the renderer) gets a
@@ -165,6 +168,7 @@ impl Field {
             Field::Phong(f) => v.visit(f),
             Field::LagrangeCurve(f) => v.visit(f),
             Field::LagrangeQuadratic(f) => v.visit(f),
+            Field::LagrangeSurface(f) => v.visit(f),
         }
     }
 
@@ -238,6 +242,15 @@ pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
         Method::LagrangeQuadratic(rule) => Field::LagrangeQuadratic(
             lagrange_quadratic::LagrangeQuadraticField::new(&poly, &tri, rule),
         ),
+        Method::LagrangeSurface {
+            alpha_milli,
+            shading,
+        } => Field::LagrangeSurface(lagrange_surface::LagrangeSurfaceField::new(
+            &poly,
+            &tri,
+            Method::alpha(alpha_milli),
+            shading,
+        )),
     };
     Ok(Prepared {
         method,

@@ -85,7 +85,7 @@ pub fn temp_dir(name: &str) -> std::path::PathBuf {
 }
 
 /// Every method, at small parameters: the hard cases must hold under all of them.
-pub const METHODS: [&str; 11] = [
+pub const METHODS: [&str; 13] = [
     "flat",
     "phong",
     "lagrange-curve:16",
@@ -97,6 +97,8 @@ pub const METHODS: [&str; 11] = [
     "catmull-clark:1",
     "loop:1",
     "catmull-clark:1+phong",
+    "lagrange-surface",
+    "lagrange-surface:0.75:quadratic",
 ];
 
 /// `prepare(mesh, method)`, failing the test with the mesh and method named.

@@ -1,0 +1,791 @@
+//! Ray tracing quadratic Bezier triangles: the patches of `lagrange-surface`.
+//!
+//! A [`Net`] is the control net of a quadratic Bezier triangle over barycentrics `w`:
+//! `P(w) = sum_i w_i^2 c_i + 2 sum_{i<j} w_i w_j c_ij`. The patch lies in the convex hull
+//! of its net, so the net's box bounds it, and the net of any sub-triangle of the domain
+//! follows from the blossom by midpoints alone ([`split4`]).
+//!
+//! Intersection (after Nishita's Bezier clipping and the subdivision ray tracers of
+//! triangular Bezier patches): the net is moved into a frame of the ray, where `x` and `y`
+//! are the distances from the ray across it and `z` is the ray parameter `t`. A hit is a
+//! root of `(x, y)(w) = 0`. Sub-triangles whose net box does not contain the ray (or lies
+//! outside the `t` range) are culled, and the rest are split in four, nearest first, until
+//! one is so nearly affine in `(x, y)` that the map is one-to-one on it. There Newton's
+//! method on `(u, v) = (w_1, w_2)` from the cell's centroid finds its only root. Since the
+//! culling is conservative (convex hull, boxes padded by the frame's rounding), a root the
+//! patch has is never culled: the cell holding it is either solved or split, and at the
+//! depth limit ([`MAX_DEPTH`], cells of 1/1024 of the patch's parameter width) the cell's
+//! centroid is taken as the hit, a point of the patch within the cell's box of the ray.
+//! Grazing rays are the ones that reach that depth; a ray touching a patch twice finds
+//! both roots in different cells and keeps the closer.
+//!
+//! Watertightness: a root is accepted a little outside the patch ([`DOMAIN_MARGIN`], then
+//! clamped onto it), so a ray through an edge that two patches share is caught by at
+//! least one of them despite Newton's last-bit error. The shared edge's net points are
+//! the same numbers in both patches and every midpoint formula below is symmetric, so
+//! the cells along the edge hold bit-identical edge points on both sides.
+//!
+//! Counters: a ray-patch test counts as a triangle test, and every box tested (BVH node
+//! or subdivision cell) as a box test.
+
+use std::mem::MaybeUninit;
+
+use glam::{Vec2, Vec3, Vec3A};
+
+use super::{Counters, Ray};
+use crate::geometry::{gamma, Aabb};
+
+/// A quadratic Bezier triangle's control net: corners `c_0, c_1, c_2`, then the edge
+/// points `c_01, c_12, c_20`.
+pub type Net = [Vec3; 6];
+
+/// Subdivision levels at most: cells of `2^-MAX_DEPTH` of the patch's parameter width.
+pub const MAX_DEPTH: u32 = 10;
+/// How far outside the patch a root is still accepted (then clamped onto it), in units of
+/// the solver's tolerance over the patch's size: enough to cover Newton's last-bit error
+/// in the barycentrics, and so little that the sliver of extrapolated patch it admits
+/// lies within the ray offsets' error bound (a convex crease's neighbour would otherwise
+/// shadow the strip along the edge).
+const DOMAIN_MARGIN: f32 = 8.0;
+/// Newton iterations at most.
+const NEWTON_STEPS: usize = 8;
+/// Residual of Newton's method, relative to the net's distance from the ray origin.
+const RELATIVE_TOLERANCE: f32 = 2e-6;
+/// Most patches a BVH leaf holds.
+const MAX_LEAF: usize = 4;
+
+/// The point of the patch at barycentrics `w`.
+#[inline]
+pub fn eval(n: &Net, w: Vec3) -> Vec3 {
+    n[0] * (w.x * w.x)
+        + n[1] * (w.y * w.y)
+        + n[2] * (w.z * w.z)
+        + (n[3] * (w.x * w.y) + n[4] * (w.y * w.z) + n[5] * (w.z * w.x)) * 2.0
+}
+
+/// A bound on the rounding error of [`eval`] per axis.
+#[inline]
+pub fn eval_error(n: &Net, w: Vec3) -> Vec3 {
+    let w = w.abs();
+    (n[0].abs() * (w.x * w.x)
+        + n[1].abs() * (w.y * w.y)
+        + n[2].abs() * (w.z * w.z)
+        + (n[3].abs() * (w.x * w.y) + n[4].abs() * (w.y * w.z) + n[5].abs() * (w.z * w.x)) * 2.0)
+        * gamma(8)
+}
+
+/// The partial derivatives `dP/du` and `dP/dv` at `w`, where `u = w_1`, `v = w_2` and
+/// `w_0 = 1 - u - v`. Their cross product points to the side of the winding normal.
+#[inline]
+pub fn partials(n: &Net, w: Vec3) -> (Vec3, Vec3) {
+    // dP/dw_i = 2 (w_i c_i + sum_{j != i} w_j c_ij).
+    let d0 = (n[0] * w.x + n[3] * w.y + n[5] * w.z) * 2.0;
+    let d1 = (n[3] * w.x + n[1] * w.y + n[4] * w.z) * 2.0;
+    let d2 = (n[5] * w.x + n[4] * w.y + n[2] * w.z) * 2.0;
+    (d1 - d0, d2 - d0)
+}
+
+/// The box of the net, which contains the patch.
+pub fn bounds(n: &Net) -> Aabb {
+    Aabb::from_points(n)
+}
+
+/// The nets of the four sub-triangles of the domain split at its edge midpoints: corner
+/// 0's, corner 1's, corner 2's and the middle one, each wound like the parent. Every
+/// point is a symmetric midpoint formula, so two patches sharing an edge get the same
+/// numbers on it.
+#[inline]
+pub fn split4(n: &Net) -> [Net; 4] {
+    let [c0, c1, c2, c01, c12, c20] = *n;
+    let half = |a: Vec3, b: Vec3| (a + b) * 0.5;
+    // On the edges: the halves of each control leg, and the curve's midpoint.
+    let (h01, h10) = (half(c0, c01), half(c1, c01));
+    let (h12, h21) = (half(c1, c12), half(c2, c12));
+    let (h20, h02) = (half(c2, c20), half(c0, c20));
+    let s01 = ((c0 + c1) + c01 * 2.0) * 0.25;
+    let s12 = ((c1 + c2) + c12 * 2.0) * 0.25;
+    let s20 = ((c2 + c0) + c20 * 2.0) * 0.25;
+    // Inside: the blossom at two edge midpoints meeting at corner i.
+    let i0 = ((c01 + c20) + (c0 + c12)) * 0.25;
+    let i1 = ((c01 + c12) + (c1 + c20)) * 0.25;
+    let i2 = ((c12 + c20) + (c2 + c01)) * 0.25;
+    [
+        [c0, s01, s20, h01, i0, h02],
+        [s01, c1, s12, h10, h12, i1],
+        [s20, s12, c2, i2, h21, h20],
+        [s12, s20, s01, i2, i0, i1],
+    ]
+}
+
+/// The parameter-domain corners `(u, v)` of [`split4`]'s sub-triangles.
+#[inline]
+fn split4_domain(d: &[Vec2; 3]) -> [[Vec2; 3]; 4] {
+    let [a, b, c] = *d;
+    let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
+    [[a, ab, ca], [ab, b, bc], [ca, bc, c], [bc, ca, ab]]
+}
+
+/// A hit on a patch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PatchHit {
+    pub t: f32,
+    /// Patch index, in the numbering of the nets the BVH was built over.
+    pub patch: u32,
+    /// Barycentrics on the patch, inside it.
+    pub b: Vec3,
+}
+
+/// A ray's frame: `x` and `y` across the ray, `z` its parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct RayFrame {
+    o: Vec3,
+    ex: Vec3,
+    ey: Vec3,
+    /// `d / |d|^2`, so that `(p - o) . ez` is the ray parameter.
+    ez: Vec3,
+    inv_d: Vec3A,
+    o_a: Vec3A,
+}
+
+impl RayFrame {
+    pub fn new(ray: &Ray) -> RayFrame {
+        let len2 = ray.d.length_squared();
+        let (ex, ey) = (ray.d / len2.sqrt()).any_orthonormal_pair();
+        RayFrame {
+            o: ray.o,
+            ex,
+            ey,
+            ez: ray.d / len2,
+            inv_d: Vec3A::from(ray.d).recip(),
+            o_a: Vec3A::from(ray.o),
+        }
+    }
+
+    /// The net in the ray's frame, and the largest coordinate magnitude involved (of the
+    /// points, the origin and their differences), which scales the frame's rounding error.
+    #[inline]
+    fn transform(&self, n: &Net) -> (Net, f32) {
+        let mut out = [Vec3::ZERO; 6];
+        let mut r = self.o.abs().max_element();
+        for (o, p) in out.iter_mut().zip(n) {
+            let q = *p - self.o;
+            r = r.max(q.abs().max_element()).max(p.abs().max_element());
+            *o = Vec3::new(q.dot(self.ex), q.dot(self.ey), q.dot(self.ez));
+        }
+        (out, r)
+    }
+
+    /// The entry distance of the ray into the box `lo..hi` if it enters before `t_max`.
+    #[inline]
+    fn slab(&self, lo: Vec3A, hi: Vec3A, t_max: f32) -> Option<f32> {
+        let t0 = (lo - self.o_a) * self.inv_d;
+        let t1 = (hi - self.o_a) * self.inv_d;
+        let near = t0.min(t1).max_element().max(0.0);
+        let far = t0.max(t1).min_element() * (1.0 + 2.0 * gamma(3));
+        (near <= far && near < t_max).then_some(near)
+    }
+}
+
+/// A sub-triangle of the domain still to be searched.
+#[derive(Clone, Copy)]
+struct Cell {
+    net: Net,
+    domain: [Vec2; 3],
+    depth: u32,
+    /// Smallest `t` over the cell's net, for nearest-first order.
+    t_near: f32,
+}
+
+/// The accepted root of one cell.
+enum CellResult {
+    /// No root in the cell.
+    Empty,
+    /// The root at these barycentrics, at ray parameter `t`.
+    Root(Vec3, f32),
+    /// Not decided at this size: split the cell.
+    Split,
+}
+
+/// Searches one patch for the roots a ray has with it.
+struct PatchSearch {
+    net: Net,
+    tol: f32,
+    t_min: f32,
+    /// How far outside the patch, in barycentrics, a root is accepted.
+    margin: f32,
+}
+
+impl PatchSearch {
+    /// The closest root with `t_min < t < t_max` (or, with `any`, the first found).
+    fn run(&self, mut t_max: f32, any: bool, c: &mut Counters) -> Option<(f32, Vec3)> {
+        // Uninitialised, as it is per patch test: each split pops one cell and pushes four,
+        // so no more than 3 MAX_DEPTH + 1 are ever held.
+        let mut stack = [const { MaybeUninit::<Cell>::uninit() }; 3 * MAX_DEPTH as usize + 2];
+        stack[0].write(Cell {
+            net: self.net,
+            domain: [Vec2::ZERO, Vec2::X, Vec2::Y],
+            depth: 0,
+            t_near: f32::NEG_INFINITY,
+        });
+        let mut top = 1;
+        let mut best = None;
+        while top > 0 {
+            top -= 1;
+            // SAFETY: entries below `top` were written and are read once each.
+            let cell = unsafe { stack[top].assume_init_read() };
+            if cell.t_near >= t_max {
+                continue;
+            }
+            match self.cell(&cell, t_max, c) {
+                CellResult::Empty => {}
+                CellResult::Root(b, t) => {
+                    t_max = t;
+                    best = Some((t, b));
+                    if any {
+                        break;
+                    }
+                }
+                CellResult::Split => {
+                    let nets = split4(&cell.net);
+                    let domains = split4_domain(&cell.domain);
+                    let mut kids: [Cell; 4] = std::array::from_fn(|k| Cell {
+                        net: nets[k],
+                        domain: domains[k],
+                        depth: cell.depth + 1,
+                        t_near: nets[k].iter().map(|p| p.z).fold(f32::INFINITY, f32::min),
+                    });
+                    // Farthest pushed first, so the nearest is searched first.
+                    kids.sort_unstable_by(|a, b| b.t_near.total_cmp(&a.t_near));
+                    for k in kids {
+                        stack[top].write(k);
+                        top += 1;
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Cull, solve or split one cell.
+    fn cell(&self, cell: &Cell, t_max: f32, c: &mut Counters) -> CellResult {
+        c.box_tests += 1;
+        let n = &cell.net;
+        let (mut lo, mut hi) = (n[0], n[0]);
+        for p in &n[1..] {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let pad = self.tol;
+        if lo.x > pad || hi.x < -pad || lo.y > pad || hi.y < -pad {
+            return CellResult::Empty;
+        }
+        if hi.z <= self.t_min || lo.z >= t_max {
+            return CellResult::Empty;
+        }
+        let centroid = (cell.domain[0] + cell.domain[1] + cell.domain[2]) / 3.0;
+        if cell.depth >= MAX_DEPTH {
+            // Too small to split further: the cell's box holds the ray, so the patch
+            // passes within the box's size of it. Newton's root if it finds one, else the
+            // centroid.
+            // The centroid is only taken where the whole cell lies ahead of the origin: near
+            // it, the cell may be the surface a secondary ray leaves.
+            return match self.newton(centroid) {
+                Some(uv) => self.accept(uv, t_max),
+                None if lo.z > self.t_min => self.accept(centroid, t_max),
+                None => CellResult::Empty,
+            };
+        }
+        if !nearly_affine(n) {
+            return CellResult::Split;
+        }
+        match self.newton(centroid) {
+            Some(uv) => {
+                if inside(&cell.domain, uv, 0.01) {
+                    self.accept(uv, t_max)
+                } else {
+                    // One-to-one on the cell, and its root lies elsewhere.
+                    CellResult::Empty
+                }
+            }
+            None => CellResult::Split,
+        }
+    }
+
+    /// A root at `uv` if it is on the patch (within the margin) and in range.
+    fn accept(&self, uv: Vec2, t_max: f32) -> CellResult {
+        let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
+        if w.min_element() < -self.margin {
+            return CellResult::Empty;
+        }
+        let w = w.max(Vec3::ZERO);
+        let w = w / (w.x + w.y + w.z);
+        let t = eval(&self.net, w).z;
+        if t > self.t_min && t < t_max {
+            CellResult::Root(w, t)
+        } else {
+            CellResult::Empty
+        }
+    }
+
+    /// Newton's method on `(x, y)(u, v) = 0` from `uv`: the root, if the residual falls
+    /// below the tolerance.
+    fn newton(&self, mut uv: Vec2) -> Option<Vec2> {
+        for _ in 0..NEWTON_STEPS {
+            let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
+            let p = eval(&self.net, w);
+            let (du, dv) = partials(&self.net, w);
+            let det = du.x * dv.y - du.y * dv.x;
+            if det == 0.0 || !det.is_finite() {
+                break;
+            }
+            let step = Vec2::new(p.x * dv.y - p.y * dv.x, du.x * p.y - du.y * p.x) / det;
+            uv -= step;
+            if !uv.is_finite() || uv.abs().max_element() > 4.0 {
+                return None;
+            }
+            if step.abs().max_element() < 1e-7 {
+                break;
+            }
+        }
+        let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
+        let p = eval(&self.net, w);
+        let converged = p.x.abs() <= self.tol && p.y.abs() <= self.tol;
+        converged.then_some(uv)
+    }
+}
+
+/// True when the net, seen along the ray, is so close to its corner triangle that the map
+/// `(u, v) -> (x, y)` is one-to-one on the cell: the edge points' deviation from the
+/// chords' midpoints is small against the triangle's least height.
+#[inline]
+fn nearly_affine(n: &Net) -> bool {
+    let p = n.map(|p| Vec2::new(p.x, p.y));
+    let dev = (p[3] - (p[0] + p[1]) * 0.5)
+        .abs()
+        .max((p[4] - (p[1] + p[2]) * 0.5).abs())
+        .max((p[5] - (p[2] + p[0]) * 0.5).abs())
+        .max_element();
+    let area2 = (p[1] - p[0]).perp_dot(p[2] - p[0]).abs();
+    let longest = (p[1] - p[0])
+        .length()
+        .max((p[2] - p[1]).length())
+        .max((p[0] - p[2]).length());
+    // The deviation's derivative is a few times `dev`; against a sixth of the least height
+    // it stays well below the affine part's smallest stretch.
+    12.0 * dev * longest < area2
+}
+
+/// True when `uv` lies in the triangle `d`, up to `margin` of its barycentrics.
+#[inline]
+fn inside(d: &[Vec2; 3], uv: Vec2, margin: f32) -> bool {
+    let (e1, e2, q) = (d[1] - d[0], d[2] - d[0], uv - d[0]);
+    let det = e1.perp_dot(e2);
+    let b1 = q.perp_dot(e2) / det;
+    let b2 = e1.perp_dot(q) / det;
+    b1 >= -margin && b2 >= -margin && 1.0 - b1 - b2 >= -margin
+}
+
+/// Intersect `ray` (in its `frame`) with the patch `net`.
+pub fn intersect_patch(
+    ray: &RayFrame,
+    net: &Net,
+    t_max: f32,
+    any: bool,
+    c: &mut Counters,
+) -> Option<(f32, Vec3)> {
+    c.triangle_tests += 1;
+    let (net, r) = ray.transform(net);
+    let tol = RELATIVE_TOLERANCE * r;
+    // Roots closer than the solver can tell apart from the origin are the surface a
+    // secondary ray leaves (its origin is offset by more than this, see `hit_error`).
+    let t_min = tol * ray.ez.length();
+    let size = net[1..]
+        .iter()
+        .map(|p| (*p - net[0]).truncate().abs().max_element())
+        .fold(0.0, f32::max);
+    let margin = (DOMAIN_MARGIN * tol / size).min(1e-3);
+    PatchSearch {
+        net,
+        tol,
+        t_min,
+        margin,
+    }
+    .run(t_max, any, c)
+}
+
+/// A bound on the error of a patch hit point, per axis: the evaluation's rounding, and the
+/// solver's tolerance at the patch's own scale, so that a ray leaving the hit, offset by
+/// this bound, does not find the patch again at the point it left.
+pub fn hit_error(net: &Net, w: Vec3) -> Vec3 {
+    let b = bounds(net);
+    let scale = b.min.abs().max(b.max.abs()).max(b.extent()).max_element();
+    eval_error(net, w) + Vec3::splat(4.0 * RELATIVE_TOLERANCE * scale)
+}
+
+/// A BVH node: interior nodes have `count == 0`, the left child next in the array and the
+/// right child at `index`; leaves hold `count` patches from `index` in the id list.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    lo: Vec3A,
+    hi: Vec3A,
+    index: u32,
+    count: u32,
+}
+
+/// A BVH over patches, split at the median centroid on the widest axis. It holds node
+/// boxes and patch ids; the nets stay with their owner and are passed to each query.
+#[derive(Debug, Clone, Default)]
+pub struct PatchBvh {
+    nodes: Vec<Node>,
+    ids: Vec<u32>,
+}
+
+impl PatchBvh {
+    /// The BVH of `nets`.
+    pub fn build(nets: &[Net]) -> PatchBvh {
+        Self::build_with_leaf(nets, MAX_LEAF)
+    }
+
+    /// One leaf holding every patch: each ray is tested against every patch, as the
+    /// paper's brute-force renderer does with triangles.
+    pub fn brute_force(nets: &[Net]) -> PatchBvh {
+        Self::build_with_leaf(nets, nets.len().max(1))
+    }
+
+    fn build_with_leaf(nets: &[Net], leaf: usize) -> PatchBvh {
+        let boxes: Vec<(Vec3A, Vec3A)> = nets
+            .iter()
+            .map(|n| {
+                let b = bounds(n);
+                // Padded by the rounding of the box test.
+                let pad = Vec3A::from((b.min.abs().max(b.max.abs())) * gamma(4));
+                (Vec3A::from(b.min) - pad, Vec3A::from(b.max) + pad)
+            })
+            .collect();
+        let mut bvh = PatchBvh {
+            nodes: Vec::with_capacity(2 * nets.len() / leaf.max(1) + 1),
+            ids: (0..nets.len() as u32).collect(),
+        };
+        if !nets.is_empty() {
+            let mut ids = std::mem::take(&mut bvh.ids);
+            bvh.split(&boxes, &mut ids, 0, leaf);
+            bvh.ids = ids;
+        }
+        bvh
+    }
+
+    /// Build the subtree of `ids` (which start at `first` in the id list).
+    fn split(&mut self, boxes: &[(Vec3A, Vec3A)], ids: &mut [u32], first: usize, leaf: usize) {
+        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
+        let (mut clo, mut chi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
+        for &i in ids.iter() {
+            let (a, b) = boxes[i as usize];
+            lo = lo.min(a);
+            hi = hi.max(b);
+            clo = clo.min(a + b);
+            chi = chi.max(a + b);
+        }
+        let node = self.nodes.len();
+        self.nodes.push(Node {
+            lo,
+            hi,
+            index: first as u32,
+            count: ids.len() as u32,
+        });
+        if ids.len() <= leaf {
+            return;
+        }
+        let e = chi - clo;
+        let axis = if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        };
+        let mid = ids.len() / 2;
+        ids.select_nth_unstable_by(mid, |&a, &b| {
+            let (a, b) = (boxes[a as usize], boxes[b as usize]);
+            (a.0 + a.1)[axis].total_cmp(&(b.0 + b.1)[axis])
+        });
+        let (left, right) = ids.split_at_mut(mid);
+        self.split(boxes, left, first, leaf);
+        let right_node = self.nodes.len() as u32;
+        self.split(boxes, right, first + mid, leaf);
+        self.nodes[node].index = right_node;
+        self.nodes[node].count = 0;
+    }
+
+    /// The closest hit with `0 < t < t_max` on the patches `nets` (the ones the BVH was
+    /// built over).
+    pub fn intersect(
+        &self,
+        nets: &[Net],
+        ray: &Ray,
+        t_max: f32,
+        c: &mut Counters,
+    ) -> Option<PatchHit> {
+        let mut best = None;
+        self.traverse(ray, t_max, c, |frame, id, t_max, c| {
+            let (t, b) = intersect_patch(frame, &nets[id as usize], t_max, false, c)?;
+            best = Some(PatchHit { t, patch: id, b });
+            Some(t)
+        });
+        best
+    }
+
+    /// True when any of `nets` is hit with `0 < t < t_max`.
+    pub fn occluded(&self, nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        let mut hit = false;
+        self.traverse(ray, t_max, c, |frame, id, t_max, c| {
+            intersect_patch(frame, &nets[id as usize], t_max, true, c)?;
+            hit = true;
+            Some(0.0)
+        });
+        hit
+    }
+
+    /// Visit the patches whose boxes the ray enters before `t_max`, nearest node first.
+    /// `test` returns the new `t_max` on a hit (0 ends the walk).
+    fn traverse(
+        &self,
+        ray: &Ray,
+        mut t_max: f32,
+        c: &mut Counters,
+        mut test: impl FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32>,
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let frame = RayFrame::new(ray);
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            c.box_tests += 1;
+            if frame.slab(node.lo, node.hi, t_max).is_none() {
+                continue;
+            }
+            if node.count > 0 {
+                let first = node.index as usize;
+                for &id in &self.ids[first..first + node.count as usize] {
+                    if let Some(t) = test(&frame, id, t_max, c) {
+                        t_max = t;
+                        if t_max <= 0.0 {
+                            return;
+                        }
+                    }
+                }
+                continue;
+            }
+            // Nearest child first: push the far one below it.
+            let (left, right) = (stack[top] + 1, node.index);
+            let dl = self.nodes[left as usize];
+            let dr = self.nodes[right as usize];
+            let near_left = (dl.lo + dl.hi - 2.0 * frame.o_a).dot(Vec3A::from(ray.d))
+                <= (dr.lo + dr.hi - 2.0 * frame.o_a).dot(Vec3A::from(ray.d));
+            let (first, second) = if near_left {
+                (left, right)
+            } else {
+                (right, left)
+            };
+            stack[top] = second;
+            stack[top + 1] = first;
+            top += 2;
+        }
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>() + self.ids.capacity() * 4
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A curved net: a bump over the unit right triangle in the xy plane.
+    fn bump() -> Net {
+        [
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            Vec3::new(0.5, 0.0, 0.4),
+            Vec3::new(0.5, 0.5, 0.4),
+            Vec3::new(0.0, 0.5, 0.4),
+        ]
+    }
+
+    fn grid() -> impl Iterator<Item = Vec3> {
+        (0..=8).flat_map(|i| {
+            (0..=8 - i).map(move |j| {
+                let (u, v) = (i as f32 / 8.0, j as f32 / 8.0);
+                Vec3::new(1.0 - u - v, u, v)
+            })
+        })
+    }
+
+    #[test]
+    fn split_nets_evaluate_like_the_parent() {
+        let n = bump();
+        let subs = split4(&n);
+        let domains = split4_domain(&[Vec2::ZERO, Vec2::X, Vec2::Y]);
+        for (s, d) in subs.iter().zip(&domains) {
+            for w in grid() {
+                let uv = d[0] * w.x + d[1] * w.y + d[2] * w.z;
+                let parent = eval(&n, Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y));
+                assert!((eval(s, w) - parent).length() < 1e-6, "{w}");
+            }
+        }
+    }
+
+    #[test]
+    fn partials_match_finite_differences() {
+        let n = bump();
+        let h = 1e-3;
+        for w in grid() {
+            let (du, dv) = partials(&n, w);
+            let fd_u = (eval(&n, w + Vec3::new(-h, h, 0.0)) - eval(&n, w - Vec3::new(-h, h, 0.0)))
+                / (2.0 * h);
+            let fd_v = (eval(&n, w + Vec3::new(-h, 0.0, h)) - eval(&n, w - Vec3::new(-h, 0.0, h)))
+                / (2.0 * h);
+            assert!(
+                (du - fd_u).length() < 1e-3 && (dv - fd_v).length() < 1e-3,
+                "{w}"
+            );
+        }
+    }
+
+    fn closest(net: &Net, ray: &Ray) -> Option<(f32, Vec3)> {
+        intersect_patch(
+            &RayFrame::new(ray),
+            net,
+            f32::INFINITY,
+            false,
+            &mut Counters::default(),
+        )
+    }
+
+    #[test]
+    fn rays_down_onto_the_bump_hit_the_point_above_them() {
+        let n = bump();
+        for w in grid() {
+            let p = eval(&n, w);
+            let ray = Ray {
+                o: p + Vec3::new(0.01, -0.02, 2.0),
+                d: Vec3::new(-0.01, 0.02, -2.0) * 0.5,
+            };
+            let (t, b) = closest(&n, &ray).unwrap_or_else(|| panic!("missed {w}"));
+            assert!((t - 2.0).abs() < 1e-4, "{w}: t {t}");
+            assert!((eval(&n, b) - p).length() < 1e-4, "{w}: {b}");
+            let any = intersect_patch(
+                &RayFrame::new(&ray),
+                &n,
+                f32::INFINITY,
+                true,
+                &mut Counters::default(),
+            );
+            assert!(any.is_some());
+            // Not past t_max.
+            let short = intersect_patch(
+                &RayFrame::new(&ray),
+                &n,
+                t * 0.99,
+                false,
+                &mut Counters::default(),
+            );
+            assert!(short.is_none(), "{w}");
+        }
+    }
+
+    #[test]
+    fn a_ray_through_the_bump_twice_gets_the_nearer_hit() {
+        // Horizontally through the bump's dome: in, then out.
+        let n = bump();
+        let top = eval(&n, Vec3::splat(1.0 / 3.0));
+        for (o, d) in [
+            (Vec3::new(-1.0, 0.3, 0.5 * top.z), Vec3::X),
+            (Vec3::new(2.0, 0.3, 0.5 * top.z), -Vec3::X),
+        ] {
+            let ray = Ray { o, d };
+            let (t, b) = closest(&n, &ray).expect("hits the dome");
+            let p = eval(&n, b);
+            // The nearer of the two crossings is the one on the ray's side of the top.
+            assert!((p.x - top.x) * d.x < 0.0, "{p} from {o}");
+            assert!((ray.o + ray.d * t - p).length() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn grazing_rays_at_the_top_of_the_dome_hit_or_pass_consistently() {
+        // Tangent rays just above and just below the dome's highest line.
+        let n = [
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, -1.0, 1.0),
+            Vec3::new(0.5, 0.0, 1.0),
+            Vec3::new(-0.5, 0.0, 1.0),
+        ];
+        let top = (0..=200)
+            .flat_map(|i| (0..=200 - i).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                let (u, v) = (i as f32 / 200.0, j as f32 / 200.0);
+                eval(&n, Vec3::new(1.0 - u - v, u, v)).z
+            })
+            .fold(0.0f32, f32::max);
+        let mut c = Counters::default();
+        let below = Ray {
+            o: Vec3::new(-3.0, -0.2, top * 0.999),
+            d: Vec3::X,
+        };
+        assert!(
+            intersect_patch(&RayFrame::new(&below), &n, f32::INFINITY, false, &mut c).is_some()
+        );
+        let above = Ray {
+            o: Vec3::new(-3.0, -0.2, top * 1.01),
+            d: Vec3::X,
+        };
+        assert!(
+            intersect_patch(&RayFrame::new(&above), &n, f32::INFINITY, false, &mut c).is_none()
+        );
+    }
+
+    #[test]
+    fn bvh_and_brute_force_agree_with_each_patch_tested_alone() {
+        // A row of bumps at different heights.
+        let nets: Vec<Net> = (0..40)
+            .map(|k| {
+                let o = Vec3::new((k % 8) as f32 * 0.7, (k / 8) as f32 * 0.7, 0.1 * k as f32);
+                bump().map(|p| p + o)
+            })
+            .collect();
+        let bvh = PatchBvh::build(&nets);
+        let brute = PatchBvh::brute_force(&nets);
+        let mut c = Counters::default();
+        for i in 0..60 {
+            for j in 0..40 {
+                let ray = Ray {
+                    o: Vec3::new(i as f32 * 0.1 - 0.3, j as f32 * 0.1 - 0.3, 10.0),
+                    d: Vec3::new(0.05, 0.02, -1.0),
+                };
+                let want = nets
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, n)| closest(n, &ray).map(|(t, _)| (t, k)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                let got = bvh.intersect(&nets, &ray, f32::INFINITY, &mut c);
+                let all = brute.intersect(&nets, &ray, f32::INFINITY, &mut c);
+                assert_eq!(got.map(|h| h.patch as usize), want.map(|w| w.1));
+                assert_eq!(all.map(|h| h.patch), got.map(|h| h.patch));
+                assert_eq!(
+                    bvh.occluded(&nets, &ray, f32::INFINITY, &mut c),
+                    want.is_some()
+                );
+            }
+        }
+        assert!(c.box_tests > 0 && c.triangle_tests > 0);
+    }
+}
