@@ -82,9 +82,10 @@ enum Command {
     Subdivide {
         /// An OBJ file or builtin:NAME[:PARAMS].
         mesh: String,
-        /// simple:N, catmull-clark:N or loop:N.
+        /// simple:N, catmull-clark:N, loop:N, or lagrange-surface:N[:ALPHA] (the curved
+        /// patches, each tessellated N times into 4^N triangles).
         #[arg(long, short)]
-        method: Method,
+        method: String,
         /// Output OBJ file.
         #[arg(long, short)]
         out: PathBuf,
@@ -225,6 +226,10 @@ fn run(command: Command) -> Result<()> {
             Ok(())
         }
         Command::Subdivide { mesh, method, out } => {
+            if let Some(params) = method.strip_prefix("lagrange-surface:") {
+                return tessellate_patches(&mesh, params, &out);
+            }
+            let method: Method = method.parse()?;
             let Method::Subdivide {
                 scheme,
                 levels,
@@ -233,7 +238,8 @@ fn run(command: Command) -> Result<()> {
             else {
                 return Err(Error::new(format!(
                     "subdivide: method '{method}' is not a subdivision (expected simple:N, \
-                     catmull-clark:N or loop:N, without +phong: shading is not geometry)"
+                     catmull-clark:N, loop:N or lagrange-surface:N[:ALPHA], without +phong: \
+                     shading is not geometry)"
                 )));
             };
             let mesh = mesh::load(&mesh)?;
@@ -487,4 +493,42 @@ impl Printer {
         };
         let _ = err.flush();
     }
+}
+
+/// `lagrt subdivide --method lagrange-surface:N[:ALPHA]`: the `lagrange-surface` patches of
+/// `mesh` tessellated `N` times, written as OBJ.
+fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result<()> {
+    let bad = |why: String| {
+        Error::new(format!(
+            "subdivide: method 'lagrange-surface:{params}': {why} (expected \
+             lagrange-surface:N[:ALPHA], N in 1..=6)"
+        ))
+    };
+    let (levels, alpha) = params.split_once(':').unwrap_or((params, ""));
+    let levels: u32 = levels
+        .parse()
+        .ok()
+        .filter(|n| (1..=6).contains(n))
+        .ok_or_else(|| bad(format!("level '{levels}' is not a whole number in 1..=6")))?;
+    let method: Method = if alpha.is_empty() {
+        "lagrange-surface".parse()?
+    } else {
+        format!("lagrange-surface:{alpha}").parse()?
+    };
+    let mesh = mesh::load(mesh)?;
+    let prepared = lagrt::smoothing::prepare(&mesh, method)?;
+    let lagrt::smoothing::Field::LagrangeSurface(field) = &prepared.field else {
+        return Err(bad("not a patch method".into()));
+    };
+    let sub =
+        lagrt::smoothing::lagrange_surface::tessellate(&mesh, &prepared.mesh, field, levels);
+    mesh::obj::write(&sub, out)?;
+    eprintln!(
+        "wrote {}: {} {method} tessellated {levels} times, {} vertices, {} faces",
+        out.display(),
+        mesh.name,
+        sub.positions.len(),
+        sub.face_count()
+    );
+    Ok(())
 }

@@ -203,16 +203,19 @@ mod tests {
     use crate::smoothing::prepare;
     use crate::smoothing::Field;
 
-    /// The six P2 basis functions at `w`: corners 0, 1, 2 then mid-edges 01, 12, 20.
+    /// The six P2 basis functions at `w` as the production code evaluates them (corners 0,
+    /// 1, 2 then mid-edges 01, 12, 20): [`p2_interpolate`] of the data that is 1 at one
+    /// node and 0 at the others, on the unquantised and on the quantised-scale path.
     fn basis(w: Vec3) -> [f32; 6] {
-        [
-            w.x * (2.0 * w.x - 1.0),
-            w.y * (2.0 * w.y - 1.0),
-            w.z * (2.0 * w.z - 1.0),
-            4.0 * w.x * w.y,
-            4.0 * w.y * w.z,
-            4.0 * w.z * w.x,
-        ]
+        std::array::from_fn(|k| {
+            let mut v = [Vec3::ZERO; 6];
+            v[k] = Vec3::ONE;
+            let (n, m) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+            let plain = p2_interpolate(w, n, m).x;
+            let scaled = p2_scaled(w, n, m.map(|m| m * Q_SCALE), 4.0 / Q_SCALE).x;
+            assert!((plain - scaled).abs() < 1e-5, "{w}, basis {k}");
+            plain
+        })
     }
 
     fn barycentrics() -> impl Iterator<Item = Vec3> {
