@@ -8,6 +8,7 @@ pub mod brute;
 pub mod bvh;
 pub mod offset;
 pub mod packet;
+pub mod patch;
 pub mod triangle;
 
 use glam::Vec3;
