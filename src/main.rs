@@ -120,6 +120,9 @@ enum Command {
         #[arg(long)]
         shard: Option<Shard>,
     },
+    /// Measure one run of one job of an experiment in this process and print its record:
+    /// reads the job as JSON on stdin (what `lagrt experiment` sends each run's process).
+    Measure,
     /// The workbench: pick a mesh and a method, watch it render, compare, export.
     Tui {
         /// Directories to list OBJ files from, besides assets/meshes.
@@ -302,6 +305,17 @@ fn run(command: Command) -> Result<()> {
             out,
             shard,
         } => run_experiments(&target, &dirs, out, shard),
+        Command::Measure => {
+            let mut text = String::new();
+            std::io::Read::read_to_string(&mut std::io::stdin(), &mut text)
+                .map_err(|e| Error::new(format!("measure: cannot read stdin: {e}")))?;
+            let job: experiment::process::MeasureJob = serde_json::from_str(&text)
+                .map_err(|e| Error::new(format!("measure: stdin is not a job: {e}")))?;
+            let m = experiment::process::measure(&job)?;
+            let json = serde_json::to_string(&m).map_err(|e| Error::new(e.to_string()))?;
+            println!("{json}");
+            Ok(())
+        }
         Command::Tui {
             dirs,
             out,
@@ -392,6 +406,7 @@ fn run_experiments(
                 shard,
                 progress: Some(&progress),
                 cancel: None,
+                exe: None,
             },
         )?;
         eprintln!(

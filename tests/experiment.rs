@@ -67,6 +67,7 @@ fn run(e: &Experiment, out: &Path, shard: Option<Shard>) -> experiment::Summary 
             shard,
             progress: None,
             cancel: None,
+            exe: Some(PathBuf::from(env!("CARGO_BIN_EXE_lagrt"))),
         },
     )
     .unwrap()
@@ -90,8 +91,8 @@ fn col(header: &[String], name: &str) -> usize {
         .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
 }
 
-/// A table without the columns that depend on timing, the clock or the allocator's
-/// neighbours (other tests run in parallel in this process).
+/// A table without the columns that depend on timing, the clock, the machine's load or
+/// the measuring order.
 fn without_timing(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let (h, rows) = read_csv(path);
     let keep: Vec<usize> = (0..h.len())
@@ -100,12 +101,19 @@ fn without_timing(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
             !(c.ends_with("_ms")
                 || c.ends_with("_pct")
                 || c.ends_with("_bytes")
+                || c.starts_with("load_")
+                || c == "seq"
                 || c == "brute_force_over_bvh"
                 || c == "date")
         })
         .collect();
     let pick = |r: &Vec<String>| keep.iter().map(|&i| r[i].clone()).collect::<Vec<_>>();
-    (pick(&h), rows.iter().map(pick).collect())
+    let mut rows: Vec<Vec<String>> = rows.iter().map(pick).collect();
+    // runs.csv is in measuring order, which differs between a run and merged shards.
+    if path.ends_with("runs.csv") {
+        rows.sort();
+    }
+    (pick(&h), rows)
 }
 
 #[test]
@@ -171,6 +179,10 @@ fn a_tiny_experiment_writes_every_table() {
             "total_ms",
             "render_increase_pct",
             "total_increase_pct",
+            "render_increase_ci_low_pct",
+            "render_increase_ci_high_pct",
+            "total_increase_ci_low_pct",
+            "total_increase_ci_high_pct",
         ],
         6 + 3,
     );
@@ -186,6 +198,10 @@ fn a_tiny_experiment_writes_every_table() {
             "peak_rss_bytes",
             "heap_peak_increase_pct",
             "heap_retained_increase_pct",
+            "heap_peak_increase_ci_low_pct",
+            "heap_peak_increase_ci_high_pct",
+            "heap_retained_increase_ci_low_pct",
+            "heap_retained_increase_ci_high_pct",
         ],
         6 + 3,
     );
@@ -269,8 +285,22 @@ fn a_tiny_experiment_writes_every_table() {
     assert!(mr[..6].iter().all(|r| r[hp].parse::<u64>().unwrap() > 0));
     let bo = col(&bh, "brute_force_over_bvh");
     assert!(br.iter().all(|r| r[bo].parse::<f64>().unwrap() > 0.0));
+    // Against the true surface: flat facets err by degrees, phong by less on every mesh.
     let am = col(&ah, "angle_mean_deg");
-    assert!(ar.iter().all(|r| r[am].parse::<f64>().unwrap() > 0.0));
+    let angle = |mesh: &str, method: &str| -> f64 {
+        ar.iter()
+            .find(|r| r[col(&ah, "mesh")] == mesh && r[col(&ah, "method")] == method)
+            .map(|r| r[am].parse().unwrap())
+            .unwrap_or_else(|| panic!("no accuracy row {mesh} {method}"))
+    };
+    for mesh in ["ico", "torus"] {
+        let (flat, phong) = (angle(mesh, "flat"), angle(mesh, "phong"));
+        assert!(flat > 2.0 && flat < 30.0, "{mesh} flat {flat}");
+        assert!(
+            phong > 0.0 && phong < flat,
+            "{mesh} phong {phong} vs flat {flat}"
+        );
+    }
 
     // The raw runs: every measured run of every job.
     let (rh, rr) = read_csv(&out.join("runs.csv"));
@@ -297,6 +327,52 @@ fn a_tiny_experiment_writes_every_table() {
         "peak_rss_bytes",
     ] {
         col(&rh, c);
+    }
+    // Every run had a process of its own: a job's retained heap is the same in every
+    // repeat, to the byte.
+    let key = |r: &Vec<String>| ["set", "mesh", "method", "accel"].map(|c| r[col(&rh, c)].clone());
+    for r in &rr {
+        let same: Vec<&Vec<String>> = rr.iter().filter(|o| key(o) == key(r)).collect();
+        let retained = |o: &Vec<String>| o[col(&rh, "heap_retained_bytes")].clone();
+        assert!(
+            same.iter().all(|o| retained(o) == retained(r)),
+            "{:?}",
+            key(r)
+        );
+        assert!(retained(r).parse::<u64>().unwrap() > 0);
+    }
+    // Repeats go round-robin over a mesh's methods: the measuring order of ico's main
+    // runs is flat, phong, simple:1, flat, phong, simple:1, ...
+    let mut ico: Vec<&Vec<String>> = rr
+        .iter()
+        .filter(|r| r[col(&rh, "mesh")] == "ico" && r[col(&rh, "set")] == "main")
+        .collect();
+    ico.sort_by_key(|r| r[col(&rh, "seq")].parse::<u64>().unwrap());
+    let order: Vec<&str> = ico.iter().map(|r| r[col(&rh, "method")].as_str()).collect();
+    assert_eq!(order, METHODS.repeat(3));
+    for c in [
+        "seq",
+        "job_id",
+        "mesh_hash",
+        "nonfinite_samples",
+        "box_tests",
+        "triangle_tests",
+        "load_start",
+        "load_end",
+    ] {
+        col(&rh, c);
+    }
+    // Every increase has an interval, and the interval holds the estimate.
+    for r in tr.iter().filter(|r| r[col(&th, "method")] != "flat") {
+        for m in ["render", "total"] {
+            let v = |c: &str| r[col(&th, c)].parse::<f64>().unwrap();
+            let (lo, est, hi) = (
+                v(&format!("{m}_increase_ci_low_pct")),
+                v(&format!("{m}_increase_pct")),
+                v(&format!("{m}_increase_ci_high_pct")),
+            );
+            assert!(lo <= est && est <= hi, "{m}: {lo} {est} {hi} in {r:?}");
+        }
     }
     let date = &rr[0][col(&rh, "date")];
     assert!(
@@ -508,7 +584,7 @@ height = 8
 warmup = 0
 repeats = 1
 methods = ["flat", "phong"]
-outputs = ["time", "baseline"]
+outputs = ["time", "baseline", "report"]
 brute_force_methods = ["flat"]
 brute_force_max_faces = 100
 [max_faces]
@@ -526,9 +602,413 @@ source = "builtin:icosphere:2"
     let s = run(&e, &out, None);
     // icosphere:2 (320 faces): no phong, no brute-force comparison (BVH and brute force).
     assert_eq!((s.ran, s.limited), (5, 3), "{s:?}");
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap_or_default();
-    assert!(report.is_empty() || report.contains("icosphere:2 phong"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("icosphere:2 phong"), "{report}");
     let (_, rows) = read_csv(&out.join("baseline.csv"));
     assert_eq!(rows.len(), 1 + 1, "one mesh and the average");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The lagrt binary, whose `measure` subcommand every run's process is.
+fn lagrt() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lagrt"))
+}
+
+/// `lagrt measure` of job `job` of the experiment `text`.
+fn measure(text: &str, job: usize) -> serde_json::Value {
+    use std::io::Write;
+    let request = serde_json::json!({
+        "experiment": text, "stem": "m", "base_dir": ".", "job": job,
+        "images": false, "image": null
+    });
+    let mut child = lagrt()
+        .arg("measure")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(request.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()["record"].clone()
+}
+
+#[test]
+fn measure_gives_the_record_render_gives() {
+    let text = "width = 24\nheight = 20\nthreads = 1\nmethods = [\"phong\"]\n\
+                [[meshes]]\nname = \"builtin:icosphere:1\"\nsource = \"builtin:icosphere:1\"\n";
+    let measured = measure(text, 0);
+    let png = scratch("measure-render").join("x.png");
+    let out = lagrt()
+        .args([
+            "render",
+            "builtin:icosphere:1",
+            "-m",
+            "phong",
+            "--size",
+            "24x20",
+        ])
+        .args(["--threads", "1", "--stats", "json", "-o"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rendered: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (a, b) = (measured.as_object().unwrap(), rendered.as_object().unwrap());
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "one record, one set of names"
+    );
+    let timing = |k: &str| {
+        k.ends_with("_ms") || k.starts_with("load_") || k == "date" || k == "peak_rss_bytes"
+    };
+    for (k, v) in a {
+        if !timing(k) {
+            assert_eq!(v, &b[k], "{k}");
+        }
+    }
+    assert!(a["heap_retained_bytes"].as_u64().unwrap() > 0);
+    // Every name of the record is a column of runs.csv.
+    let header = runner::row_header();
+    for k in a.keys().filter(|k| *k != "cancelled") {
+        assert!(header.contains(k), "runs.csv lacks {k}");
+    }
+}
+
+#[test]
+fn a_runs_peak_rss_is_its_own_process() {
+    let text = "width = 16\nheight = 16\nthreads = 1\nmethods = [\"flat\", \"catmull-clark:2\"]\n\
+                [[meshes]]\nname = \"bunny\"\nsource = \"assets/meshes/bunny.obj\"\n";
+    let rss = |job| measure(text, job)["peak_rss_bytes"].as_u64().unwrap();
+    let (flat, cc2) = (rss(0), rss(1));
+    // catmull-clark:2 makes 48 triangles of every bunny triangle: megabytes more.
+    assert!(cc2 > 2 * flat, "flat {flat}, catmull-clark:2 {cc2}");
+    // A second flat run in a fresh process peaks within 10 % of the first.
+    let again = rss(0);
+    assert!(again.abs_diff(flat) * 10 < flat, "{flat} vs {again}");
+}
+
+/// The rows of `runs.csv` as (set, mesh, method, repeat) -> (job_id, date), sorted.
+fn run_keys(dir: &Path) -> Vec<(String, String)> {
+    let (h, rows) = read_csv(&dir.join("runs.csv"));
+    let mut v: Vec<(String, String)> = rows
+        .iter()
+        .map(|r| {
+            (
+                ["set", "mesh", "method", "accel", "repeat"]
+                    .map(|c| r[col(&h, c)].clone())
+                    .join(" "),
+                format!("{} {}", r[col(&h, "job_id")], r[col(&h, "seq")]),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn resume_remeasures_exactly_the_changed_jobs() {
+    let _serial = serial();
+    let dir = scratch("identity");
+    let tri = |z: f32| format!("v 0 0 0\nv 1 0 0\nv 0 1 {z}\nv 1 1 0\nf 1 2 4 3\n");
+    std::fs::write(dir.join("a.obj"), tri(0.0)).unwrap();
+    std::fs::write(dir.join("b.obj"), tri(0.0)).unwrap();
+    let text = |light: f64| {
+        format!(
+            "width = 12\nheight = 12\nthreads = 1\nwarmup = 0\nrepeats = 2\n\
+             methods = [\"flat\", \"phong\"]\noutputs = [\"time\"]\n\
+             [scene]\nlights = [{{ position = [{light}, 3.0, 3.0] }}]\n\
+             [[meshes]]\nname = \"a\"\nsource = \"a.obj\"\n\
+             [[meshes]]\nname = \"b\"\nsource = \"b.obj\"\n"
+        )
+    };
+    let out = dir.join("out");
+    let go = |t: &str| run(&Experiment::parse(t, "id", &dir).unwrap(), &out, None);
+    assert_eq!(go(&text(1.0)).ran, 4);
+    let before = run_keys(&out);
+    // Edit one mesh's content: only its two jobs run again.
+    std::fs::write(dir.join("b.obj"), tri(0.25)).unwrap();
+    let s = go(&text(1.0));
+    assert_eq!((s.ran, s.already_done), (2, 2));
+    let after = run_keys(&out);
+    assert_eq!(after.len(), 8, "no stale or duplicated rows: {after:?}");
+    for (k, v) in &before {
+        let now = &after.iter().find(|(k2, _)| k2 == k).unwrap().1;
+        assert_eq!(now == v, k.contains(" a "), "{k}: {v} -> {now}");
+    }
+    // Edit the scene: every job's resolved scene changes.
+    let s = go(&text(-1.0));
+    assert_eq!((s.ran, s.already_done), (4, 0));
+    assert_eq!(run_keys(&out).len(), 8);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_experiment_resumes_without_losing_or_repeating_a_row() {
+    let dir = scratch("crash");
+    let file = dir.join("crash.toml");
+    std::fs::write(
+        &file,
+        "width = 12\nheight = 12\nthreads = 1\nwarmup = 1\nrepeats = 2\n\
+         methods = [\"flat\", \"phong\"]\noutputs = [\"faces\", \"time\", \"memory\", \"report\"]\n\
+         [[meshes]]\nsource = \"builtin:icosphere:1\"\n\
+         [[meshes]]\nsource = \"builtin:cube\"\n",
+    )
+    .unwrap();
+    let experiment = |out: &Path, kill_after: Option<u64>| {
+        let mut c = lagrt();
+        c.arg("experiment").arg(&file).arg("--out").arg(out);
+        if let Some(n) = kill_after {
+            c.env("LAGRT_TEST_KILL_AFTER_SEQ", n.to_string());
+        }
+        c.output().unwrap().status
+    };
+    let whole = dir.join("whole");
+    assert!(experiment(&whole, None).success());
+    let want = without_timing(&whole.join("runs.csv"));
+    assert_eq!(want.1.len(), 8);
+    for kill_after in [1, 4, 7] {
+        let out = dir.join(format!("killed{kill_after}"));
+        assert!(!experiment(&out, Some(kill_after)).success());
+        let (_, rows) = read_csv(&out.join("runs.csv"));
+        assert_eq!(
+            rows.len() as u64,
+            kill_after,
+            "the runs before the kill are kept"
+        );
+        assert!(experiment(&out, None).success());
+        let mut got = without_timing(&out.join("runs.csv"));
+        got.1.sort();
+        let mut w = want.clone();
+        w.1.sort();
+        assert_eq!(got, w, "killed after {kill_after}");
+        for f in ["faces.csv", "time.csv", "memory.csv"] {
+            assert_eq!(
+                without_timing(&out.join(f)),
+                without_timing(&whole.join(f)),
+                "{f}"
+            );
+        }
+    }
+    // An output folder that cannot be made says which and why.
+    let bad = Path::new("/proc/lagrt-no-such-folder");
+    let out = lagrt()
+        .arg("experiment")
+        .arg(&file)
+        .arg("--out")
+        .arg(bad)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("/proc/lagrt-no-such-folder")
+            && err.contains("cannot"),
+        "{err}"
+    );
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("lagrt: ") && l.contains("cannot create")),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn every_experiment_file_loads_and_plans() {
+    let mut n = 0;
+    for entry in std::fs::read_dir("experiments").unwrap().flatten() {
+        let p = entry.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let e = Experiment::load(&p).unwrap_or_else(|err| panic!("{}: {err}", p.display()));
+            let jobs = runner::plan(&e);
+            assert!(
+                jobs.len() >= e.meshes.len() * e.methods.len(),
+                "{}",
+                p.display()
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 3, "{n} experiment files");
+}
+
+/// A tiny experiment file in `dir`, named `stem.toml`.
+fn tiny_file(dir: &Path, stem: &str, extra: &str) -> PathBuf {
+    let p = dir.join(format!("{stem}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "width = 12\nheight = 12\nthreads = 1\nwarmup = 0\nrepeats = 2\n{extra}\
+             methods = [\"flat\", \"phong\"]\n\
+             outputs = [\"faces\", \"time\", \"memory\", \"images\", \"report\"]\n\
+             [[meshes]]\nsource = \"builtin:icosphere:1\"\n\
+             [[meshes]]\nsource = \"builtin:torus:8x6\"\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn ok(c: &mut std::process::Command) -> String {
+    let out = c.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{c:?}: {err}");
+    err
+}
+
+#[test]
+fn experiment_all_and_merge_from_the_command_line() {
+    let dir = scratch("cli");
+    std::fs::create_dir_all(dir.join("experiments")).unwrap();
+    tiny_file(&dir.join("experiments"), "one", "");
+    tiny_file(&dir.join("experiments"), "two", "name = \"second\"\n");
+    ok(lagrt().current_dir(&dir).args(["experiment", "all"]));
+    for stem in ["one", "two"] {
+        let (_, rows) = read_csv(&dir.join("results").join(stem).join("runs.csv"));
+        assert_eq!(rows.len(), 2 * 2 * 2, "{stem}");
+    }
+    // Overlapping shards (a half and the whole) merge into the whole, once each.
+    let d = |s: &str| dir.join(s);
+    ok(lagrt().current_dir(&dir).args([
+        "experiment",
+        "experiments/one.toml",
+        "--shard",
+        "1/2",
+        "--out",
+        "half",
+    ]));
+    let image = d("half").join(runner::image_path("builtin:icosphere:1", "flat"));
+    let png = std::fs::read(&image).unwrap();
+    ok(lagrt().current_dir(&dir).args([
+        "experiment",
+        "merge",
+        "./half",
+        "results/one",
+        "--out",
+        "half",
+    ]));
+    assert_eq!(
+        std::fs::read(&image).unwrap(),
+        png,
+        "merge onto a source folder keeps its images"
+    );
+    for f in ["runs.csv", "faces.csv", "time.csv", "memory.csv"] {
+        assert_eq!(
+            without_timing(&d("half").join(f)),
+            without_timing(&d("results/one").join(f)),
+            "{f}"
+        );
+    }
+    // A shard of another experiment is refused, naming it.
+    let out = lagrt()
+        .current_dir(&dir)
+        .args([
+            "experiment",
+            "merge",
+            "results/one",
+            "results/two",
+            "--out",
+            "mixed",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("results/two"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_parallel_recipe_merges_into_a_single_runs_tables() {
+    let dir = scratch("cluster");
+    let file = tiny_file(&dir, "tiny", "");
+    let single = dir.join("single");
+    ok(lagrt()
+        .arg("experiment")
+        .arg(&file)
+        .arg("--out")
+        .arg(&single));
+    let merged = dir.join("merged");
+    // Without GNU parallel on PATH the recipe takes xargs -P.
+    ok(std::process::Command::new("sh")
+        .arg("experiments/cluster/parallel.sh")
+        .arg(&file)
+        .arg("3")
+        .arg(&merged)
+        .env("LAGRT", env!("CARGO_BIN_EXE_lagrt"))
+        .env("PATH", "/usr/bin:/bin"));
+    for f in ["runs.csv", "faces.csv", "time.csv", "memory.csv"] {
+        assert_eq!(
+            without_timing(&merged.join(f)),
+            without_timing(&single.join(f)),
+            "{f}"
+        );
+    }
+    assert!(merged
+        .join(runner::image_path("builtin:torus:8x6", "phong"))
+        .exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_tiny_scaling_experiment_writes_its_table_and_plot() {
+    let _serial = serial();
+    let e = Experiment::parse(
+        r#"
+width = 12
+height = 12
+threads = 1
+warmup = 0
+repeats = 1
+methods = ["flat", "phong"]
+outputs = ["scaling", "scaling-plot"]
+brute_force_methods = ["flat"]
+brute_force_width = 12
+brute_force_height = 12
+brute_force_repeats = 1
+brute_force_max_faces = 100
+[[meshes]]
+name = "ico-L1"
+source = "builtin:icosphere:1"
+family = "ico"
+level = 1
+[[meshes]]
+name = "ico-L2"
+source = "builtin:icosphere:2"
+family = "ico"
+level = 2
+"#,
+        "scaling",
+        Path::new("."),
+    )
+    .unwrap();
+    let out = scratch("scaling");
+    let s = run(&e, &out, None);
+    // icosphere:2 has 320 faces: over the brute-force limit, so no comparison there.
+    assert_eq!((s.ran, s.limited), (2 * 2 + 2, 2), "{s:?}");
+    let (h, rows) = read_csv(&out.join("scaling.csv"));
+    assert_eq!(rows.len(), 6);
+    let faces_in: Vec<&str> = rows
+        .iter()
+        .map(|r| r[col(&h, "faces_in")].as_str())
+        .collect();
+    assert_eq!(faces_in, ["80", "80", "80", "80", "320", "320"]);
+    let accel: Vec<&str> = rows.iter().map(|r| r[col(&h, "accel")].as_str()).collect();
+    assert_eq!(accel, ["bvh", "bvh", "bvh", "brute-force", "bvh", "bvh"]);
+    let png = std::fs::read(out.join("scaling.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -310,7 +310,7 @@ fn subdivided_sphere_renders_every_pixel_finite() {
             .frame
             .face
             .iter()
-            .any(|&f| f < out.prepared.faces as u32));
+            .any(|&f| f < out.session.prepared().faces as u32));
     }
 }
 

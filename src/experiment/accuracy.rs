@@ -125,17 +125,49 @@ mod tests {
     use crate::mesh;
 
     #[test]
-    fn the_analytic_sphere_matches_itself_and_is_smooth() {
+    fn the_reference_is_the_true_sphere_and_ranks_flat_below_phong() {
         let m = mesh::load("builtin:icosphere:2").unwrap();
-        let r = reference(&m, &SceneFile::default(), (32, 32), 1).unwrap();
+        let scene = SceneFile::default();
+        let r = reference(&m, &scene, (32, 32), 1).unwrap();
         let hits = r.normals.face.iter().filter(|&&f| f == 0).count();
         assert!(hits > 200, "{hits}");
-        let a = compare(&r.shaded, &r.normals, &r);
-        assert_eq!(a.rmse, Some(0.0));
-        assert!(a.angle.unwrap().mean_deg < 1e-6);
-        // The true normal on a unit sphere at the origin is the hit point.
-        let n = r.normals.rgb[(16 * 32 + 16) as usize];
-        assert!((n.length() - 1.0).abs() < 1e-5);
+        // The true normal of the unit sphere at the origin: unit length, and the hit point.
+        let rays = {
+            let mut s = scene.resolve(&m.bounds(), m.origin, &m.materials);
+            (s.width, s.height) = (32, 32);
+            s.camera.rays(32, 32)
+        };
+        let ray = rays.ray(16.5, 16.5);
+        let (t, _) = m
+            .analytic
+            .unwrap()
+            .intersect(ray.o.as_dvec3(), ray.d.as_dvec3(), 0.0)
+            .unwrap();
+        let p = (ray.o.as_dvec3() + ray.d.as_dvec3() * t).as_vec3();
+        let n = r.normals.rgb[16 * 32 + 16];
+        assert!(
+            (n.length() - 1.0).abs() < 1e-5 && (n - p).length() < 1e-4,
+            "{n} {p}"
+        );
+        // A method's error against it: flat facets are off by degrees, phong by less.
+        let err = |method: &str| {
+            let session = crate::flow::Session::new(
+                &m,
+                method.parse().unwrap(),
+                crate::flow::AccelKind::Bvh,
+                1,
+            )
+            .unwrap();
+            let resolved = session.scene(&scene, Some((32, 32)));
+            let (g, _) = session.gbuffer(&resolved, None, None).unwrap();
+            compare(&g.frame(Pass::Shaded), &g.frame(Pass::Normal), &r)
+        };
+        let (flat, phong) = (err("flat"), err("phong"));
+        let (fa, pa) = (flat.angle.unwrap(), phong.angle.unwrap());
+        assert!(fa.mean_deg > 2.0 && fa.mean_deg < 15.0, "{fa:?}");
+        assert!(pa.mean_deg < fa.mean_deg / 2.0, "{pa:?} vs {fa:?}");
+        assert!(flat.rmse.unwrap() > phong.rmse.unwrap() && phong.rmse.unwrap() > 0.0);
+        assert!(fa.pixels > 200 && fa.p95_deg >= fa.mean_deg && fa.max_deg >= fa.p95_deg);
     }
 
     #[test]

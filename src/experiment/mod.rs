@@ -6,6 +6,7 @@
 
 pub mod accuracy;
 pub mod plot;
+pub mod process;
 pub mod report;
 pub mod runner;
 pub mod spec;

@@ -15,6 +15,7 @@ use super::spec::Experiment;
 use super::tables::Stats;
 use crate::error::{Error, Result};
 use crate::flow::AccelKind;
+use crate::measure::record;
 
 /// DejaVu Sans (see `assets/fonts/LICENSE`), registered as "sans-serif" for all labels.
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -32,14 +33,14 @@ fn perr(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> Error + '_ {
     move |e| Error::new(format!("{}: {e}", path.display()))
 }
 
-/// Save an RGB buffer as PNG through a temporary file renamed into place.
+/// Save an RGB buffer as PNG, atomically (see [`record::write_atomic`]).
 fn save_png(path: &Path, w: u32, h: u32, buf: Vec<u8>) -> Result<()> {
     let err = perr(path);
     let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| err(&"buffer size"))?;
-    let tmp = runner::tmp_path(path);
-    img.save_with_format(&tmp, image::ImageFormat::Png)
+    let mut png = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut png, image::ImageFormat::Png)
         .map_err(|e| err(&e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+    record::write_atomic(path, png.get_ref())
 }
 
 /// `(lo, hi)` of the positive values, widened to span at least a decade (so a log axis

@@ -3,9 +3,10 @@
 
 use std::fmt::Write;
 
+use super::runner::Row;
 use super::runner::Set;
 use super::spec::{Experiment, Output};
-use super::tables::{flat_of, increase_pct, Stats};
+use super::tables::{self, flat_of, increase_pct, Stats};
 use crate::flow::AccelKind;
 use crate::method::{Method, Scheme};
 
@@ -65,6 +66,9 @@ fn paper_column(m: Method) -> Option<PaperColumn> {
         _ => None,
     }
 }
+
+/// A paper table: the increase per paper mesh (subdivision, Lagrange), and the averages.
+type PaperTable = (&'static [(f64, f64); 8], (f64, f64));
 
 fn pct(v: Option<f64>) -> String {
     match v {
@@ -227,59 +231,74 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         md_table(&mut o, &h, &rows);
     }
 
-    let increase_table = |o: &mut String, f: Measure, paper: Option<&[(f64, f64); 8]>| {
-        let mut h = vec!["mesh".to_string()];
-        h.extend(e.methods.iter().map(|m| m.to_string()));
-        if paper.is_some() && has_paper {
-            h.push("paper: subdivision".into());
-            h.push("paper: Lagrange".into());
+    // A cell whose 95 % interval holds 0 cannot be told from flat: marked "(n.s.)".
+    let marked = |v: Option<f64>, of: &[&Stats], rf: fn(&Row) -> f64| {
+        let ci = tables::interval_of(all, of, rf);
+        match (pct(v), ci) {
+            (cell, Some((lo, hi))) if lo <= 0.0 && hi >= 0.0 && v.is_some() => {
+                format!("{cell} (n.s.)")
+            }
+            (cell, _) => cell,
         }
-        let mut rows: Vec<Vec<String>> = mesh_names
-            .iter()
-            .map(|&n| {
-                let mut r = vec![n.to_string()];
-                r.extend(
-                    e.methods
-                        .iter()
-                        .map(|&m| pct(find(n, m).and_then(|s| increase(all, s, f)))),
-                );
-                if let (Some(p), true) = (paper, has_paper) {
-                    let i = paper_of(n);
-                    r.push(pct(i.map(|i| p[i].0)));
-                    r.push(pct(i.map(|i| p[i].1)));
-                }
-                r
-            })
-            .collect();
-        let n_avg = main
-            .iter()
-            .filter(|s| s.row.in_average && s.job.method == e.methods[0])
-            .count();
-        let mut avg = vec![format!("**average ({n_avg} meshes)**")];
-        avg.extend(
-            e.methods
-                .iter()
-                .map(|&m| pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0)),
-        );
-        if let (Some(p), true) = (paper, has_paper) {
-            let (a, b) = if std::ptr::eq(p, &PAPER_TIME_PCT) {
-                PAPER_AVG_TIME_PCT
-            } else {
-                PAPER_AVG_MEMORY_PCT
-            };
-            avg.push(pct(Some(a)));
-            avg.push(pct(Some(b)));
-        }
-        rows.push(avg);
-        md_table(o, &h, &rows);
     };
+    let increase_table =
+        |o: &mut String, f: Measure, rf: fn(&Row) -> f64, paper: Option<PaperTable>| {
+            let mut h = vec!["mesh".to_string()];
+            h.extend(e.methods.iter().map(|m| m.to_string()));
+            if paper.is_some() && has_paper {
+                h.push("paper: subdivision".into());
+                h.push("paper: Lagrange".into());
+            }
+            let mut rows: Vec<Vec<String>> = mesh_names
+                .iter()
+                .map(|&n| {
+                    let mut r = vec![n.to_string()];
+                    r.extend(e.methods.iter().map(|&m| match find(n, m) {
+                        Some(s) => marked(increase(all, s, f), &[s], rf),
+                        None => pct(None),
+                    }));
+                    if let (Some((p, _)), true) = (paper, has_paper) {
+                        let i = paper_of(n);
+                        r.push(pct(i.map(|i| p[i].0)));
+                        r.push(pct(i.map(|i| p[i].1)));
+                    }
+                    r
+                })
+                .collect();
+            let n_avg = main
+                .iter()
+                .filter(|s| s.row.in_average && s.job.method == e.methods[0])
+                .count();
+            let mut avg = vec![format!("**average ({n_avg} meshes)**")];
+            avg.extend(e.methods.iter().map(|&m| {
+                marked(
+                    avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0,
+                    &tables::averaged(all, m),
+                    rf,
+                )
+            }));
+            if let (Some((_, (a, b))), true) = (paper, has_paper) {
+                avg.push(pct(Some(a)));
+                avg.push(pct(Some(b)));
+            }
+            rows.push(avg);
+            md_table(o, &h, &rows);
+        };
 
     if e.writes(Output::Time) {
         o.push_str(
             "## Time (Table 3)\n\nIncrease of the median total time (prepare + BVH + \
-                    render) over `flat` of the same mesh, the paper's measure.\n\n",
+                    render) over `flat` of the same mesh, the paper's measure. Repeats run \
+                    round-robin over the methods of a mesh, each in its own process; \
+                    \"(n.s.)\" marks a cell whose 95 % bootstrap interval (time.csv) \
+                    contains 0: not distinguishable from `flat`.\n\n",
         );
-        increase_table(&mut o, total, Some(&PAPER_TIME_PCT));
+        increase_table(
+            &mut o,
+            total,
+            tables::TOTAL,
+            Some((&PAPER_TIME_PCT, PAPER_AVG_TIME_PCT)),
+        );
         o.push_str("Median times in ms (prepare / BVH / render):\n\n");
         let mut h = vec!["mesh".to_string()];
         h.extend(e.methods.iter().map(|m| m.to_string()));
@@ -304,12 +323,17 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             "## Memory (Table 4)\n\nIncrease of the heap retained by the prepared mesh, \
                     its shading field and the BVH over `flat` (the counting allocator):\n\n",
         );
-        increase_table(&mut o, retained, Some(&PAPER_MEMORY_PCT));
+        increase_table(
+            &mut o,
+            retained,
+            tables::HEAP_RETAINED,
+            Some((&PAPER_MEMORY_PCT, PAPER_AVG_MEMORY_PCT)),
+        );
         o.push_str(
             "Increase of the peak heap during the run (prepare, build, render) over \
                     `flat`:\n\n",
         );
-        increase_table(&mut o, peak, None);
+        increase_table(&mut o, peak, tables::HEAP_PEAK, None);
     }
     let baseline: Vec<&Stats> = all
         .iter()

@@ -1,22 +1,20 @@
 //! Running an experiment: the job plan, warm-up and measured runs, the raw rows in
 //! `runs.csv` (written after every job, so an interrupted run resumes), shards and merge.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::accuracy::{self, Reference};
+use super::process::{self, ImageMeasures, MeasureJob};
 use super::spec::{Experiment, MeshSpec, Output};
 use super::tables;
 use crate::error::{Error, Result};
-use crate::flow::{self, AccelKind, RunConfig};
-use crate::measure::{alloc, metrics};
+use crate::flow::{AccelKind, RunRecord};
+use crate::measure::record;
 use crate::mesh::{self, PolyMesh};
 use crate::method::Method;
-use crate::render::{image_io, Pass};
 
 /// The file every measured run is appended to.
 pub const RUNS_CSV: &str = "runs.csv";
@@ -41,14 +39,6 @@ impl Set {
     }
 }
 
-/// The name of an acceleration kind in rows and tables.
-pub fn accel_name(a: AccelKind) -> &'static str {
-    match a {
-        AccelKind::Bvh => "bvh",
-        AccelKind::BruteForce => "brute-force",
-    }
-}
-
 /// One unit of work: a mesh rendered with a method, warm-up then measured runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Job {
@@ -70,7 +60,7 @@ impl Job {
         if self.set == Set::Baseline {
             s.push_str(&format!(
                 " [{} {}x{}]",
-                accel_name(self.accel),
+                self.accel.name(),
                 self.width,
                 self.height
             ));
@@ -78,16 +68,20 @@ impl Job {
         s
     }
 
-    /// True when `row` is a measured run of this job with the same settings.
-    pub fn matches(&self, e: &Experiment, row: &Row) -> bool {
+    /// True when `row` is a run of this job (by set, mesh, method, accelerator and size;
+    /// the runner also checks the identity, [`job_id`]).
+    pub fn same_job(&self, e: &Experiment, row: &Row) -> bool {
         row.set == self.set.as_str()
             && row.mesh == e.meshes[self.mesh].name
             && row.method == self.method.to_string()
-            && row.accel == accel_name(self.accel)
+            && row.accel == self.accel.name()
             && row.width == self.width
             && row.height == self.height
-            && row.repeats == self.repeats
-            && row.warmup == self.warmup
+    }
+
+    /// True when `row` is one of this job's measured runs (a repeat it asks for).
+    pub fn matches(&self, e: &Experiment, row: &Row) -> bool {
+        self.same_job(e, row) && (1..=self.repeats).contains(&row.repeat)
     }
 }
 
@@ -129,14 +123,25 @@ pub fn plan(e: &Experiment) -> Vec<Job> {
     jobs
 }
 
-/// One measured run: a row of `runs.csv`. Every row carries the mesh, method, size,
-/// threads, repeats, commit, date and machine, so any table can be regenerated from rows.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One measured run: a row of `runs.csv`. The job's context (experiment, set, mesh
+/// metadata, repeat, identity and global order) and then the run's [`RunRecord`] column
+/// for column, so the CSV and `--stats json` name every measure alike.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     pub experiment: String,
     /// `main` or `baseline` (the brute-force comparison).
     pub set: String,
-    pub mesh: String,
+    /// The job's identity: a hash of everything that changes its result (see
+    /// [`job_id`]). Rows of an edited job no longer match and are measured again.
+    #[serde(default)]
+    pub job_id: String,
+    /// Hash of the mesh's content after any `pre` step.
+    #[serde(default)]
+    pub mesh_hash: String,
+    /// Position of this run in the order the runs of this folder were measured (1-based):
+    /// repeats go round-robin over the methods of a mesh.
+    #[serde(default)]
+    pub seq: u64,
     pub family: String,
     pub level: u32,
     /// The paper's mesh (1..=8) this one stands in for.
@@ -144,19 +149,20 @@ pub struct Row {
     /// Whether the mesh counts in averages over meshes.
     pub in_average: bool,
     pub source: String,
-    pub method: String,
-    /// `bvh` or `brute-force`.
-    pub accel: String,
     /// 1-based index of this measured run.
     pub repeat: u32,
     pub repeats: u32,
     pub warmup: u32,
     /// Faces of the mesh before the method.
     pub faces_in: usize,
+    pub mesh: String,
+    pub method: String,
+    /// `bvh` or `brute-force`.
+    pub accel: String,
     /// Faces and triangles after the method (subdivision multiplies them).
+    pub vertices: usize,
     pub faces: usize,
     pub triangles: usize,
-    pub vertices: usize,
     pub width: u32,
     pub height: u32,
     pub threads: usize,
@@ -169,10 +175,22 @@ pub struct Row {
     pub rays_reflection: u64,
     pub triangle_tests: u64,
     pub box_tests: u64,
+    #[serde(default)]
+    pub nonfinite_samples: u64,
     pub heap_peak_bytes: usize,
     pub heap_retained_bytes: usize,
-    /// Peak resident set of the process so far (Linux VmHWM), after this run.
+    /// Peak resident set of the run's own process (Linux VmHWM).
     pub peak_rss_bytes: Option<u64>,
+    /// The machine's 1-minute load average at the start and the end of the run.
+    #[serde(default)]
+    pub load_start: Option<f64>,
+    #[serde(default)]
+    pub load_end: Option<f64>,
+    pub commit: String,
+    /// UTC, ISO 8601.
+    pub date: String,
+    pub cpu: String,
+    pub cores: usize,
     /// Smoothness number of the shaded image (see `measure::metrics::smoothness`).
     pub smoothness: Option<f64>,
     /// Smoothness number of the analytic surface's image of the same scene.
@@ -185,86 +203,168 @@ pub struct Row {
     /// Image error against the analytic render (display values in [0, 1]).
     pub rmse: Option<f64>,
     pub psnr_db: Option<f64>,
-    pub commit: String,
-    /// UTC, ISO 8601.
-    pub date: String,
-    pub cpu: String,
-    pub cores: usize,
 }
 
-/// The machine and code a run was measured on.
-#[derive(Debug, Clone)]
-pub struct Provenance {
-    pub commit: String,
-    pub cpu: String,
-    pub cores: usize,
+/// Where a row's run sits: its job, identity, repeat and order.
+pub struct RowContext<'a> {
+    pub e: &'a Experiment,
+    pub job: &'a Job,
+    pub faces_in: usize,
+    pub job_id: &'a str,
+    pub mesh_hash: &'a str,
+    pub repeat: u32,
+    pub seq: u64,
 }
 
-impl Provenance {
-    /// The commit of the repository holding `dir` (`git rev-parse --short HEAD`, or
-    /// "unknown"), the CPU model and the core count.
-    pub fn detect(dir: &Path) -> Provenance {
-        let dir = if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        };
-        let commit = std::process::Command::new("git")
-            .arg("-C")
-            .arg(dir)
-            .args(["rev-parse", "--short", "HEAD"])
-            .stderr(std::process::Stdio::null())
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-            .filter(|s| !s.is_empty())
-            .unwrap_or_else(|| "unknown".into());
-        let cpu = std::fs::read_to_string("/proc/cpuinfo")
-            .ok()
-            .and_then(|t| {
-                t.lines()
-                    .find(|l| l.starts_with("model name"))
-                    .and_then(|l| l.split_once(':'))
-                    .map(|(_, v)| v.trim().to_string())
-            })
-            .unwrap_or_else(|| "unknown".into());
-        let cores = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
-        Provenance { commit, cpu, cores }
+impl Row {
+    /// The row of one measured run: its context, the record, the job's image measures.
+    pub fn new(c: &RowContext, r: &RunRecord, img: &ImageMeasures) -> Row {
+        let spec = &c.e.meshes[c.job.mesh];
+        Row {
+            experiment: c.e.stem.clone(),
+            set: c.job.set.as_str().into(),
+            job_id: c.job_id.into(),
+            mesh_hash: c.mesh_hash.into(),
+            seq: c.seq,
+            family: spec.family.clone(),
+            level: spec.level,
+            paper_mesh: spec.paper,
+            in_average: spec.average,
+            source: match spec.pre {
+                Some(p) => format!("{} pre {p}", spec.source),
+                None => spec.source.clone(),
+            },
+            repeat: c.repeat,
+            repeats: c.job.repeats,
+            warmup: c.job.warmup,
+            faces_in: c.faces_in,
+            mesh: spec.name.clone(),
+            method: c.job.method.to_string(),
+            accel: r.accel.clone(),
+            vertices: r.vertices,
+            faces: r.faces,
+            triangles: r.triangles,
+            width: r.width,
+            height: r.height,
+            threads: r.threads,
+            prepare_ms: r.prepare_ms,
+            bvh_ms: r.bvh_ms,
+            render_ms: r.render_ms,
+            total_ms: r.total_ms,
+            rays_primary: r.rays_primary,
+            rays_shadow: r.rays_shadow,
+            rays_reflection: r.rays_reflection,
+            triangle_tests: r.triangle_tests,
+            box_tests: r.box_tests,
+            nonfinite_samples: r.nonfinite_samples,
+            heap_peak_bytes: r.heap_peak_bytes,
+            heap_retained_bytes: r.heap_retained_bytes,
+            peak_rss_bytes: r.peak_rss_bytes,
+            load_start: r.load_start,
+            load_end: r.load_end,
+            commit: r.commit.clone(),
+            date: r.date.clone(),
+            cpu: r.cpu.clone(),
+            cores: r.cores,
+            smoothness: img.smoothness,
+            ref_smoothness: img.ref_smoothness,
+            angle_mean_deg: img.angle_mean_deg,
+            angle_p95_deg: img.angle_p95_deg,
+            angle_max_deg: img.angle_max_deg,
+            angle_pixels: img.angle_pixels,
+            rmse: img.rmse,
+            psnr_db: img.psnr_db,
+        }
+    }
+
+    /// The job's image measures this row carries.
+    pub fn images(&self) -> ImageMeasures {
+        ImageMeasures {
+            smoothness: self.smoothness,
+            ref_smoothness: self.ref_smoothness,
+            angle_mean_deg: self.angle_mean_deg,
+            angle_p95_deg: self.angle_p95_deg,
+            angle_max_deg: self.angle_max_deg,
+            angle_pixels: self.angle_pixels,
+            rmse: self.rmse,
+            psnr_db: self.psnr_db,
+        }
     }
 }
 
-/// The current time in UTC as ISO 8601 (`2026-12-14T19:30:00Z`), from the system clock.
-pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    utc_iso8601(secs)
+/// The column names of `runs.csv`.
+pub fn row_header() -> Vec<String> {
+    record::header_of(&Row::default())
 }
 
-/// Seconds since 1970-01-01T00:00:00Z as ISO 8601 (Howard Hinnant's civil-from-days).
-pub fn utc_iso8601(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
+/// Read the rows of a `runs.csv` (none when the file does not exist; a torn last line,
+/// left by a kill while appending, is dropped).
+pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
+    record::read_csv(path)
 }
+
+/// Write rows to `path` atomically (the old or the new complete table, never half).
+pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
+    record::write_atomic(path, &record::csv_text(rows, &row_header())?)
+}
+
+/// FNV-1a over `bytes`, continuing from `h`: a hash that is the same in every build and on
+/// every machine, so identities written on one resume on another.
+fn fnv1a(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+const FNV_START: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// A hash of a mesh's content: positions, origin, faces, materials and analytic surface.
+pub fn mesh_hash(m: &PolyMesh) -> String {
+    let mut h = FNV_START;
+    for p in &m.positions {
+        for c in p.to_array() {
+            h = fnv1a(h, &c.to_bits().to_le_bytes());
+        }
+    }
+    for v in m
+        .face_starts
+        .iter()
+        .chain(&m.indices)
+        .chain(&m.face_materials)
+    {
+        h = fnv1a(h, &v.to_le_bytes());
+    }
+    let small = format!("{:?} {:?} {:?}", m.origin, m.materials, m.analytic);
+    format!("{:016x}", fnv1a(h, small.as_bytes()))
+}
+
+/// The identity of `job` on a mesh of content hash `mesh_hash`: everything that changes
+/// its result, that is the mesh (name and content), method, the scene as resolved against
+/// the mesh, image size, threads, accelerator, set and the passes measured.
+pub fn job_id(e: &Experiment, job: &Job, mesh: &PolyMesh, mesh_hash: &str) -> String {
+    let mut scene = e
+        .scene
+        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+    (scene.width, scene.height) = (job.width, job.height);
+    let passes = if e.accuracy && job.set == Set::Main && mesh.analytic.is_some() {
+        "shaded+normal+reference"
+    } else {
+        "shaded"
+    };
+    let key = format!(
+        "{}|{mesh_hash}|{}|{scene:?}|{}x{}|{}|{}|{}|{passes}",
+        e.meshes[job.mesh].name,
+        job.method,
+        job.width,
+        job.height,
+        e.threads,
+        job.accel.name(),
+        job.set.as_str()
+    );
+    format!("{:016x}", fnv1a(FNV_START, key.as_bytes()))
+}
+
+pub use crate::measure::record::{utc_iso8601, utc_now, Provenance};
 
 /// `--shard K/N`: run every N-th job, starting at the K-th (1-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -350,130 +450,6 @@ pub struct Summary {
     pub cancelled: bool,
     pub files: Vec<PathBuf>,
 }
-
-/// Read the rows of a `runs.csv` (none when the file does not exist).
-pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let mut r =
-        csv::Reader::from_path(path).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .map(|row| row.map_err(|e| Error::new(format!("{}: {e}", path.display()))))
-        .collect()
-}
-
-/// Write rows to `path` through a temporary file renamed into place (synced first), so
-/// the file is always either the old or the new complete table.
-pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
-    let shown = path.display();
-    let tmp = tmp_path(path);
-    let io = |e: std::io::Error| Error::new(format!("{shown}: {e}"));
-    {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut w = csv::Writer::from_writer(std::io::BufWriter::new(file));
-        for r in rows {
-            w.serialize(r)
-                .map_err(|e| Error::new(format!("{shown}: {e}")))?;
-        }
-        if rows.is_empty() {
-            // Keep the header even without rows.
-            drop(w);
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            writeln!(f, "{}", row_header().join(",")).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        } else {
-            let file = w
-                .into_inner()
-                .map_err(|e| Error::new(format!("{shown}: {e}")))?
-                .into_inner()
-                .map_err(|e| Error::new(format!("{shown}: {e}")))?;
-            file.sync_all().map_err(io)?;
-        }
-    }
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
-/// The column names of `runs.csv`.
-pub fn row_header() -> Vec<String> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let _ = w.serialize(Row::example());
-    let bytes = w.into_inner().unwrap_or_default();
-    let text = String::from_utf8_lossy(&bytes);
-    text.lines()
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(String::from)
-        .collect()
-}
-
-impl Row {
-    fn example() -> Row {
-        Row {
-            experiment: String::new(),
-            set: String::new(),
-            mesh: String::new(),
-            family: String::new(),
-            level: 0,
-            paper_mesh: None,
-            in_average: true,
-            source: String::new(),
-            method: String::new(),
-            accel: String::new(),
-            repeat: 0,
-            repeats: 0,
-            warmup: 0,
-            faces_in: 0,
-            faces: 0,
-            triangles: 0,
-            vertices: 0,
-            width: 0,
-            height: 0,
-            threads: 0,
-            prepare_ms: 0.0,
-            bvh_ms: 0.0,
-            render_ms: 0.0,
-            total_ms: 0.0,
-            rays_primary: 0,
-            rays_shadow: 0,
-            rays_reflection: 0,
-            triangle_tests: 0,
-            box_tests: 0,
-            heap_peak_bytes: 0,
-            heap_retained_bytes: 0,
-            peak_rss_bytes: None,
-            smoothness: None,
-            ref_smoothness: None,
-            angle_mean_deg: None,
-            angle_p95_deg: None,
-            angle_max_deg: None,
-            angle_pixels: None,
-            rmse: None,
-            psnr_db: None,
-            commit: String::new(),
-            date: String::new(),
-            cpu: String::new(),
-            cores: 0,
-        }
-    }
-}
-
-/// `path` with `.tmp` appended to its name.
-pub fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    path.with_file_name(name)
-}
-
-/// Write `bytes` to `path` through a temporary file renamed into place.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = tmp_path(path);
-    let io = |e: std::io::Error| Error::new(format!("{}: {e}", path.display()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
 /// A file-name-safe form of a mesh or method name.
 pub fn file_safe(s: &str) -> String {
     let s: String = s
@@ -504,6 +480,8 @@ pub fn load_mesh(e: &Experiment, m: &MeshSpec) -> Result<PolyMesh> {
         let faces: Vec<Vec<u32>> = p.mesh.tris.iter().map(|t| t.to_vec()).collect();
         let mut sub = PolyMesh::from_faces(mesh.name.clone(), p.mesh.positions.clone(), &faces);
         sub.origin = mesh.origin;
+        // Still an approximation of the same surface: the accuracy measures need it.
+        sub.analytic = mesh.analytic;
         sub.materials = mesh.materials.clone();
         sub.face_materials = p
             .mesh
@@ -527,9 +505,12 @@ pub struct RunOptions<'a> {
     pub out_dir: Option<PathBuf>,
     pub shard: Option<Shard>,
     pub progress: Option<&'a dyn Fn(&Event)>,
-    /// Checked between runs; set it to stop after the current run (finished jobs stay in
-    /// `runs.csv`, so a rerun resumes).
+    /// Checked while a run measures; set it to stop (the run in flight is killed, the
+    /// finished runs stay in `runs.csv`, so a rerun resumes).
     pub cancel: Option<&'a AtomicBool>,
+    /// The lagrt binary that measures each run (`lagrt measure`); default: this process's
+    /// own executable.
+    pub exe: Option<PathBuf>,
 }
 
 /// Read an experiment file and run it: see [`run`].
@@ -547,6 +528,7 @@ pub fn run_file(
             shard,
             progress,
             cancel: None,
+            exe: None,
         },
     )
 }
@@ -556,171 +538,256 @@ pub fn default_out_dir(e: &Experiment) -> PathBuf {
     Path::new("results").join(&e.stem)
 }
 
-/// Run the jobs of `e` (of one shard) not yet in `runs.csv`, appending each finished job's
-/// rows, then write every table, image and plot from all rows.
+/// Run the jobs of `e` (of one shard) whose runs are not yet in `runs.csv`, each run in a
+/// process of its own, then write every table, image and plot from all rows.
+///
+/// The runs of a mesh go round-robin over its methods (warm-up rounds first): flat, m1,
+/// m2, ..., flat, m1, ..., so a burst of outside load spreads over all methods instead of
+/// landing on one. Every run's row is appended to `runs.csv` and synced as soon as it is
+/// measured, so a kill loses at most the run in flight and a rerun measures only what is
+/// missing, by identity ([`job_id`]): edit a job's scene or mesh and only it runs again.
 pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
     let out = opts.out_dir.clone().unwrap_or_else(|| default_out_dir(e));
-    std::fs::create_dir_all(out.join("images"))
-        .map_err(|err| Error::new(format!("{}: {err}", out.display())))?;
-    write_atomic(&out.join(EXPERIMENT_COPY), e.text.as_bytes())?;
+    let images = out.join("images");
+    std::fs::create_dir_all(&images).map_err(|err| {
+        Error::new(format!(
+            "{}: cannot create the output folder: {err}",
+            images.display()
+        ))
+    })?;
+    record::write_atomic(&out.join(EXPERIMENT_COPY), e.text.as_bytes())?;
     let runs_path = out.join(RUNS_CSV);
+    let header = row_header();
     let mut rows = read_rows(&runs_path)?;
-    let prov = Provenance::detect(&e.base_dir);
+    let measurer = process::Measurer::new(opts.exe.as_deref())?;
     let emit = |ev: Event| {
         if let Some(p) = opts.progress {
             p(&ev)
         }
     };
     let all = plan(e);
-    let mine: Vec<&Job> = all
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| opts.shard.is_none_or(|s| s.includes(*i)))
-        .map(|(_, j)| j)
+    let mine: Vec<usize> = (0..all.len())
+        .filter(|i| opts.shard.is_none_or(|s| s.includes(*i)))
         .collect();
-    let is_done = |rows: &[Row], job: &Job| {
+    let has_rows = |rows: &[Row], job: &Job| {
         rows.iter().filter(|r| job.matches(e, r)).count() >= job.repeats as usize
     };
-    let done_before = mine.iter().filter(|j| is_done(&rows, j)).count();
     emit(Event::Start {
         jobs: mine.len(),
-        done: done_before,
+        done: mine.iter().filter(|&&i| has_rows(&rows, &all[i])).count(),
     });
     let mut summary = Summary::default();
-    let mut cache: Option<(
-        usize,
-        std::result::Result<PolyMesh, String>,
-        Option<Reference>,
-    )> = None;
+    let mut seq = rows.iter().map(|r| r.seq).max().unwrap_or(0);
+    // Identities of this run's jobs, to drop rows they supersede.
+    let mut current: Vec<(usize, String)> = Vec::new();
     let start = Instant::now();
-    let to_run = mine.len() - done_before;
-    let mut finished = 0usize;
-    let eta = |finished: usize, frac: f64| -> Option<f64> {
-        let progress = finished as f64 + frac;
-        (progress > 0.0)
-            .then(|| start.elapsed().as_secs_f64() / progress * (to_run as f64 - progress).max(0.0))
+    let (mut runs_done, mut runs_left) = (0usize, 0usize);
+    let eta = |done: usize, left: usize| -> Option<f64> {
+        (done > 0).then(|| start.elapsed().as_secs_f64() / done as f64 * left as f64)
     };
-    for (idx, job) in mine.iter().enumerate() {
-        let n = idx + 1;
-        let label = job.label(e);
+    // Position of a plan index among this shard's jobs, 1-based, for progress lines.
+    let nth = |i: usize| mine.iter().position(|&j| j == i).map_or(0, |p| p + 1);
+    let jobs_n = mine.len();
+    for mesh_index in 0..e.meshes.len() {
+        let of_mesh: Vec<usize> = mine
+            .iter()
+            .copied()
+            .filter(|&i| all[i].mesh == mesh_index)
+            .collect();
+        if of_mesh.is_empty() {
+            continue;
+        }
         if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
             summary.cancelled = true;
             break;
         }
-        if is_done(&rows, job) {
-            summary.already_done += 1;
-            emit(Event::Skipped {
-                job: n,
-                jobs: mine.len(),
-                label,
-                why: "already in runs.csv".into(),
-            });
-            continue;
-        }
-        let spec = &e.meshes[job.mesh];
-        if cache.as_ref().is_none_or(|c| c.0 != job.mesh) {
-            // Free the previous mesh before loading the next.
-            drop(cache.take());
-            let loaded = load_mesh(e, spec).map_err(|err| err.0);
-            cache = Some((job.mesh, loaded, None));
-        }
-        let Some((_, loaded, reference)) = cache.as_mut() else {
-            continue;
-        };
-        let mesh = match loaded {
-            Ok(m) => &*m,
+        let spec = &e.meshes[mesh_index];
+        let mesh = match load_mesh(e, spec) {
+            Ok(m) => m,
             Err(err) => {
-                summary.failures.push(format!("{label}: {err}"));
-                emit(Event::Failed {
-                    job: n,
-                    jobs: mine.len(),
-                    label,
-                    error: err.clone(),
-                });
+                for &i in &of_mesh {
+                    let label = all[i].label(e);
+                    summary.failures.push(format!("{label}: {err}"));
+                    emit(Event::Failed {
+                        job: nth(i),
+                        jobs: jobs_n,
+                        label,
+                        error: err.0.clone(),
+                    });
+                }
                 continue;
             }
         };
+        let hash = mesh_hash(&mesh);
         let faces_in = mesh.face_count();
-        let limit = e
-            .max_faces
-            .iter()
-            .find(|(m, _)| *m == job.method)
-            .map(|&(_, n)| n);
-        // The baseline's BVH runs are there to compare with its brute-force runs, so the
-        // limit applies to both.
-        let brute_limit = (job.set == Set::Baseline)
-            .then(|| e.brute_force.as_ref().and_then(|b| b.max_faces))
-            .flatten();
-        if let Some((key, max)) = limit
-            .map(|l| ("max_faces", l))
-            .filter(|(_, l)| faces_in > *l)
-            .or(brute_limit
-                .map(|l| ("brute_force_max_faces", l))
-                .filter(|(_, l)| faces_in > *l))
-        {
-            summary.limited += 1;
-            emit(Event::Skipped {
-                job: n,
-                jobs: mine.len(),
-                label,
-                why: format!("{faces_in} faces > {key} {max}"),
-            });
-            continue;
-        }
-        let result = run_job(
-            e,
-            job,
-            spec,
-            mesh,
-            reference,
-            &prov,
-            opts,
-            &|run, runs, warm, ms| {
-                emit(Event::Run {
-                    job: n,
-                    jobs: mine.len(),
-                    label: label.clone(),
-                    run,
-                    runs,
-                    warmup: warm,
-                    total_ms: ms,
-                    eta_s: eta(finished, run as f64 / runs as f64),
-                })
-            },
-        );
-        match result {
-            Ok(Some(new_rows)) => {
-                let mut totals: Vec<f64> = new_rows.iter().map(|r| r.total_ms).collect();
-                rows.retain(|r| !job.matches(e, r));
-                rows.extend(new_rows);
-                write_rows(&runs_path, &rows)?;
-                finished += 1;
-                summary.ran += 1;
-                emit(Event::JobDone {
-                    job: n,
-                    jobs: mine.len(),
+        let mut todo: Vec<Pending> = Vec::new();
+        for &i in &of_mesh {
+            let job = &all[i];
+            let label = job.label(e);
+            if let Some(why) = over_limit(e, job, faces_in) {
+                summary.limited += 1;
+                emit(Event::Skipped {
+                    job: nth(i),
+                    jobs: jobs_n,
                     label,
-                    median_total_ms: tables::median(&mut totals).unwrap_or(0.0),
-                    elapsed_s: start.elapsed().as_secs_f64(),
-                    eta_s: eta(finished, 0.0),
+                    why,
                 });
+                continue;
             }
-            Ok(None) => {
-                summary.cancelled = true;
+            let id = job_id(e, job, &mesh, &hash);
+            current.push((i, id.clone()));
+            let have: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.job_id == id && job.matches(e, r))
+                .collect();
+            let missing: Vec<u32> = (1..=job.repeats)
+                .filter(|k| !have.iter().any(|r| r.repeat == *k))
+                .collect();
+            if missing.is_empty() {
+                summary.already_done += 1;
+                emit(Event::Skipped {
+                    job: nth(i),
+                    jobs: jobs_n,
+                    label,
+                    why: "already in runs.csv".into(),
+                });
+                continue;
+            }
+            runs_left += job.warmup as usize + missing.len();
+            todo.push(Pending {
+                index: i,
+                label,
+                id,
+                images: have.first().map(|r| r.images()),
+                missing,
+                totals: have.iter().map(|r| r.total_ms).collect(),
+                failed: false,
+            });
+        }
+        drop(mesh);
+        for set in [Set::Main, Set::Baseline] {
+            let mut group: Vec<&mut Pending> = todo
+                .iter_mut()
+                .filter(|p| all[p.index].set == set)
+                .collect();
+            let Some(first) = group.first() else {
+                continue;
+            };
+            let warmup = all[first.index].warmup;
+            let rounds = warmup as usize + group.iter().map(|p| p.missing.len()).max().unwrap_or(0);
+            for round in 0..rounds {
+                for p in group.iter_mut() {
+                    let job = &all[p.index];
+                    let warm = round < warmup as usize;
+                    let repeat = if warm {
+                        None
+                    } else {
+                        match p.missing.get(round - warmup as usize) {
+                            Some(&k) => Some(k),
+                            None => continue,
+                        }
+                    };
+                    if p.failed {
+                        continue;
+                    }
+                    let measure_images = repeat.is_some() && p.images.is_none();
+                    let request = MeasureJob {
+                        experiment: e.text.clone(),
+                        stem: e.stem.clone(),
+                        base_dir: e.base_dir.clone(),
+                        job: p.index,
+                        images: measure_images,
+                        image: (measure_images && e.writes(Output::Images) && job.set == Set::Main)
+                            .then(|| out.join(image_path(&spec.name, &job.method.to_string()))),
+                    };
+                    let m = match measurer.measure(&request, opts.cancel) {
+                        Ok(Some(m)) => m,
+                        Ok(None) => {
+                            summary.cancelled = true;
+                            break;
+                        }
+                        Err(err) => {
+                            p.failed = true;
+                            summary.failures.push(format!("{}: {err}", p.label));
+                            emit(Event::Failed {
+                                job: nth(p.index),
+                                jobs: jobs_n,
+                                label: p.label.clone(),
+                                error: err.0,
+                            });
+                            continue;
+                        }
+                    };
+                    runs_done += 1;
+                    runs_left = runs_left.saturating_sub(1);
+                    emit(Event::Run {
+                        job: nth(p.index),
+                        jobs: jobs_n,
+                        label: p.label.clone(),
+                        run: round as u32 + 1,
+                        runs: rounds as u32,
+                        warmup: warm,
+                        total_ms: m.record.total_ms,
+                        eta_s: eta(runs_done, runs_left),
+                    });
+                    let Some(repeat) = repeat else {
+                        continue;
+                    };
+                    if let Some(img) = m.images {
+                        p.images = Some(img);
+                    }
+                    seq += 1;
+                    let row = Row::new(
+                        &RowContext {
+                            e,
+                            job,
+                            faces_in,
+                            job_id: &p.id,
+                            mesh_hash: &hash,
+                            repeat,
+                            seq,
+                        },
+                        &m.record,
+                        &p.images.unwrap_or_default(),
+                    );
+                    record::append_csv(&runs_path, &row, &header)?;
+                    crash_hook(seq);
+                    rows.push(row);
+                    p.totals.push(m.record.total_ms);
+                    if p.totals.len() >= job.repeats as usize {
+                        summary.ran += 1;
+                        emit(Event::JobDone {
+                            job: nth(p.index),
+                            jobs: jobs_n,
+                            label: p.label.clone(),
+                            median_total_ms: tables::median(&mut p.totals.clone()).unwrap_or(0.0),
+                            elapsed_s: start.elapsed().as_secs_f64(),
+                            eta_s: eta(runs_done, runs_left),
+                        });
+                    }
+                }
+                if summary.cancelled {
+                    break;
+                }
+            }
+            if summary.cancelled {
                 break;
             }
-            Err(err) => {
-                summary.failures.push(format!("{label}: {err}"));
-                emit(Event::Failed {
-                    job: n,
-                    jobs: mine.len(),
-                    label,
-                    error: err.0,
-                });
-            }
+        }
+        if summary.cancelled {
+            break;
         }
     }
-    drop(cache);
+    // Rows of an earlier identity of a job measured now are stale: drop them.
+    let before = rows.len();
+    rows.retain(|r| {
+        !current
+            .iter()
+            .any(|(i, id)| all[*i].same_job(e, r) && r.job_id != *id)
+    });
+    if rows.len() != before {
+        write_rows(&runs_path, &rows)?;
+    }
     summary.files = tables::write_all(e, &rows, &out)?;
     emit(Event::Wrote {
         files: summary.files.clone(),
@@ -728,140 +795,45 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
     Ok(summary)
 }
 
-/// Warm-up and measured runs of one job; `None` when cancelled.
-#[allow(clippy::too_many_arguments)]
-fn run_job(
-    e: &Experiment,
-    job: &Job,
-    spec: &MeshSpec,
-    mesh: &PolyMesh,
-    reference: &mut Option<Reference>,
-    prov: &Provenance,
-    opts: &RunOptions,
-    on_run: &dyn Fn(u32, u32, bool, f64),
-) -> Result<Option<Vec<Row>>> {
-    let cfg = RunConfig {
-        method: Some(job.method),
-        scene: e.scene.clone(),
-        size: Some((job.width, job.height)),
-        threads: e.threads,
-        pass: Pass::Shaded,
-        accel: job.accel,
-    };
-    let runs = job.warmup + job.repeats;
-    let mut rows = Vec::with_capacity(job.repeats as usize);
-    let mut last = None;
-    for i in 0..runs {
-        if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-            return Ok(None);
-        }
-        let out = flow::run(mesh, &cfg, None, opts.cancel)?;
-        if out.record.cancelled {
-            return Ok(None);
-        }
-        let warm = i < job.warmup;
-        on_run(i + 1, runs, warm, out.record.total_ms);
-        if warm {
-            continue;
-        }
-        let r = &out.record;
-        rows.push(Row {
-            experiment: e.stem.clone(),
-            set: job.set.as_str().into(),
-            mesh: spec.name.clone(),
-            family: spec.family.clone(),
-            level: spec.level,
-            paper_mesh: spec.paper,
-            in_average: spec.average,
-            source: match spec.pre {
-                Some(p) => format!("{} pre {p}", spec.source),
-                None => spec.source.clone(),
-            },
-            method: job.method.to_string(),
-            accel: accel_name(job.accel).into(),
-            repeat: i + 1 - job.warmup,
-            repeats: job.repeats,
-            warmup: job.warmup,
-            faces_in: mesh.face_count(),
-            faces: r.faces,
-            triangles: r.triangles,
-            vertices: r.vertices,
-            width: r.width,
-            height: r.height,
-            threads: r.threads,
-            prepare_ms: r.prepare_ms,
-            bvh_ms: r.bvh_ms,
-            render_ms: r.render_ms,
-            total_ms: r.total_ms,
-            rays_primary: r.rays_primary,
-            rays_shadow: r.rays_shadow,
-            rays_reflection: r.rays_reflection,
-            triangle_tests: r.triangle_tests,
-            box_tests: r.box_tests,
-            heap_peak_bytes: r.heap_peak_bytes,
-            heap_retained_bytes: r.heap_retained_bytes,
-            peak_rss_bytes: alloc::peak_rss(),
-            smoothness: None,
-            ref_smoothness: None,
-            angle_mean_deg: None,
-            angle_p95_deg: None,
-            angle_max_deg: None,
-            angle_pixels: None,
-            rmse: None,
-            psnr_db: None,
-            commit: prov.commit.clone(),
-            date: utc_now(),
-            cpu: prov.cpu.clone(),
-            cores: prov.cores,
-        });
-        last = Some(out.frame);
+/// A job with runs still to measure.
+struct Pending {
+    index: usize,
+    label: String,
+    id: String,
+    /// The job's image measures, once a run has measured them.
+    images: Option<ImageMeasures>,
+    /// Repeat numbers not yet in `runs.csv`.
+    missing: Vec<u32>,
+    totals: Vec<f64>,
+    failed: bool,
+}
+
+/// Why `job` is not run on a mesh of `faces_in` faces, if a face limit says so.
+fn over_limit(e: &Experiment, job: &Job, faces_in: usize) -> Option<String> {
+    let limit = e
+        .max_faces
+        .iter()
+        .find(|(m, _)| *m == job.method)
+        .map(|&(_, n)| ("max_faces", n));
+    // The baseline's BVH runs are there to compare with its brute-force runs, so the
+    // limit applies to both.
+    let brute = (job.set == Set::Baseline)
+        .then(|| e.brute_force.as_ref().and_then(|b| b.max_faces))
+        .flatten()
+        .map(|n| ("brute_force_max_faces", n));
+    [limit, brute]
+        .into_iter()
+        .flatten()
+        .find(|(_, l)| faces_in > *l)
+        .map(|(key, max)| format!("{faces_in} faces > {key} {max}"))
+}
+
+/// Tests of crash safety set `LAGRT_TEST_KILL_AFTER_SEQ=N`: the process then dies, as a
+/// `kill -9` would, right after appending run N.
+fn crash_hook(seq: u64) {
+    if std::env::var("LAGRT_TEST_KILL_AFTER_SEQ").is_ok_and(|v| v.parse() == Ok(seq)) {
+        std::process::abort();
     }
-    let Some(frame) = last else {
-        return Ok(Some(rows));
-    };
-    // Image measures: deterministic, so computed once and written on every row.
-    let smooth = metrics::smoothness(&frame);
-    let mut acc = None;
-    if e.accuracy && job.set == Set::Main && mesh.analytic.is_some() {
-        if reference.is_none() {
-            *reference = Some(accuracy::reference(
-                mesh,
-                &e.scene,
-                (job.width, job.height),
-                e.threads,
-            )?);
-        }
-        if let Some(r) = reference.as_ref() {
-            let normals = flow::run(
-                mesh,
-                &RunConfig {
-                    pass: Pass::Normal,
-                    ..cfg.clone()
-                },
-                None,
-                opts.cancel,
-            )?;
-            acc = Some((accuracy::compare(&frame, &normals.frame, r), r.smoothness));
-        }
-    }
-    for row in &mut rows {
-        row.smoothness = smooth;
-        if let Some((a, ref_smooth)) = acc {
-            row.ref_smoothness = ref_smooth;
-            row.angle_mean_deg = a.angle.map(|x| x.mean_deg);
-            row.angle_p95_deg = a.angle.map(|x| x.p95_deg);
-            row.angle_max_deg = a.angle.map(|x| x.max_deg);
-            row.angle_pixels = a.angle.map(|x| x.pixels);
-            row.rmse = a.rmse;
-            row.psnr_db = a.psnr_db;
-        }
-    }
-    if e.writes(Output::Images) && job.set == Set::Main {
-        let out = opts.out_dir.clone().unwrap_or_else(|| default_out_dir(e));
-        let path = out.join(image_path(&spec.name, &job.method.to_string()));
-        image_io::write(&frame, Pass::Shaded, &path)?;
-    }
-    Ok(Some(rows))
 }
 
 /// Join the results of shards of one experiment: the union of their `runs.csv` rows (a
@@ -901,25 +873,33 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     let mut rows: Vec<Row> = Vec::new();
     for d in dirs {
         for r in read_rows(&d.join(RUNS_CSV))? {
+            if r.experiment != stem {
+                return Err(Error::new(format!(
+                    "{}: rows of experiment '{}', not '{stem}'",
+                    d.join(RUNS_CSV).display(),
+                    r.experiment
+                )));
+            }
+            // Overlapping shards measured some runs twice: keep the first.
             let dup = rows.iter().any(|o| {
-                o.set == r.set
+                o.job_id == r.job_id
+                    && o.repeat == r.repeat
+                    && o.set == r.set
                     && o.mesh == r.mesh
                     && o.method == r.method
                     && o.accel == r.accel
-                    && o.width == r.width
-                    && o.height == r.height
-                    && o.repeat == r.repeat
+                    && (o.width, o.height) == (r.width, r.height)
             });
             if !dup {
                 rows.push(r);
             }
         }
     }
-    // Plan order, then repeat: the order a single run appends them in.
+    // Plan order, then repeat.
     let order = |r: &Row| {
         (
             jobs.iter()
-                .position(|j| j.matches(&e, r))
+                .position(|j| j.same_job(&e, r))
                 .unwrap_or(usize::MAX),
             r.repeat,
         )
@@ -927,21 +907,28 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     rows.sort_by_key(order);
     let img = out.join("images");
     std::fs::create_dir_all(&img).map_err(|err| Error::new(format!("{}: {err}", img.display())))?;
+    // `./a` and `a` are one folder: compare canonical paths, or a copy of an image onto
+    // itself would truncate it.
+    let out_real = std::fs::canonicalize(out).ok();
     for d in dirs {
+        if std::fs::canonicalize(d).ok() == out_real {
+            continue;
+        }
         let src = d.join("images");
         let Ok(entries) = std::fs::read_dir(&src) else {
             continue;
         };
         for entry in entries.flatten() {
             let p = entry.path();
-            if p.extension().is_some_and(|x| x == "png") && d != out {
+            if p.extension().is_some_and(|x| x == "png") {
                 let to = img.join(entry.file_name());
-                std::fs::copy(&p, &to)
-                    .map_err(|err| Error::new(format!("{}: {err}", to.display())))?;
+                let bytes = std::fs::read(&p)
+                    .map_err(|err| Error::new(format!("{}: {err}", p.display())))?;
+                record::write_atomic(&to, &bytes)?;
             }
         }
     }
-    write_atomic(&out.join(EXPERIMENT_COPY), text.as_bytes())?;
+    record::write_atomic(&out.join(EXPERIMENT_COPY), text.as_bytes())?;
     write_rows(&out.join(RUNS_CSV), &rows)?;
     tables::write_all(&e, &rows, out)
 }
@@ -956,13 +943,6 @@ fn rows_stem(dir: &Path) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn dates_are_iso_utc() {
-        assert_eq!(utc_iso8601(0), "1970-01-01T00:00:00Z");
-        assert_eq!(utc_iso8601(951_782_400), "2000-02-29T00:00:00Z");
-        assert_eq!(utc_iso8601(1_797_283_845), "2026-12-14T21:30:45Z");
-    }
 
     #[test]
     fn shards_partition_the_plan() {

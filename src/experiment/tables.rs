@@ -8,10 +8,11 @@ use std::path::{Path, PathBuf};
 
 use super::plot;
 use super::report;
-use super::runner::{self, accel_name, Job, Row, Set};
+use super::runner::{self, Job, Row, Set};
 use super::spec::{Experiment, Output};
 use crate::error::{Error, Result};
 use crate::flow::AccelKind;
+use crate::measure::record;
 use crate::method::Method;
 
 /// The median of `v` (mean of the middle two for an even count); `None` when empty.
@@ -34,12 +35,86 @@ pub fn increase_pct(v: f64, base: f64) -> Option<f64> {
     (base > 0.0 && v.is_finite()).then(|| (v - base) / base * 100.0)
 }
 
+/// Resamples of each bootstrap interval.
+const RESAMPLES: usize = 2000;
+
+/// SplitMix64: the bootstrap's fixed-seed generator, so the same rows give the same
+/// intervals in a single run and in merged shards.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) % n as u64) as usize
+    }
+}
+
+/// The 95 % bootstrap interval (percentile method) of the mean over `groups` of the
+/// increase in percent of the median of a method's runs over the median of flat's.
+/// Each group is one mesh's pairs `(method, flat)` of runs measured in the same
+/// round-robin round; a resample draws pairs with replacement within every group.
+/// `None` without a group of at least two pairs or with a zero flat median.
+pub fn increase_interval(groups: &[Vec<(f64, f64)>]) -> Option<(f64, f64)> {
+    if groups.is_empty() || groups.iter().any(|g| g.len() < 2) {
+        return None;
+    }
+    let mut rng = SplitMix(0x5eed);
+    let mut means = Vec::with_capacity(RESAMPLES);
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for _ in 0..RESAMPLES {
+        let mut sum = 0.0;
+        for g in groups {
+            a.clear();
+            b.clear();
+            for _ in 0..g.len() {
+                let (x, y) = g[rng.below(g.len())];
+                a.push(x);
+                b.push(y);
+            }
+            sum += increase_pct(median(&mut a)?, median(&mut b)?)?;
+        }
+        means.push(sum / groups.len() as f64);
+    }
+    means.sort_by(|x, y| x.total_cmp(y));
+    let at = |q: f64| means[((q * RESAMPLES as f64) as usize).min(RESAMPLES - 1)];
+    Some((at(0.025), at(0.975)))
+}
+
+/// The pairs `(s, flat)` of a measure of runs with the same repeat number: the runs of
+/// one round-robin round.
+pub fn pairs(s: &Stats, flat: &Stats, f: fn(&Row) -> f64) -> Vec<(f64, f64)> {
+    s.runs_of
+        .iter()
+        .filter_map(|r| {
+            flat.runs_of
+                .iter()
+                .find(|b| b.repeat == r.repeat)
+                .map(|b| (f(r), f(b)))
+        })
+        .collect()
+}
+
+/// The interval of `s`'s increase over flat of its mesh, and of the average over the
+/// meshes in `of` (each against its own flat).
+pub fn interval_of(all: &[Stats], of: &[&Stats], f: fn(&Row) -> f64) -> Option<(f64, f64)> {
+    let groups = of
+        .iter()
+        .map(|s| flat_of(all, s).map(|flat| pairs(s, flat, f)))
+        .collect::<Option<Vec<_>>>()?;
+    increase_interval(&groups)
+}
+
 /// The measured runs of one job, summarised.
 #[derive(Debug, Clone)]
 pub struct Stats<'a> {
     pub job: Job,
     /// The first measured run (faces, image measures, provenance).
     pub row: &'a Row,
+    /// Every measured run, by repeat.
+    pub runs_of: Vec<&'a Row>,
     /// The most recent date of the runs.
     pub date: &'a str,
     pub runs: usize,
@@ -66,7 +141,8 @@ pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
     runner::plan(e)
         .into_iter()
         .filter_map(|job| {
-            let runs: Vec<&Row> = rows.iter().filter(|r| job.matches(e, r)).collect();
+            let mut runs: Vec<&Row> = rows.iter().filter(|r| job.matches(e, r)).collect();
+            runs.sort_by_key(|r| r.repeat);
             let row = *runs.first()?;
             let med = |f: fn(&Row) -> f64| {
                 let mut v: Vec<f64> = runs.iter().map(|r| f(r)).collect();
@@ -83,6 +159,7 @@ pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
                 heap_peak_bytes: med(|r| r.heap_peak_bytes as f64),
                 heap_retained_bytes: med(|r| r.heap_retained_bytes as f64),
                 peak_rss_bytes: runs.iter().filter_map(|r| r.peak_rss_bytes).max(),
+                runs_of: runs,
                 job,
             })
         })
@@ -176,7 +253,7 @@ impl Table {
             w.write_record(r).map_err(|e| err(&e))?;
         }
         let bytes = w.into_inner().map_err(|e| err(&e))?;
-        runner::write_atomic(path, &bytes)
+        record::write_atomic(path, &bytes)
     }
 }
 
@@ -268,6 +345,10 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
         "total_ms",
         "render_increase_pct",
         "total_increase_pct",
+        "render_increase_ci_low_pct",
+        "render_increase_ci_high_pct",
+        "total_increase_ci_low_pct",
+        "total_increase_ci_high_pct",
     ]);
     let incr = |s: &Stats| {
         let f = flat_of(all, s);
@@ -291,6 +372,7 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
             num(ri, 2),
             num(ti, 2),
         ];
+        row.extend(intervals(all, &[s], &[RENDER, TOTAL]));
         row.extend(provenance(s));
         t.rows.push(row);
     }
@@ -314,6 +396,7 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
         ];
         row.extend(v[..4].iter().map(|x| num(*x, 3)));
         row.extend(v[4..].iter().map(|x| num(*x, 2)));
+        row.extend(intervals(all, &averaged(all, m), &[RENDER, TOTAL]));
         row.extend(blank_provenance());
         t.rows.push(row);
     }
@@ -332,6 +415,10 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
         "peak_rss_bytes",
         "heap_peak_increase_pct",
         "heap_retained_increase_pct",
+        "heap_peak_increase_ci_low_pct",
+        "heap_peak_increase_ci_high_pct",
+        "heap_retained_increase_ci_low_pct",
+        "heap_retained_increase_ci_high_pct",
     ]);
     let incr = |s: &Stats| {
         let f = flat_of(all, s);
@@ -353,6 +440,7 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
             num(pi, 2),
             num(ri, 2),
         ];
+        row.extend(intervals(all, &[s], &[HEAP_PEAK, HEAP_RETAINED]));
         row.extend(provenance(s));
         t.rows.push(row);
     }
@@ -371,10 +459,44 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
             num(v[2], 2),
             num(v[3], 2),
         ];
+        row.extend(intervals(
+            all,
+            &averaged(all, m),
+            &[HEAP_PEAK, HEAP_RETAINED],
+        ));
         row.extend(blank_provenance());
         t.rows.push(row);
     }
     t
+}
+
+/// Measures of a run that the tables give intervals for.
+pub const RENDER: fn(&Row) -> f64 = |r| r.render_ms;
+pub const TOTAL: fn(&Row) -> f64 = |r| r.total_ms;
+pub const HEAP_PEAK: fn(&Row) -> f64 = |r| r.heap_peak_bytes as f64;
+pub const HEAP_RETAINED: fn(&Row) -> f64 = |r| r.heap_retained_bytes as f64;
+
+/// The main-set BVH jobs of `method` on the meshes that count in averages.
+pub fn averaged<'a, 'b>(all: &'b [Stats<'a>], method: Method) -> Vec<&'b Stats<'a>> {
+    all.iter()
+        .filter(|s| {
+            s.job.method == method
+                && s.job.set == Set::Main
+                && s.job.accel == AccelKind::Bvh
+                && s.row.in_average
+        })
+        .collect()
+}
+
+/// Low and high interval columns per measure (blank where there is no interval).
+fn intervals(all: &[Stats], of: &[&Stats], measures: &[fn(&Row) -> f64]) -> Vec<String> {
+    measures
+        .iter()
+        .flat_map(|&f| {
+            let ci = interval_of(all, of, f);
+            [num(ci.map(|c| c.0), 2), num(ci.map(|c| c.1), 2)]
+        })
+        .collect()
 }
 
 /// The brute-force comparison: the same frame with a BVH and with every ray against every
@@ -536,7 +658,7 @@ pub fn scaling(all: &[Stats]) -> Table {
             r.mesh.clone(),
             r.method.clone(),
             s.job.set.as_str().into(),
-            accel_name(s.job.accel).into(),
+            s.job.accel.name().into(),
             r.faces_in.to_string(),
             r.faces.to_string(),
             r.triangles.to_string(),
@@ -592,7 +714,7 @@ pub fn write_all(e: &Experiment, rows: &[Row], out: &Path) -> Result<Vec<PathBuf
     }
     if e.writes(Output::Report) {
         let p = out.join(Output::Report.file());
-        runner::write_atomic(&p, report::markdown(e, &all).as_bytes())?;
+        record::write_atomic(&p, report::markdown(e, &all).as_bytes())?;
         files.push(p);
     }
     Ok(files)
@@ -601,6 +723,35 @@ pub fn write_all(e: &Experiment, rows: &[Row], out: &Path) -> Result<Vec<PathBuf
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn intervals_hold_the_estimate_and_see_noise() {
+        // A clear 10 % increase with little noise: the interval excludes 0.
+        let clear: Vec<(f64, f64)> = (0..7)
+            .map(|i| (110.0 + (i % 3) as f64, 100.0 + ((i + 1) % 3) as f64))
+            .collect();
+        let (lo, hi) = increase_interval(std::slice::from_ref(&clear)).unwrap();
+        let (mut a, mut b): (Vec<f64>, Vec<f64>) = clear.iter().copied().unzip();
+        let est = increase_pct(median(&mut a).unwrap(), median(&mut b).unwrap()).unwrap();
+        assert!(lo <= est && est <= hi && lo > 0.0, "{lo} {est} {hi}");
+        // Noise larger than the difference: the interval holds 0.
+        let noisy: Vec<(f64, f64)> = (0..7)
+            .map(|i| {
+                (
+                    100.0 + [9.0, -8.0, 3.0, -2.0, 7.0, -6.0, 1.0][i],
+                    100.0 + [-7.0, 8.0, -1.0, 4.0, -9.0, 2.0, 0.0][i],
+                )
+            })
+            .collect();
+        let (lo, hi) = increase_interval(&[noisy]).unwrap();
+        assert!(lo < 0.0 && hi > 0.0, "{lo} {hi}");
+        // The same rows give the same interval; one pair gives none.
+        assert_eq!(
+            increase_interval(std::slice::from_ref(&clear)),
+            increase_interval(&[clear])
+        );
+        assert_eq!(increase_interval(&[vec![(1.0, 1.0)]]), None);
+    }
 
     #[test]
     fn medians_and_increases() {

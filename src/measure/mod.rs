@@ -3,3 +3,4 @@
 
 pub mod alloc;
 pub mod metrics;
+pub mod record;

@@ -71,11 +71,27 @@ impl<S: Surface> Integrator<'_, S> {
         depth: u32,
         n: &mut RayCounts,
     ) -> (Vec3, u32) {
-        let Some((hit, m)) = self.closest(ray, n) else {
-            return (self.scene.background, NO_FACE);
-        };
+        match self.closest(ray, n) {
+            Some((hit, m)) => (
+                self.shade::<SHADOWS, SPECULAR, REFLECT>(ray, &hit, &m, depth, n),
+                hit.face,
+            ),
+            None => (self.scene.background, NO_FACE),
+        }
+    }
+
+    /// The colour of `hit`, the closest hit along `ray`, with material `m`: what
+    /// [`Integrator::trace`] returns after its intersection, for passes that keep the hit.
+    pub fn shade<const SHADOWS: bool, const SPECULAR: bool, const REFLECT: bool>(
+        &self,
+        ray: &Ray,
+        hit: &SurfaceHit,
+        m: &Material,
+        depth: u32,
+        n: &mut RayCounts,
+    ) -> Vec3 {
         if m.unlit {
-            return (m.kd, hit.face);
+            return m.kd;
         }
         let v = -ray.d;
         // Face both normals to the viewer: open and inconsistently wound meshes show their
@@ -101,7 +117,7 @@ impl<S: Surface> Integrator<'_, S> {
             if SHADOWS && light.casts_shadows {
                 let shadow_from = *shadow_from.get_or_insert_with(|| {
                     if self.shadow_terminator && hit.face != GROUND_FACE {
-                        self.surface.shadow_point(&hit)
+                        self.surface.shadow_point(hit)
                     } else {
                         hit.p
                     }
@@ -137,6 +153,6 @@ impl<S: Surface> Integrator<'_, S> {
             let (seen, _) = self.trace::<SHADOWS, SPECULAR, REFLECT>(&Ray { o, d }, depth + 1, n);
             colour += m.reflectivity * seen;
         }
-        (colour, hit.face)
+        colour
     }
 }

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use integrator::{Integrator, RayCounts};
 pub use integrator::{GROUND_FACE, NO_FACE};
 pub use scene::{Scene, SceneFile};
-pub use surface::{MeshSurface, Surface};
+pub use surface::{MeshSurface, Surface, SurfaceHit};
 
 use crate::error::{Error, Result};
 
@@ -130,6 +130,23 @@ impl Default for RenderOptions<'_> {
     }
 }
 
+/// `$tiles!(SHADOWS, SPECULAR, REFLECT)` for the effect set `$fx`: one monomorphic tile
+/// loop per combination.
+macro_rules! per_effects {
+    ($fx:expr, $tiles:ident) => {
+        match ($fx.shadows, $fx.specular, $fx.reflections) {
+            (false, false, false) => $tiles!(false, false, false),
+            (false, false, true) => $tiles!(false, false, true),
+            (false, true, false) => $tiles!(false, true, false),
+            (false, true, true) => $tiles!(false, true, true),
+            (true, false, false) => $tiles!(true, false, false),
+            (true, false, true) => $tiles!(true, false, true),
+            (true, true, false) => $tiles!(true, true, false),
+            (true, true, true) => $tiles!(true, true, true),
+        }
+    };
+}
+
 /// Render `scene` over `surface`.
 pub fn render<S: Surface>(
     surface: &S,
@@ -142,51 +159,229 @@ pub fn render<S: Surface>(
         scene,
         shadow_terminator: fx.shadow_terminator,
     };
+    // Pixels are written straight into the frame, a band of TILE rows per task, so the
+    // image is held once: the memory tables then measure the methods, not a copy of it.
+    let mut frame = Frame::new(scene.width, scene.height, scene.background);
+    let band = (scene.width * TILE) as usize;
+    let bands = frame
+        .rgb
+        .par_chunks_mut(band)
+        .zip(frame.face.par_chunks_mut(band));
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, |ray, n| {
+            run_tiles(scene, opts, bands, |ray, n| {
                 integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
             })
         };
     }
-    match opts.pass {
-        Pass::Shaded => match (fx.shadows, fx.specular, fx.reflections) {
-            (false, false, false) => tiles!(false, false, false),
-            (false, false, true) => tiles!(false, false, true),
-            (false, true, false) => tiles!(false, true, false),
-            (false, true, true) => tiles!(false, true, true),
-            (true, false, false) => tiles!(true, false, false),
-            (true, false, true) => tiles!(true, false, true),
-            (true, true, false) => tiles!(true, true, false),
-            (true, true, true) => tiles!(true, true, true),
-        },
-        pass => run_tiles(scene, opts, |ray, n| {
+    let stats = match opts.pass {
+        Pass::Shaded => per_effects!(fx, tiles),
+        pass => run_tiles(scene, opts, bands, |ray, n| {
             let Some((h, _)) = integrator.closest(ray, n) else {
                 return (Vec3::ZERO, NO_FACE);
             };
-            let v = -ray.d;
-            let ng = if h.ng.dot(v) < 0.0 { -h.ng } else { h.ng };
+            let (ns, ng) = faced_normals(&h, ray);
             let value = match pass {
-                Pass::Normal => {
-                    if h.ns.dot(ng) < 0.0 {
-                        -h.ns
-                    } else {
-                        h.ns
-                    }
-                }
+                Pass::Normal => ns,
                 Pass::GeometricNormal => ng,
                 Pass::Depth => Vec3::splat(h.t),
                 _ => Vec3::splat(h.face as f32),
             };
             (value, h.face)
         }),
+    }?;
+    Ok((frame, stats))
+}
+
+/// The shading and geometric normals of `h` faced to the viewer of `ray`, as the normal
+/// passes write them.
+fn faced_normals(h: &SurfaceHit, ray: &crate::accel::Ray) -> (Vec3, Vec3) {
+    let ng = if h.ng.dot(-ray.d) < 0.0 { -h.ng } else { h.ng };
+    let ns = if h.ns.dot(ng) < 0.0 { -h.ns } else { h.ns };
+    (ns, ng)
+}
+
+/// Every per-pixel output of one primary ray, from one pass: the shaded colour, the
+/// shading and geometric normals (faced to the viewer), the depth and the polygon id.
+/// Each channel holds exactly what the separate pass of the same name writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub shaded: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+    pub geometric_normal: Vec<Vec3>,
+    /// Distance along the primary ray; 0 where it hits nothing.
+    pub depth: Vec<f32>,
+    pub face: Vec<u32>,
+}
+
+impl GBuffer {
+    fn new(width: u32, height: u32, background: Vec3) -> GBuffer {
+        let n = (width * height) as usize;
+        GBuffer {
+            width,
+            height,
+            shaded: vec![background; n],
+            normal: vec![Vec3::ZERO; n],
+            geometric_normal: vec![Vec3::ZERO; n],
+            depth: vec![0.0; n],
+            face: vec![NO_FACE; n],
+        }
+    }
+
+    /// The frame the separate `pass` writes, bit for bit.
+    pub fn frame(&self, pass: Pass) -> Frame {
+        let rgb = match pass {
+            Pass::Shaded => self.shaded.clone(),
+            Pass::Normal => self.normal.clone(),
+            Pass::GeometricNormal => self.geometric_normal.clone(),
+            Pass::Depth => self.depth.iter().map(|&t| Vec3::splat(t)).collect(),
+            Pass::FaceId => self
+                .face
+                .iter()
+                .map(|&f| {
+                    if f == NO_FACE {
+                        Vec3::ZERO
+                    } else {
+                        Vec3::splat(f as f32)
+                    }
+                })
+                .collect(),
+        };
+        Frame {
+            width: self.width,
+            height: self.height,
+            rgb,
+            face: self.face.clone(),
+        }
     }
 }
 
-/// Run `shade` for every pixel centre, tile by tile in parallel.
-fn run_tiles<F>(scene: &Scene, opts: &RenderOptions, shade: F) -> Result<(Frame, RenderStats)>
+/// One pixel of a [`GBuffer`].
+#[derive(Debug, Clone, Copy)]
+struct GPixel {
+    shaded: Vec3,
+    normal: Vec3,
+    geometric_normal: Vec3,
+    depth: f32,
+    face: u32,
+}
+
+/// Render every pass of `scene` over `surface` at once: one intersection per primary ray
+/// gives the shaded colour (shadow and mirror rays as [`render`] traces them) and the
+/// normals, depth and polygon id of that hit.
+pub fn render_gbuffer<S: Surface>(
+    surface: &S,
+    scene: &Scene,
+    opts: &RenderOptions,
+) -> Result<(GBuffer, RenderStats)> {
+    let fx = scene.effects();
+    let integrator = Integrator {
+        surface,
+        scene,
+        shadow_terminator: fx.shadow_terminator,
+    };
+    let mut g = GBuffer::new(scene.width, scene.height, scene.background);
+    let band = (scene.width * TILE) as usize;
+    let bands = g
+        .shaded
+        .par_chunks_mut(band)
+        .zip(g.normal.par_chunks_mut(band))
+        .zip(g.geometric_normal.par_chunks_mut(band))
+        .zip(g.depth.par_chunks_mut(band))
+        .zip(g.face.par_chunks_mut(band));
+    macro_rules! tiles {
+        ($sh:literal, $sp:literal, $rf:literal) => {
+            run_tiles(scene, opts, bands, |ray, n| {
+                let Some((h, m)) = integrator.closest(ray, n) else {
+                    return GPixel {
+                        shaded: scene.background,
+                        normal: Vec3::ZERO,
+                        geometric_normal: Vec3::ZERO,
+                        depth: 0.0,
+                        face: NO_FACE,
+                    };
+                };
+                let (normal, geometric_normal) = faced_normals(&h, ray);
+                GPixel {
+                    shaded: integrator.shade::<$sh, $sp, $rf>(ray, &h, &m, 0, n),
+                    normal,
+                    geometric_normal,
+                    depth: h.t,
+                    face: h.face,
+                }
+            })
+        };
+    }
+    let stats = per_effects!(fx, tiles)?;
+    Ok((g, stats))
+}
+
+/// A band of TILE rows of an output image, written pixel by pixel by [`run_tiles`].
+trait Band: Send {
+    type Pixel;
+    /// Write pixel `i` of the band; false when a value was NaN or infinite and was
+    /// written as 0 instead.
+    fn set(&mut self, i: usize, p: Self::Pixel) -> bool;
+}
+
+/// A value as written, or 0 when it is NaN or infinite (then `ok` turns false).
+fn finite(v: Vec3, ok: &mut bool) -> Vec3 {
+    if v.is_finite() {
+        v
+    } else {
+        *ok = false;
+        Vec3::ZERO
+    }
+}
+
+impl Band for (&mut [Vec3], &mut [u32]) {
+    type Pixel = (Vec3, u32);
+    #[inline]
+    fn set(&mut self, i: usize, (c, id): (Vec3, u32)) -> bool {
+        let mut ok = true;
+        self.0[i] = finite(c, &mut ok);
+        self.1[i] = id;
+        ok
+    }
+}
+
+type GBand<'a> = (
+    (
+        ((&'a mut [Vec3], &'a mut [Vec3]), &'a mut [Vec3]),
+        &'a mut [f32],
+    ),
+    &'a mut [u32],
+);
+
+impl Band for GBand<'_> {
+    type Pixel = GPixel;
+    #[inline]
+    fn set(&mut self, i: usize, p: GPixel) -> bool {
+        let ((((shaded, normal), geometric), depth), face) = self;
+        let mut ok = true;
+        shaded[i] = finite(p.shaded, &mut ok);
+        normal[i] = finite(p.normal, &mut ok);
+        geometric[i] = finite(p.geometric_normal, &mut ok);
+        depth[i] = finite(Vec3::splat(p.depth), &mut ok).x;
+        face[i] = p.face;
+        ok
+    }
+}
+
+/// Run `shade` for every pixel centre, tile by tile in parallel, writing each band of
+/// `bands` (TILE rows each, top first) in place.
+fn run_tiles<B, I, F>(
+    scene: &Scene,
+    opts: &RenderOptions,
+    bands: I,
+    shade: F,
+) -> Result<RenderStats>
 where
-    F: Fn(&crate::accel::Ray, &mut RayCounts) -> (Vec3, u32) + Sync,
+    B: Band,
+    I: IndexedParallelIterator<Item = B>,
+    F: Fn(&crate::accel::Ray, &mut RayCounts) -> B::Pixel + Sync,
 {
     let (w, h) = (scene.width, scene.height);
     let rays = scene.camera.rays(w, h);
@@ -195,24 +390,18 @@ where
     let done = AtomicUsize::new(0);
     let rays_so_far = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
-    // Pixels are written straight into the frame, a band of TILE rows per task, so the
-    // image is held once: the memory tables then measure the methods, not a copy of it.
-    let mut frame = Frame::new(w, h, scene.background);
-    let band = (w * TILE) as usize;
     let start = Instant::now();
-    let work = |frame: &mut Frame| {
-        frame
-            .rgb
-            .par_chunks_mut(band)
-            .zip(frame.face.par_chunks_mut(band))
+    let (shade, done, rays_so_far, cancelled_ref) = (&shade, &done, &rays_so_far, &cancelled);
+    let work = move || {
+        bands
             .enumerate()
-            .map(|(ty, (rgb, face))| {
+            .map(|(ty, mut band)| {
                 let mut n = RayCounts::default();
                 let mut nonfinite = 0u64;
                 let y0 = ty as u32 * TILE;
                 for x0 in (0..tiles_x).map(|tx| tx * TILE) {
                     if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                        cancelled.store(true, Ordering::Relaxed);
+                        cancelled_ref.store(true, Ordering::Relaxed);
                         break;
                     }
                     let before = n.primary + n.shadow + n.reflection;
@@ -221,14 +410,10 @@ where
                         for x in x0..x1 {
                             let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
                             n.primary += 1;
-                            let (mut c, id) = shade(&ray, &mut n);
-                            if !c.is_finite() {
+                            let p = shade(&ray, &mut n);
+                            if !band.set(((y - y0) * w + x) as usize, p) {
                                 nonfinite += 1;
-                                c = Vec3::ZERO;
                             }
-                            let i = ((y - y0) * w + x) as usize;
-                            rgb[i] = c;
-                            face[i] = id;
                         }
                     }
                     if let Some(p) = opts.progress {
@@ -250,13 +435,13 @@ where
         opts.threads
     };
     let results = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
-        work(&mut frame)
+        work()
     } else {
         rayon::ThreadPoolBuilder::new()
             .num_threads(opts.threads)
             .build()
             .map_err(|e| Error::new(format!("cannot start {} threads: {e}", opts.threads)))?
-            .install(|| work(&mut frame))
+            .install(work)
     };
     let mut stats = RenderStats {
         threads,
@@ -272,5 +457,5 @@ where
     }
     stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
     stats.cancelled = cancelled.load(Ordering::Relaxed);
-    Ok((frame, stats))
+    Ok(stats)
 }

@@ -143,6 +143,7 @@ impl ExperimentRun {
                         shard: None,
                         progress: Some(&on_event),
                         cancel: Some(&cancel),
+                        exe: None,
                     },
                 );
                 let outcome = match result {
