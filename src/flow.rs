@@ -10,9 +10,10 @@ use serde::Serialize;
 
 use glam::DVec3;
 
+use crate::accel::patch::PatchBvh;
 use crate::accel::{BruteForce, Bvh, Intersect};
 use crate::error::{Error, Result};
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 use crate::measure::alloc;
 use crate::measure::record::{self, utc_now, Provenance};
 use crate::mesh::{MeshMaterial, PolyMesh};
@@ -91,7 +92,7 @@ pub struct Session {
     /// The mesh before the method: what every scene is fitted to, so all methods of a
     /// mesh are seen by the same camera and lights.
     mesh_name: String,
-    bounds: Aabb,
+    bounds: Bounds,
     origin: DVec3,
     materials: Vec<MeshMaterial>,
     bvh_ms: f64,
@@ -122,9 +123,16 @@ impl Session {
             let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
                 .map(|t| prepared.mesh.corners(t))
                 .collect();
-            let built: Box<dyn AccelVisit> = match accel {
-                AccelKind::Bvh => Box::new(Bvh::build(&corners)),
-                AccelKind::BruteForce => Box::new(BruteForce::new(&corners)),
+            let built: Box<dyn AccelVisit> = match (&prepared.field, accel) {
+                // Curved patches are traced as patches, over their own BVH.
+                (smoothing::Field::LagrangeSurface(f), AccelKind::Bvh) => {
+                    Box::new(PatchBvh::build(&f.patches))
+                }
+                (smoothing::Field::LagrangeSurface(f), AccelKind::BruteForce) => {
+                    Box::new(PatchBvh::brute_force(&f.patches))
+                }
+                (_, AccelKind::Bvh) => Box::new(Bvh::build(&corners)),
+                (_, AccelKind::BruteForce) => Box::new(BruteForce::new(&corners)),
             };
             drop(corners);
             Ok((prepared, built, bvh_start.elapsed().as_secs_f64() * 1e3))
@@ -138,7 +146,7 @@ impl Session {
             accel: accel_box,
             accel_kind: accel,
             mesh_name: mesh.name.clone(),
-            bounds: mesh.bounds(),
+            bounds: mesh.view_bounds(),
             origin: mesh.origin,
             materials: mesh.materials.clone(),
             bvh_ms,
@@ -169,13 +177,13 @@ impl Session {
     }
 
     /// `file` resolved against the mesh before the method, at `size` if given.
-    pub fn scene(&self, file: &SceneFile, size: Option<(u32, u32)>) -> render::Scene {
-        let mut scene = file.resolve(&self.bounds, self.origin, &self.materials);
+    pub fn scene(&self, file: &SceneFile, size: Option<(u32, u32)>) -> Result<render::Scene> {
+        let mut scene = file.resolve(&self.bounds, self.origin, &self.materials)?;
         if let Some((w, h)) = size {
             scene.width = w;
             scene.height = h;
         }
-        scene
+        Ok(scene)
     }
 
     fn options<'a>(
@@ -269,7 +277,7 @@ pub fn run(
         cfg.accel,
         cfg.threads,
     )?;
-    let scene = session.scene(&cfg.scene, cfg.size);
+    let scene = session.scene(&cfg.scene, cfg.size)?;
     let heap_before = alloc::current();
     alloc::reset_peak();
     let (frame, stats) = session.render(&scene, cfg.pass, progress, cancel)?;
@@ -377,6 +385,44 @@ fn visit<A: Intersect, R: Renderer>(
     })
 }
 
+/// Run `r` over the curved patches of a `lagrange-surface` field and their BVH.
+fn visit_patches<R: Renderer>(
+    accel: &PatchBvh,
+    p: &Prepared,
+    scene: &render::Scene,
+    opts: &RenderOptions,
+    r: R,
+) -> Result<(R::Output, RenderStats)> {
+    let smoothing::Field::LagrangeSurface(field) = &p.field else {
+        return Err(Error::new("a patch BVH renders lagrange-surface only"));
+    };
+    let surface = render::surface::PatchSurface {
+        mesh: &p.mesh,
+        accel,
+        field,
+    };
+    r.go(&surface, scene, opts)
+}
+
+impl AccelVisit for PatchBvh {
+    fn frame(
+        &self,
+        p: &Prepared,
+        scene: &render::Scene,
+        opts: &RenderOptions,
+    ) -> Result<(Frame, RenderStats)> {
+        visit_patches(self, p, scene, opts, OnePass)
+    }
+    fn gbuffer(
+        &self,
+        p: &Prepared,
+        scene: &render::Scene,
+        opts: &RenderOptions,
+    ) -> Result<(GBuffer, RenderStats)> {
+        visit_patches(self, p, scene, opts, AllPasses)
+    }
+}
+
 impl<A: Intersect + Send + Sync> AccelVisit for A {
     fn frame(
         &self,
@@ -432,7 +478,12 @@ reflectivity = 0.2
         let session = Session::new(&mesh, "phong".parse().unwrap(), AccelKind::Bvh, 2).unwrap();
         for (scene, size) in [(&front, (24, 16)), (&side, (16, 20))] {
             let (frame, stats) = session
-                .render(&session.scene(scene, Some(size)), Pass::Shaded, None, None)
+                .render(
+                    &session.scene(scene, Some(size)).unwrap(),
+                    Pass::Shaded,
+                    None,
+                    None,
+                )
                 .unwrap();
             let alone = run(&mesh, &cfg("phong", scene, size, Pass::Shaded), None, None).unwrap();
             assert_eq!(frame, alone.frame);
@@ -447,7 +498,7 @@ reflectivity = 0.2
         let scene = SceneFile::parse(SCENE).unwrap();
         for method in ["flat", "lagrange-quadratic"] {
             let session = Session::new(&mesh, method.parse().unwrap(), AccelKind::Bvh, 1).unwrap();
-            let resolved = session.scene(&scene, Some((20, 18)));
+            let resolved = session.scene(&scene, Some((20, 18))).unwrap();
             let (g, gstats) = session.gbuffer(&resolved, None, None).unwrap();
             let bits = |f: &Frame| -> Vec<[u32; 3]> {
                 f.rgb
@@ -488,7 +539,7 @@ reflectivity = 0.2
         let mesh = mesh::load("builtin:cube").unwrap();
         let s = Session::new(&mesh, Method::Flat, AccelKind::Bvh, 3).unwrap();
         assert_eq!(s.threads(), 3);
-        let scene = s.scene(&SceneFile::default(), Some((8, 8)));
+        let scene = s.scene(&SceneFile::default(), Some((8, 8))).unwrap();
         let (_, stats) = s.render(&scene, Pass::Shaded, None, None).unwrap();
         assert_eq!(stats.threads, 3);
     }

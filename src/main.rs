@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use lagrt::accel::bench::{self, BenchConfig, RayKind};
+use lagrt::accel::bench::{self, BenchConfig, RayKind, RaySource};
 use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
@@ -82,9 +82,10 @@ enum Command {
     Subdivide {
         /// An OBJ file or builtin:NAME[:PARAMS].
         mesh: String,
-        /// simple:N, catmull-clark:N or loop:N.
+        /// simple:N, catmull-clark:N, loop:N, or lagrange-surface:N[:ALPHA] (the curved
+        /// patches, each tessellated N times into 4^N triangles).
         #[arg(long, short)]
-        method: Method,
+        method: String,
         /// Output OBJ file.
         #[arg(long, short)]
         out: PathBuf,
@@ -93,9 +94,14 @@ enum Command {
     Bench {
         /// An OBJ file or builtin:NAME[:PARAMS].
         mesh: String,
-        /// Ray set: coherent (one per pixel of the fitted camera) or incoherent (sphere to box).
+        /// Ray set: coherent (one per pixel of the fitted camera), incoherent (sphere to box),
+        /// or packet (the coherent set traced as 4x4-tile packets).
         #[arg(long, default_value = "coherent")]
         rays: RayKind,
+        /// Trace the rays of this file instead: little-endian f32, 6 per ray (origin xyz,
+        /// direction xyz), as ../shared/bench/side_by_side.py writes them.
+        #[arg(long, conflicts_with_all = ["rays", "size"])]
+        rays_file: Option<PathBuf>,
         /// Rays as WxH.
         #[arg(long, value_parser = parse_size, default_value = "1024x1024")]
         size: (u32, u32),
@@ -160,7 +166,15 @@ fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help and --version print as clap writes them.
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            eprintln!("lagrt: {}", one_line(&e));
+            return ExitCode::from(e.exit_code() as u8);
+        }
+    };
     let command = cli.command.unwrap_or(Command::Tui {
         dirs: Vec::new(),
         out: None,
@@ -173,6 +187,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// A clap error as one line like every other error: its message (the lines before the
+/// first blank one, without clap's `error: `) and the usage of the command.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let joined = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut paragraphs = text.split("\n\n");
+    let message = paragraphs.next().unwrap_or_default();
+    let mut line = joined(message.strip_prefix("error: ").unwrap_or(message));
+    if let Some(usage) = paragraphs.find_map(|p| p.trim().strip_prefix("Usage: ")) {
+        line.push_str(&format!(" (usage: {})", joined(usage)));
+    }
+    line
 }
 
 fn run(command: Command) -> Result<()> {
@@ -228,6 +256,10 @@ fn run(command: Command) -> Result<()> {
             Ok(())
         }
         Command::Subdivide { mesh, method, out } => {
+            if let Some(params) = method.strip_prefix("lagrange-surface:") {
+                return tessellate_patches(&mesh, params, &out);
+            }
+            let method: Method = method.parse()?;
             let Method::Subdivide {
                 scheme,
                 levels,
@@ -236,7 +268,8 @@ fn run(command: Command) -> Result<()> {
             else {
                 return Err(Error::new(format!(
                     "subdivide: method '{method}' is not a subdivision (expected simple:N, \
-                     catmull-clark:N or loop:N, without +phong: shading is not geometry)"
+                     catmull-clark:N, loop:N or lagrange-surface:N[:ALPHA], without +phong: \
+                     shading is not geometry)"
                 )));
             };
             let mesh = mesh::load(&mesh)?;
@@ -254,13 +287,14 @@ fn run(command: Command) -> Result<()> {
         Command::Bench {
             mesh,
             rays,
+            rays_file,
             size,
             threads,
             stats,
         } => {
             let mesh = mesh::load(&mesh)?;
             let cfg = BenchConfig {
-                rays,
+                rays: rays_file.map_or(RaySource::Set(rays), RaySource::File),
                 width: size.0,
                 height: size.1,
                 threads,
@@ -270,18 +304,14 @@ fn run(command: Command) -> Result<()> {
                 let json = serde_json::to_string(&r).map_err(|e| Error::new(e.to_string()))?;
                 println!("{json}");
             } else {
+                let set = match (&r.rays_file, r.width, r.height) {
+                    (Some(file), ..) => format!("rays from {file}"),
+                    (None, Some(w), Some(h)) => format!("{} rays ({w}x{h})", r.ray_set),
+                    _ => format!("{} rays", r.ray_set),
+                };
                 println!(
-                    "{}: {} triangles, {} {} rays ({}x{}), {} thread(s)",
-                    r.mesh,
-                    r.triangles,
-                    r.rays,
-                    match r.ray_set {
-                        RayKind::Coherent => "coherent",
-                        RayKind::Incoherent => "incoherent",
-                    },
-                    r.width,
-                    r.height,
-                    r.threads
+                    "{}: {} triangles, {} {set}, {} thread(s)",
+                    r.mesh, r.triangles, r.rays, r.threads
                 );
                 println!(
                     "  {:.2} Mrays/s (median of {}; {:.2} per CPU-second per thread), {} hits, {:.1} box and {:.1} triangle tests per ray",
@@ -293,8 +323,8 @@ fn run(command: Command) -> Result<()> {
                     r.triangle_tests_per_ray
                 );
                 println!(
-                    "  BVH build {:.2} ms ({:.2} ms CPU), {} nodes",
-                    r.bvh_build_ms, r.bvh_build_cpu_ms, r.bvh_nodes
+                    "  BVH build {:.2} ms ({:.2} ms CPU), {} nodes, {} kernel",
+                    r.bvh_build_ms, r.bvh_build_cpu_ms, r.bvh_nodes, r.kernel
                 );
             }
             Ok(())
@@ -502,4 +532,41 @@ impl Printer {
         };
         let _ = err.flush();
     }
+}
+
+/// `lagrt subdivide --method lagrange-surface:N[:ALPHA]`: the `lagrange-surface` patches of
+/// `mesh` tessellated `N` times, written as OBJ.
+fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result<()> {
+    let bad = |why: String| {
+        Error::new(format!(
+            "subdivide: method 'lagrange-surface:{params}': {why} (expected \
+             lagrange-surface:N[:ALPHA], N in 1..=6)"
+        ))
+    };
+    let (levels, alpha) = params.split_once(':').unwrap_or((params, ""));
+    let levels: u32 = levels
+        .parse()
+        .ok()
+        .filter(|n| (1..=6).contains(n))
+        .ok_or_else(|| bad(format!("level '{levels}' is not a whole number in 1..=6")))?;
+    let method: Method = if alpha.is_empty() {
+        "lagrange-surface".parse()?
+    } else {
+        format!("lagrange-surface:{alpha}").parse()?
+    };
+    let mesh = mesh::load(mesh)?;
+    let prepared = lagrt::smoothing::prepare(&mesh, method)?;
+    let lagrt::smoothing::Field::LagrangeSurface(field) = &prepared.field else {
+        return Err(bad("not a patch method".into()));
+    };
+    let sub = lagrt::smoothing::lagrange_surface::tessellate(&mesh, &prepared.mesh, field, levels);
+    mesh::obj::write(&sub, out)?;
+    eprintln!(
+        "wrote {}: {} {method} tessellated {levels} times, {} vertices, {} faces",
+        out.display(),
+        mesh.name,
+        sub.positions.len(),
+        sub.face_count()
+    );
+    Ok(())
 }

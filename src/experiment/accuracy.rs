@@ -53,7 +53,7 @@ impl Surface for AnalyticSurface {
         self.hit(ray, t_max).is_some()
     }
 
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
         hit.p
     }
 }
@@ -81,7 +81,7 @@ pub fn reference(
             mesh.name
         ))
     })?;
-    let mut scene = scene.resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+    let mut scene = scene.resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)?;
     (scene.width, scene.height) = size;
     let surface = AnalyticSurface { analytic };
     let go = |pass| {
@@ -133,7 +133,9 @@ mod tests {
         assert!(hits > 200, "{hits}");
         // The true normal of the unit sphere at the origin: unit length, and the hit point.
         let rays = {
-            let mut s = scene.resolve(&m.bounds(), m.origin, &m.materials);
+            let mut s = scene
+                .resolve(&m.view_bounds(), m.origin, &m.materials)
+                .unwrap();
             (s.width, s.height) = (32, 32);
             s.camera.rays(32, 32)
         };
@@ -158,7 +160,7 @@ mod tests {
                 1,
             )
             .unwrap();
-            let resolved = session.scene(&scene, Some((32, 32)));
+            let resolved = session.scene(&scene, Some((32, 32))).unwrap();
             let (g, _) = session.gbuffer(&resolved, None, None).unwrap();
             compare(&g.frame(Pass::Shaded), &g.frame(Pass::Normal), &r)
         };

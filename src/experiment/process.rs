@@ -86,7 +86,7 @@ pub fn measure(job: &MeasureJob) -> Result<Measurement> {
         if e.accuracy && j.set == Set::Main && mesh.analytic.is_some() {
             let r = accuracy::reference(&mesh, &e.scene, (j.width, j.height), e.threads)?;
             // The normals of the same session: no second preparation.
-            let scene = out.session.scene(&cfg.scene, cfg.size);
+            let scene = out.session.scene(&cfg.scene, cfg.size)?;
             let (normals, _) = out.session.render(&scene, Pass::Normal, None, None)?;
             let a = accuracy::compare(&out.frame, &normals, &r);
             m.ref_smoothness = r.smoothness;

@@ -341,10 +341,10 @@ pub fn mesh_hash(m: &PolyMesh) -> String {
 /// The identity of `job` on a mesh of content hash `mesh_hash`: everything that changes
 /// its result, that is the mesh (name and content), method, the scene as resolved against
 /// the mesh, image size, threads, accelerator, set and the passes measured.
-pub fn job_id(e: &Experiment, job: &Job, mesh: &PolyMesh, mesh_hash: &str) -> String {
+pub fn job_id(e: &Experiment, job: &Job, mesh: &PolyMesh, mesh_hash: &str) -> Result<String> {
     let mut scene = e
         .scene
-        .resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
+        .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)?;
     (scene.width, scene.height) = (job.width, job.height);
     let passes = if e.accuracy && job.set == Set::Main && mesh.analytic.is_some() {
         "shaded+normal+reference"
@@ -361,7 +361,7 @@ pub fn job_id(e: &Experiment, job: &Job, mesh: &PolyMesh, mesh_hash: &str) -> St
         job.accel.name(),
         job.set.as_str()
     );
-    format!("{:016x}", fnv1a(FNV_START, key.as_bytes()))
+    Ok(format!("{:016x}", fnv1a(FNV_START, key.as_bytes())))
 }
 
 pub use crate::measure::record::{utc_iso8601, utc_now, Provenance};
@@ -634,7 +634,19 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                 });
                 continue;
             }
-            let id = job_id(e, job, &mesh, &hash);
+            let id = match job_id(e, job, &mesh, &hash) {
+                Ok(id) => id,
+                Err(err) => {
+                    summary.failures.push(format!("{label}: {err}"));
+                    emit(Event::Failed {
+                        job: nth(i),
+                        jobs: jobs_n,
+                        label,
+                        error: err.0,
+                    });
+                    continue;
+                }
+            };
             current.push((i, id.clone()));
             let have: Vec<&Row> = rows
                 .iter()

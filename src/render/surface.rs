@@ -5,8 +5,10 @@
 use glam::Vec3;
 
 use crate::accel::offset::hit_point;
+use crate::accel::patch::{self, PatchBvh};
 use crate::accel::{Counters, Intersect, Ray};
 use crate::geometry::triangle_normal;
+use crate::smoothing::lagrange_surface::LagrangeSurfaceField;
 use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
 
 /// A shading-ready hit.
@@ -32,8 +34,9 @@ pub struct SurfaceHit {
 pub trait Surface: Sync {
     fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit>;
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool;
-    /// Where shadow rays from `hit` start (before the offset off the surface).
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3;
+    /// Where shadow rays from `hit` start (before the offset off the surface);
+    /// `back_facing` when the viewer sees the side opposite the winding.
+    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3;
 }
 
 /// A triangle mesh, its acceleration structure and its shading field.
@@ -75,12 +78,54 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
     }
 
     #[inline]
-    fn shadow_point(&self, hit: &SurfaceHit) -> Vec3 {
+    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3 {
         let sp = SurfacePoint {
             tri: hit.tri,
             b: hit.b,
             p: hit.p,
         };
-        self.field.shadow_point(self.mesh, &sp)
+        self.field.shadow_point(self.mesh, &sp, back_facing)
+    }
+}
+
+/// The curved patches of `lagrange-surface`, traced as patches (not as their triangles).
+pub struct PatchSurface<'a> {
+    pub mesh: &'a TriMesh,
+    pub accel: &'a PatchBvh,
+    pub field: &'a LagrangeSurfaceField,
+}
+
+impl Surface for PatchSurface<'_> {
+    #[inline]
+    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+        let h = self.accel.intersect(&self.field.patches, ray, t_max, c)?;
+        let net = &self.field.patches[h.patch as usize];
+        let sp = SurfacePoint {
+            tri: h.patch,
+            b: h.b,
+            p: patch::eval(net, h.b),
+        };
+        Some(SurfaceHit {
+            t: h.t,
+            p: sp.p,
+            p_error: patch::hit_error(net, h.b),
+            ng: self.field.patch_normal(self.mesh, h.patch, h.b),
+            ns: self.field.shading_normal(self.mesh, &sp),
+            tri: h.patch,
+            b: h.b,
+            face: self.mesh.tri_face[h.patch as usize],
+            material: self.mesh.material(h.patch),
+        })
+    }
+
+    #[inline]
+    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        self.accel.occluded(&self.field.patches, ray, t_max, c)
+    }
+
+    /// The hit itself: it is on the curved surface already.
+    #[inline]
+    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
+        hit.p
     }
 }

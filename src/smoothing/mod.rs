@@ -5,9 +5,11 @@
 //! [`ShadingField`] trait the renderer is generic over, and the dispatch from [`Method`].
 
 pub mod catmull_clark;
+pub mod crease;
 pub mod flat;
 pub mod lagrange_curve;
 pub mod lagrange_quadratic;
+pub mod lagrange_surface;
 pub mod loop_subdivision;
 pub mod normals;
 pub mod phong;
@@ -24,6 +26,8 @@ use crate::mesh::topology::EdgeMap;
 use crate::mesh::validate::is_degenerate;
 use crate::mesh::PolyMesh;
 use crate::method::Method;
+use crease::Creases;
+pub use crease::SmoothAngle;
 
 /// Triangles ready for tracing: the polygons of a mesh fan-triangulated, degenerate
 /// faces and triangles left out.
@@ -131,9 +135,12 @@ pub trait ShadingField: Sync {
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3;
 
     /// Where shadow rays from `hit` start. The flat hit point, unless the field implies a
-    /// curved surface (the shadow-terminator fix of Hanika 2021).
+    /// curved surface (the shadow-terminator fix of Hanika 2021). `back_facing`: the hit is
+    /// seen from the side opposite the winding, where the curved surface is the one the
+    /// negated normals imply (the normals as wound would move the point through the
+    /// triangle, away from the viewer's side).
     #[inline]
-    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         hit.p
     }
 
@@ -148,6 +155,8 @@ pub enum Field {
     Phong(phong::PhongField),
     LagrangeCurve(lagrange_curve::LagrangeCurveField),
     LagrangeQuadratic(lagrange_quadratic::LagrangeQuadraticField),
+    /// Curved patches, traced by `accel::patch` rather than as the flat triangles.
+    LagrangeSurface(lagrange_surface::LagrangeSurfaceField),
 }
 
 /// Something to run with the concrete field type: how generic code (the renderer) gets a
@@ -165,6 +174,7 @@ impl Field {
             Field::Phong(f) => v.visit(f),
             Field::LagrangeCurve(f) => v.visit(f),
             Field::LagrangeQuadratic(f) => v.visit(f),
+            Field::LagrangeSurface(f) => v.visit(f),
         }
     }
 
@@ -186,6 +196,8 @@ impl Field {
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub method: Method,
+    /// The smooth angle it was prepared with (off: the paper's rule).
+    pub smooth_angle: SmoothAngle,
     pub mesh: TriMesh,
     pub field: Field,
     /// Polygons of the mesh as the method left it (after any subdivision).
@@ -208,26 +220,48 @@ impl Prepared {
     }
 }
 
-/// Prepare `mesh` for rendering with `method`.
+/// Prepare `mesh` for rendering with `method`, normals averaged across every edge (the
+/// paper's rule).
 pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
+    prepare_with(mesh, method, SmoothAngle::OFF)
+}
+
+/// Prepare `mesh` for rendering with `method`, the edges sharper than `smooth_angle`
+/// creases (see [`crease`]): split normals for the smooth modes, sharp edges for
+/// subdivision.
+pub fn prepare_with(
+    mesh: &PolyMesh,
+    method: Method,
+    smooth_angle: SmoothAngle,
+) -> Result<Prepared> {
     let start = Instant::now();
+    let creases = if smooth_angle.is_off() {
+        Creases::default()
+    } else {
+        Creases::by_angle(mesh, &EdgeMap::new(mesh), smooth_angle)
+    };
     // Subdivision changes the mesh, then shades it like any other: flat, as the paper
     // does, or with `+phong` the vertex normals of the finer mesh.
-    let (poly, shading) = match method {
+    let (mut poly, creases, shading) = match method {
         Method::Subdivide {
             scheme,
             levels,
             smooth,
-        } => (
-            Cow::Owned(subdivision::subdivide(mesh, scheme, levels)?),
-            if smooth {
+        } => {
+            let (sub, creases) = subdivision::subdivide_creased(mesh, scheme, levels, creases)?;
+            let shading = if smooth {
                 Method::Phong(crate::method::NormalWeight::Mean)
             } else {
                 Method::Flat
-            },
-        ),
-        m => (Cow::Borrowed(mesh), m),
+            };
+            (Cow::Owned(sub), creases, shading)
+        }
+        m => (Cow::Borrowed(mesh), creases, m),
     };
+    // Normals split along the creases; flat shading has no vertex normals to split.
+    if shading != Method::Flat && !creases.is_empty() {
+        poly = Cow::Owned(crease::split_at_creases(&poly, &creases).into_owned());
+    }
     let tri = TriMesh::from_poly(&poly);
     let field = match shading {
         Method::Flat | Method::Subdivide { .. } => Field::Flat(flat::FlatField),
@@ -238,9 +272,19 @@ pub fn prepare(mesh: &PolyMesh, method: Method) -> Result<Prepared> {
         Method::LagrangeQuadratic(rule) => Field::LagrangeQuadratic(
             lagrange_quadratic::LagrangeQuadraticField::new(&poly, &tri, rule),
         ),
+        Method::LagrangeSurface {
+            alpha_milli,
+            shading,
+        } => Field::LagrangeSurface(lagrange_surface::LagrangeSurfaceField::new(
+            &poly,
+            &tri,
+            Method::alpha(alpha_milli),
+            shading,
+        )),
     };
     Ok(Prepared {
         method,
+        smooth_angle,
         faces: poly.face_count(),
         vertices: poly.positions.len(),
         mesh: tri,
