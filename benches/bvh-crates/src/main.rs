@@ -77,8 +77,6 @@ const TRACERS: &[&str] = &[
     "lagrt speed",
     "obvhs CWBVH (own Moller test)",
     "obvhs CWBVH + lagrt watertight leaf",
-    "tinybvh BVH (Wald)",
-    "tinybvh BVH8_CPU",
 ];
 
 /// CPU and wall time of one timed step, seconds.
@@ -161,20 +159,6 @@ fn run_tracer(index: usize, tris: &[[Vec3; 3]], sets: &[Vec<Ray>]) -> Round {
             run(|| tracer::ObvhsOwn::build(&prims), sets)
         }
         "obvhs CWBVH + lagrt watertight leaf" => run(|| tracer::ObvhsWatertight::build(tris), sets),
-        "tinybvh BVH (Wald)" => {
-            let positions = tracer::tinybvh_positions(tris);
-            run(
-                || {
-                    let bvh = tinybvh_rs::bvh::BVH::new(positions.as_slice().into());
-                    tracer::TinyWald(bvh.expect("triangulated"))
-                },
-                sets,
-            )
-        }
-        "tinybvh BVH8_CPU" => {
-            let positions = tracer::tinybvh_positions(tris);
-            run(|| tracer::TinyBvh8::build(&positions), sets)
-        }
         other => unreachable!("tracer '{other}' has no build"),
     }
 }
