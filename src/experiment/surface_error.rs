@@ -198,11 +198,10 @@ mod tests {
             1,
         )
         .unwrap();
-        let scene = SceneFile::parse(SIDE_VIEW).unwrap().resolve(
-            &mesh.bounds(),
-            mesh.origin,
-            &mesh.materials,
-        );
+        let scene = SceneFile::parse(SIDE_VIEW)
+            .unwrap()
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
         let rays = scene.camera.rays(SIZE, SIZE);
         let normals = frames(&mesh, method, Pass::Normal);
         let depth = frames(&mesh, method, Pass::Depth);
@@ -251,11 +250,10 @@ mod tests {
             1,
         )
         .unwrap();
-        let scene = SceneFile::parse(SIDE_VIEW).unwrap().resolve(
-            &mesh.bounds(),
-            mesh.origin,
-            &mesh.materials,
-        );
+        let scene = SceneFile::parse(SIDE_VIEW)
+            .unwrap()
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
         let rays = scene.camera.rays(SIZE, SIZE);
         // The true surface judged against itself: its depth pass gives its own hit points.
         let depth = {

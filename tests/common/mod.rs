@@ -128,7 +128,7 @@ pub fn object_pixels(frame: &Frame) -> usize {
 }
 
 /// Every method, at small parameters: the hard cases must hold under all of them.
-pub const METHODS: [&str; 11] = [
+pub const METHODS: [&str; 13] = [
     "flat",
     "phong",
     "lagrange-curve:16",
@@ -140,6 +140,8 @@ pub const METHODS: [&str; 11] = [
     "catmull-clark:1",
     "loop:1",
     "catmull-clark:1+phong",
+    "lagrange-surface",
+    "lagrange-surface:0.75:quadratic",
 ];
 
 /// `prepare(mesh, method)`, failing the test with the mesh and method named.
@@ -159,7 +161,12 @@ pub fn evaluate(field: &Field, mesh: &TriMesh, points: &[SurfacePoint]) -> Vec<(
         fn visit<F: ShadingField>(self, f: &F) -> Self::Output {
             self.points
                 .iter()
-                .map(|h| (f.shading_normal(self.mesh, h), f.shadow_point(self.mesh, h)))
+                .map(|h| {
+                    (
+                        f.shading_normal(self.mesh, h),
+                        f.shadow_point(self.mesh, h, false),
+                    )
+                })
                 .collect()
         }
     }
