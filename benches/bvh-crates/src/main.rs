@@ -222,7 +222,7 @@ fn main() {
         let tris = corners(&mesh);
         let sets: Vec<Vec<Ray>> = RAY_SETS
             .iter()
-            .map(|&k| rays(k, &mesh.bounds(), args.width, args.height))
+            .map(|&k| rays(k, &mesh.view_bounds(), args.width, args.height))
             .collect();
         meshes.push((mesh.name.clone(), tris, sets));
     }
