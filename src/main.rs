@@ -542,8 +542,7 @@ fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result
     let lagrt::smoothing::Field::LagrangeSurface(field) = &prepared.field else {
         return Err(bad("not a patch method".into()));
     };
-    let sub =
-        lagrt::smoothing::lagrange_surface::tessellate(&mesh, &prepared.mesh, field, levels);
+    let sub = lagrt::smoothing::lagrange_surface::tessellate(&mesh, &prepared.mesh, field, levels);
     mesh::obj::write(&sub, out)?;
     eprintln!(
         "wrote {}: {} {method} tessellated {levels} times, {} vertices, {} faces",

@@ -702,12 +702,14 @@ mod tests {
 
     #[test]
     fn a_ray_through_the_bump_twice_gets_the_nearer_hit() {
-        // Horizontally through the bump's dome: in, then out.
+        // Horizontally through the bump's dome along y = 0.3, where the patch is
+        // z = 0.8 (w0 w1 + 0.21) with w0 + w1 = 0.7: from 0.168 at its edges to 0.266 in
+        // the middle, so at z = 0.22 the ray goes in and out.
         let n = bump();
-        let top = eval(&n, Vec3::splat(1.0 / 3.0));
+        let top = eval(&n, Vec3::new(0.35, 0.35, 0.3));
         for (o, d) in [
-            (Vec3::new(-1.0, 0.3, 0.5 * top.z), Vec3::X),
-            (Vec3::new(2.0, 0.3, 0.5 * top.z), -Vec3::X),
+            (Vec3::new(-1.0, 0.3, 0.22), Vec3::X),
+            (Vec3::new(2.0, 0.3, 0.22), -Vec3::X),
         ] {
             let ray = Ray { o, d };
             let (t, b) = closest(&n, &ray).expect("hits the dome");
@@ -733,19 +735,20 @@ mod tests {
             .flat_map(|i| (0..=200 - i).map(move |j| (i, j)))
             .map(|(i, j)| {
                 let (u, v) = (i as f32 / 200.0, j as f32 / 200.0);
-                eval(&n, Vec3::new(1.0 - u - v, u, v)).z
+                eval(&n, Vec3::new(1.0 - u - v, u, v))
             })
-            .fold(0.0f32, f32::max);
+            .fold(Vec3::ZERO, |a, p| if p.z > a.z { p } else { a });
+        // Along the highest point's y (the edges arch only to 0.5, below it).
         let mut c = Counters::default();
         let below = Ray {
-            o: Vec3::new(-3.0, -0.2, top * 0.999),
+            o: Vec3::new(-3.0, top.y, top.z * 0.999),
             d: Vec3::X,
         };
         assert!(
             intersect_patch(&RayFrame::new(&below), &n, f32::INFINITY, false, &mut c).is_some()
         );
         let above = Ray {
-            o: Vec3::new(-3.0, -0.2, top * 1.01),
+            o: Vec3::new(-3.0, top.y, top.z * 1.01),
             d: Vec3::X,
         };
         assert!(

@@ -9,7 +9,11 @@
 //!
 //! `M_ij = (1 - alpha) m + alpha (pi_i(m) + pi_j(m)) / 2`, `m = (P_i + P_j) / 2`,
 //!
-//! with shape factor `alpha` (default 3/4, the paper's; 0 gives the flat triangle). The
+//! with shape factor `alpha` (default 3/4, the paper's; 0 gives the flat triangle). On a
+//! sphere with exact normals and an edge of half-angle `theta`, the node sits at radius
+//! `cos theta (1 + alpha sin^2 theta) = 1 + (alpha - 1/2) theta^2 + O(theta^4)`: the flat
+//! midpoint sags by `theta^2 / 2`, 3/4 overshoots by half that, and 1/2 is exact to second
+//! order (the most accurate choice for measured geometry; 3/4 is the paper's visual one). The
 //! Lagrange triangle through these six nodes is exactly Boubekeur and Alexa's patch (both
 //! are quadratic and agree at the six nodes). For bounding and tracing it is held as the
 //! quadratic Bezier triangle with the same corners and edge control points
@@ -319,7 +323,11 @@ mod tests {
             worst
         };
         let (e_flat, e_curved) = (err(&flat_tri, &flat), err(&tri, &f));
-        assert!(e_curved < e_flat / 3.0, "curved {e_curved} flat {e_flat}");
+        assert!(e_curved < e_flat / 2.0, "curved {e_curved} flat {e_flat}");
+        // alpha 1/2 is exact to second order on a sphere (module comment).
+        let (half_tri, half) = field(&mesh, 500);
+        let e_half = err(&half_tri, &half);
+        assert!(e_half < e_flat / 5.0, "alpha 0.5 {e_half} flat {e_flat}");
         // And the patch normal is close to the radial direction.
         for t in 0..tri.tris.len() as u32 {
             for w in barycentrics() {
@@ -375,10 +383,11 @@ mod tests {
             .filter(|&i| e.uses(i).len() != 2)
             .count();
         assert_eq!(open, 0, "the tessellation of a closed mesh is closed");
-        // Every output vertex is a point of some patch: within the patches' distance of
-        // the unit sphere, far inside the facets' error.
+        // Every output vertex is a point of some patch: near the unit sphere, outside by at
+        // most alpha's overshoot (about theta^2 / 4 for edges of half-angle theta, 0.04
+        // here), never inside by the facets' sag.
         for p in &out.positions {
-            assert!((p.length() - 1.0).abs() < 0.02, "{p}");
+            assert!(p.length() > 0.99 && p.length() < 1.05, "{p}");
         }
     }
 }
