@@ -232,6 +232,8 @@ impl Experiment {
             .map_err(|e| Error::new(e.to_string().trim().replace('\n', " ").replace("  ", " ")))?;
         let width = size("width", f.width, 256)?;
         let height = size("height", f.height, 256)?;
+        crate::render::scene::check_image_size(width, height)
+            .map_err(|e| key_err("width x height", e))?;
         let warmup = count("warmup", f.warmup, 1, 0)?;
         let repeats = count("repeats", f.repeats, 5, 1)?;
         if f.methods.is_empty() {

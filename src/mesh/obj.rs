@@ -1,11 +1,12 @@
-//! OBJ (and MTL) loading with tobj, polygons kept.
+//! OBJ (and MTL) loading, polygons kept.
 //!
-//! tobj gives no line numbers, so a light scan of the text first checks what tobj would
-//! accept silently or reject vaguely (non-finite coordinates, indices of zero or out of
-//! range, faces of fewer than three vertices) and names the line. Positions are parsed in
-//! f64 and recentred before the conversion to f32.
+//! The OBJ text is parsed here, one line at a time from a buffered reader, so a file of
+//! millions of faces never sits in memory whole and every error names its line. Positions
+//! are parsed in f64 and recentred before the conversion to f32. Vertex numbering is the
+//! file's, so groups that share vertices stay joined; vertices no face uses are dropped.
+//! MTL files are read with tobj.
 
-use std::collections::HashMap;
+use std::io::BufRead;
 use std::path::Path;
 
 use glam::DVec3;
@@ -13,99 +14,266 @@ use glam::DVec3;
 use super::{MeshMaterial, PolyMesh};
 use crate::error::{Error, Result};
 
+/// The largest OBJ file read: about 2.5 GB of mesh in memory, far beyond what renders in
+/// useful time. Checked before reading, so a huge file fails at once.
+pub const MAX_OBJ_BYTES: u64 = 4 << 30;
+
+/// Progress is reported after every this many bytes read.
+const PROGRESS_STEP: u64 = 4 << 20;
+
 /// Load an OBJ file, its MTL materials, and check it.
 pub fn load(path: &Path) -> Result<PolyMesh> {
-    let shown = path.display();
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::new(format!("{shown}: cannot read: {e}")))?;
-    if bytes.iter().take(8192).any(|&b| b == 0) {
+    load_with_progress(path, &mut |_, _| {})
+}
+
+/// [`load`], calling `progress(bytes_read, file_bytes)` as the file is read.
+pub fn load_with_progress(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<PolyMesh> {
+    let shown = path.display().to_string();
+    let cannot_read = |e: std::io::Error| Error::new(format!("{shown}: cannot read: {e}"));
+    let file = std::fs::File::open(path).map_err(cannot_read)?;
+    let bytes = file.metadata().map_err(cannot_read)?.len();
+    if bytes > MAX_OBJ_BYTES {
         return Err(Error::new(format!(
-            "{shown}: not an OBJ file (binary data)"
+            "{shown}: {bytes} bytes, more than the {MAX_OBJ_BYTES} an OBJ file may have"
         )));
-    }
-    let text = std::str::from_utf8(&bytes)
-        .map_err(|e| Error::new(format!("{shown}: not an OBJ file (not UTF-8 text: {e})")))?;
-    scan(text).map_err(|(line, what)| match line {
-        0 => Error::new(format!("{shown}: {what}")),
-        _ => Error::new(format!("{shown}:{line}: {what}")),
-    })?;
-
-    let options = tobj::LoadOptions {
-        triangulate: false,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let (models, materials) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl| {
-        tobj::load_mtl(dir.join(mtl))
-    })
-    .map_err(|e| Error::new(format!("{shown}: {e}")))?;
-    let mut warnings = Vec::new();
-    let materials: Vec<MeshMaterial> = match materials {
-        Ok(ms) => ms.iter().map(convert_material).collect(),
-        Err(e) => {
-            if text.lines().any(|l| l.trim_start().starts_with("mtllib")) {
-                warnings.push(format!("{shown}: materials not loaded: {e}"));
-            }
-            Vec::new()
-        }
-    };
-
-    // tobj numbers vertices per model; vertices with bit-identical positions in different
-    // models were one vertex of the file, so they are joined again (a seam between groups
-    // would otherwise split smooth normals and subdivision).
-    let mut world: Vec<DVec3> = Vec::new();
-    let mut seen: HashMap<[u64; 3], u32> = HashMap::new();
-    let mut face_starts = vec![0u32];
-    let mut indices = Vec::new();
-    let mut face_materials = Vec::new();
-    for model in &models {
-        let m = &model.mesh;
-        let mut local = Vec::with_capacity(m.positions.len() / 3);
-        let mut added = Vec::new();
-        for p in m.positions.chunks_exact(3) {
-            let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
-            let id = match seen.get(&key) {
-                Some(&id) => id,
-                None => {
-                    world.push(DVec3::new(p[0], p[1], p[2]));
-                    added.push((key, world.len() as u32 - 1));
-                    world.len() as u32 - 1
-                }
-            };
-            local.push(id);
-        }
-        seen.extend(added);
-        let arities: Vec<u32> = if m.face_arities.is_empty() {
-            vec![3; m.indices.len() / 3]
-        } else {
-            m.face_arities.clone()
-        };
-        let mut at = 0usize;
-        for n in arities {
-            for &i in &m.indices[at..at + n as usize] {
-                indices.push(local[i as usize]);
-            }
-            at += n as usize;
-            face_starts.push(indices.len() as u32);
-            face_materials.push(m.material_id.unwrap_or(0) as u32);
-        }
     }
     let name = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| shown.to_string());
-    let mut mesh = PolyMesh::from_world_positions(name, &world, face_starts, indices);
-    mesh.face_materials = face_materials;
-    mesh.materials = materials;
-    mesh.warnings = warnings;
-    if mesh.face_count() == 0 {
-        return Err(Error::new(format!("{shown}: no faces")));
+        .unwrap_or_else(|| shown.clone());
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut mtl = |lib: &str| {
+        let f = std::fs::File::open(dir.join(lib)).map_err(|e| format!("{lib}: {e}"))?;
+        read_mtl(std::io::BufReader::new(f)).map_err(|e| format!("{lib}: {e}"))
+    };
+    let reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let mut report = |done: u64| progress(done, bytes);
+    read(reader, &name, &shown, &mut mtl, &mut report)
+}
+
+/// The materials of MTL text.
+pub fn read_mtl(mut reader: impl BufRead) -> std::result::Result<Vec<MeshMaterial>, String> {
+    let (materials, _) = tobj::load_mtl_buf(&mut reader).map_err(|e| e.to_string())?;
+    Ok(materials.iter().map(convert_material).collect())
+}
+
+/// Parse OBJ text from `reader` into a checked mesh named `name`; errors start with
+/// `shown` (the path) and the line. `mtl(lib)` reads the materials an `mtllib` names
+/// (a failure is a warning on the mesh); `progress(bytes)` is called every few MB.
+pub fn read(
+    mut reader: impl BufRead,
+    name: &str,
+    shown: &str,
+    mtl: &mut dyn FnMut(&str) -> std::result::Result<Vec<MeshMaterial>, String>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<PolyMesh> {
+    let mut obj = Builder::default();
+    let mut buf = Vec::new();
+    let (mut line, mut done, mut reported) = (0usize, 0u64, 0u64);
+    loop {
+        buf.clear();
+        let n = reader
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| Error::new(format!("{shown}: cannot read: {e}")))?;
+        if n == 0 {
+            break;
+        }
+        line += 1;
+        done += n as u64;
+        if done - reported >= PROGRESS_STEP {
+            progress(done);
+            reported = done;
+        }
+        if buf.contains(&0) {
+            return Err(Error::new(format!(
+                "{shown}: not an OBJ file (binary data)"
+            )));
+        }
+        let text = std::str::from_utf8(&buf).map_err(|e| {
+            Error::new(format!(
+                "{shown}: not an OBJ file (not UTF-8 text at line {line}: {e})"
+            ))
+        })?;
+        obj.statement(text, mtl)
+            .map_err(|what| Error::new(format!("{shown}:{line}: {what}")))?;
     }
-    mesh.check()
-        .map_err(|e| Error::new(format!("{shown}: {e}")))?;
-    Ok(mesh)
+    progress(done);
+    obj.finish(name, shown)
+}
+
+/// The mesh as the statements so far describe it.
+#[derive(Default)]
+struct Builder {
+    world: Vec<DVec3>,
+    face_starts: Vec<u32>,
+    indices: Vec<u32>,
+    /// Per face, an index into `usemtl_names`; empty while every face uses the first.
+    face_usemtl: Vec<u32>,
+    usemtl_names: Vec<String>,
+    current: u32,
+    materials: Vec<MeshMaterial>,
+    warnings: Vec<String>,
+}
+
+impl Builder {
+    fn statement(
+        &mut self,
+        text: &str,
+        mtl: &mut dyn FnMut(&str) -> std::result::Result<Vec<MeshMaterial>, String>,
+    ) -> std::result::Result<(), String> {
+        let content = text.split('#').next().unwrap_or("").trim();
+        let mut words = content.split_whitespace();
+        match words.next() {
+            Some("v") => self.vertex(words),
+            Some("f") => self.face(words),
+            Some("usemtl") => {
+                let name = content["usemtl".len()..].trim();
+                self.current = match self.usemtl_names.iter().position(|n| n == name) {
+                    Some(i) => i as u32,
+                    None => {
+                        self.usemtl_names.push(name.to_string());
+                        self.usemtl_names.len() as u32 - 1
+                    }
+                };
+                Ok(())
+            }
+            Some("mtllib") => {
+                for lib in words {
+                    match mtl(lib) {
+                        Ok(ms) => self.materials.extend(ms),
+                        Err(e) => self.warnings.push(format!("materials not loaded: {e}")),
+                    }
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn vertex<'a>(
+        &mut self,
+        words: impl Iterator<Item = &'a str>,
+    ) -> std::result::Result<(), String> {
+        let mut p = [0.0f64; 3];
+        let mut found = 0;
+        for (k, c) in words.take(3).enumerate() {
+            let x: f64 = c
+                .parse()
+                .map_err(|_| format!("vertex coordinate '{c}' is not a number"))?;
+            if !x.is_finite() {
+                return Err(format!("vertex coordinate '{c}' is not finite"));
+            }
+            p[k] = x;
+            found += 1;
+        }
+        if found < 3 {
+            return Err(format!("vertex needs 3 coordinates, found {found}"));
+        }
+        if self.world.len() >= u32::MAX as usize {
+            return Err("more vertices than 32-bit indices can number".to_string());
+        }
+        self.world.push(DVec3::from_array(p));
+        Ok(())
+    }
+
+    fn face<'a>(
+        &mut self,
+        words: impl Iterator<Item = &'a str>,
+    ) -> std::result::Result<(), String> {
+        let vertices = self.world.len() as i64;
+        let start = self.indices.len();
+        for c in words {
+            let index = c.split('/').next().unwrap_or("");
+            let i: i64 = index
+                .parse()
+                .map_err(|_| format!("face index '{c}' is not a number"))?;
+            if i == 0 {
+                return Err("face index 0 (OBJ indices start at 1)".to_string());
+            }
+            if i > vertices || -i > vertices {
+                self.indices.truncate(start);
+                return Err(format!(
+                    "face index {i} is out of range ({vertices} vertices so far)"
+                ));
+            }
+            self.indices
+                .push(if i > 0 { i - 1 } else { vertices + i } as u32);
+        }
+        let corners = self.indices.len() - start;
+        if corners < 3 {
+            return Err(format!("face has {corners} vertices (at least 3 needed)"));
+        }
+        if self.indices.len() > u32::MAX as usize {
+            return Err("more face corners than 32-bit indices can number".to_string());
+        }
+        if self.face_starts.is_empty() {
+            self.face_starts.push(0);
+        }
+        self.face_starts.push(self.indices.len() as u32);
+        if self.current != 0 && self.face_usemtl.is_empty() {
+            self.face_usemtl.resize(self.face_starts.len() - 2, 0);
+        }
+        if !self.face_usemtl.is_empty() {
+            self.face_usemtl.push(self.current);
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, name: &str, shown: &str) -> Result<PolyMesh> {
+        if self.face_starts.len() < 2 {
+            return Err(Error::new(format!("{shown}: no faces")));
+        }
+        // Drop vertices no face uses, keeping the file's order.
+        let mut remap = vec![u32::MAX; self.world.len()];
+        for &i in &self.indices {
+            remap[i as usize] = 0;
+        }
+        let mut kept = 0u32;
+        for (v, r) in remap.iter_mut().enumerate() {
+            if *r == 0 {
+                *r = kept;
+                self.world[kept as usize] = self.world[v];
+                kept += 1;
+            }
+        }
+        self.world.truncate(kept as usize);
+        self.world.shrink_to_fit();
+        for i in &mut self.indices {
+            *i = remap[*i as usize];
+        }
+        drop(remap);
+        self.indices.shrink_to_fit();
+        self.face_starts.shrink_to_fit();
+        // usemtl names to material indices; an unknown name takes the first material.
+        let ids: Vec<u32> = self
+            .usemtl_names
+            .iter()
+            .map(|n| {
+                self.materials
+                    .iter()
+                    .position(|m| &m.name == n)
+                    .unwrap_or(0) as u32
+            })
+            .collect();
+        let mut face_materials = self.face_usemtl;
+        for m in &mut face_materials {
+            *m = ids[*m as usize];
+        }
+        face_materials.shrink_to_fit();
+        let mut mesh =
+            PolyMesh::from_world_positions(name, &self.world, self.face_starts, self.indices);
+        drop(self.world);
+        mesh.face_materials = face_materials;
+        mesh.materials = self.materials;
+        mesh.warnings = self
+            .warnings
+            .into_iter()
+            .map(|w| format!("{shown}: {w}"))
+            .collect();
+        mesh.check()
+            .map_err(|e| Error::new(format!("{shown}: {e}")))?;
+        Ok(mesh)
+    }
 }
 
 fn convert_material(m: &tobj::Material) -> MeshMaterial {
@@ -118,67 +286,6 @@ fn convert_material(m: &tobj::Material) -> MeshMaterial {
         ns: m.shininess.map(|n| n as f32),
         illum: m.illumination_model,
     }
-}
-
-/// Check vertex and face statements line by line; the error names the 1-based line.
-fn scan(text: &str) -> std::result::Result<(), (usize, String)> {
-    let mut vertices: i64 = 0;
-    let mut faces = 0usize;
-    for (n, raw) in text.lines().enumerate() {
-        let line = n + 1;
-        let content = raw.split('#').next().unwrap_or("").trim();
-        let mut words = content.split_whitespace();
-        match words.next() {
-            Some("v") => {
-                let coords: Vec<&str> = words.collect();
-                if coords.len() < 3 {
-                    return Err((
-                        line,
-                        format!("vertex needs 3 coordinates, found {}", coords.len()),
-                    ));
-                }
-                for c in &coords[..3] {
-                    let x: f64 = c
-                        .parse()
-                        .map_err(|_| (line, format!("vertex coordinate '{c}' is not a number")))?;
-                    if !x.is_finite() {
-                        return Err((line, format!("vertex coordinate '{c}' is not finite")));
-                    }
-                }
-                vertices += 1;
-            }
-            Some("f") => {
-                let corners: Vec<&str> = words.collect();
-                if corners.len() < 3 {
-                    return Err((
-                        line,
-                        format!("face has {} vertices (at least 3 needed)", corners.len()),
-                    ));
-                }
-                for c in corners {
-                    let index = c.split('/').next().unwrap_or("");
-                    let i: i64 = index
-                        .parse()
-                        .map_err(|_| (line, format!("face index '{c}' is not a number")))?;
-                    if i == 0 {
-                        return Err((line, "face index 0 (OBJ indices start at 1)".to_string()));
-                    }
-                    if i > vertices || -i > vertices {
-                        return Err((
-                            line,
-                            format!("face index {i} is out of range ({vertices} vertices so far)"),
-                        ));
-                    }
-                }
-                faces += 1;
-            }
-            _ => {}
-        }
-    }
-    if faces == 0 {
-        return Err((0, "no faces".to_string()));
-    }
-    Ok(())
 }
 
 /// Write `mesh` as OBJ: world positions (origin + local, printed with the shortest digits
@@ -237,23 +344,73 @@ pub fn write(mesh: &PolyMesh, path: &Path) -> Result<()> {
 mod tests {
     use super::*;
 
+    fn parse(text: &str) -> Result<PolyMesh> {
+        read(
+            text.as_bytes(),
+            "t",
+            "t.obj",
+            &mut |_| Ok(Vec::new()),
+            &mut |_| {},
+        )
+    }
+
     #[test]
-    fn scan_names_the_line() {
-        assert_eq!(
-            scan("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n")
-                .unwrap_err()
-                .0,
-            3
+    fn errors_name_the_line() {
+        let e = |text: &str| parse(text).unwrap_err().0;
+        assert!(e("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n").starts_with("t.obj:3: "));
+        let range = e("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
+        assert!(
+            range.starts_with("t.obj:4: ") && range.contains("out of range"),
+            "{range}"
         );
-        let e = scan("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").unwrap_err();
-        assert_eq!(e.0, 4);
-        assert!(e.1.contains("out of range"));
-        assert!(scan("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n")
-            .unwrap_err()
-            .1
-            .contains("index 0"));
-        assert!(scan("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -3\n").is_ok());
-        assert!(scan("v 0 0 0\n").unwrap_err().1.contains("no faces"));
+        assert!(e("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").contains("index 0"));
+        assert!(e("v 0 0 0\nv 1 0\n").starts_with("t.obj:2: vertex needs 3"));
+        assert!(e("v 0 0 0\nv 1 0 0\nf 1 2\n").starts_with("t.obj:3: face has 2"));
+        assert_eq!(e("v 0 0 0\n"), "t.obj: no faces");
+        assert!(e("v 0 0 0\n\0\n").contains("binary data"));
+    }
+
+    /// Relative indices, texture and normal indices, unused vertices, and materials by
+    /// name whatever the order of `usemtl` and `mtllib`.
+    #[test]
+    fn reads_what_obj_files_hold() {
+        let text = "usemtl red\nv 9 9 9\nv 0 0 0\nv 1 0 0 1\nv 0 1 0\nvt 0 0\nvn 0 0 1\n\
+                    f 2/1/1 3/1/1 4/1/1\nusemtl blue\nf -3//1 -2//1 -1//1\n\
+                    mtllib a.mtl\nusemtl red\nf 2 3 4\n";
+        let mut libs = Vec::new();
+        let mut mtl = |lib: &str| {
+            libs.push(lib.to_string());
+            read_mtl("newmtl blue\nKd 0 0 1\nnewmtl red\nKd 1 0 0\n".as_bytes())
+        };
+        let m = read(text.as_bytes(), "t", "t.obj", &mut mtl, &mut |_| {}).unwrap();
+        assert_eq!(libs, ["a.mtl"]);
+        assert_eq!(m.positions.len(), 3, "the unused vertex is dropped");
+        assert_eq!(m.indices, [0, 1, 2, 0, 1, 2, 0, 1, 2]);
+        assert_eq!(m.face_materials, [1, 0, 1]);
+        assert_eq!(m.materials[1].name, "red");
+        let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nmtllib none.mtl\n").unwrap();
+        assert!(m.face_materials.is_empty() && m.warnings.is_empty());
+        let mut missing = |_: &str| Err("gone".to_string());
+        let m = read(
+            "mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".as_bytes(),
+            "t",
+            "t.obj",
+            &mut missing,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(m.warnings, ["t.obj: materials not loaded: gone"]);
+    }
+
+    /// A file too large to load fails before any of it is read (a sparse file here).
+    #[test]
+    fn huge_files_fail_before_reading() {
+        let path = std::env::temp_dir().join(format!("lagrt-huge-{}.obj", std::process::id()));
+        let f = std::fs::File::create(&path).unwrap();
+        f.set_len(MAX_OBJ_BYTES + 1).unwrap();
+        let e = load(&path).unwrap_err().0;
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.contains("bytes, more than"), "{e}");
     }
 
     #[test]

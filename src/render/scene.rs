@@ -27,6 +27,25 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 /// and polygon ids per pixel, so this keeps one frame to a few GB at most.
 pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
 
+/// The largest scene file read: scene files are a few hundred bytes.
+pub const MAX_SCENE_BYTES: u64 = 1 << 20;
+
+/// Read a text file of at most `max` bytes; the size is checked before reading.
+pub fn read_text(path: &Path, max: u64) -> Result<String> {
+    let cannot = |e: std::io::Error| Error::new(format!("{}: cannot read: {e}", path.display()));
+    let mut file = std::fs::File::open(path).map_err(cannot)?;
+    let bytes = file.metadata().map_err(cannot)?.len();
+    if bytes > max {
+        return Err(Error::new(format!(
+            "{}: {bytes} bytes, more than the {max} this file may have",
+            path.display()
+        )));
+    }
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut file, &mut text).map_err(cannot)?;
+    Ok(text)
+}
+
 /// Check an image size against [`MAX_IMAGE_SIDE`] and [`MAX_IMAGE_PIXELS`] before any
 /// frame is allocated.
 pub fn check_image_size(width: u32, height: u32) -> std::result::Result<(), String> {
@@ -272,8 +291,7 @@ pub struct SceneFile {
 impl SceneFile {
     /// Parse a scene file; errors name the file, the line and the key.
     pub fn load(path: &Path) -> Result<SceneFile> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+        let text = read_text(path, MAX_SCENE_BYTES)?;
         Self::parse(&text).map_err(|e| Error::new(format!("{}: {e}", path.display())))
     }
 
@@ -648,6 +666,16 @@ mod tests {
         let lights = "[[lights]]\n".repeat(MAX_LIGHTS + 1);
         let e = SceneFile::parse(&lights).unwrap_err().0;
         assert!(e.starts_with("lights:") && e.contains("257"), "{e}");
+    }
+
+    #[test]
+    fn huge_scene_files_fail_before_reading() {
+        let path = std::env::temp_dir().join(format!("lagrt-huge-{}.toml", std::process::id()));
+        let f = std::fs::File::create(&path).unwrap();
+        f.set_len(MAX_SCENE_BYTES + 1).unwrap();
+        let e = SceneFile::load(&path).unwrap_err().0;
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.contains("bytes, more than"), "{e}");
     }
 
     #[test]
