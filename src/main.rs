@@ -315,7 +315,18 @@ fn run(command: Command) -> Result<()> {
                 }
             }
             if let Some(m) = mesh {
-                let m = mesh::load(&m)?;
+                // Large files take seconds: show how far the reading is on a terminal.
+                let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+                let mut shown = false;
+                let m = mesh::load_with_progress(&m, &mut |done, total| {
+                    if tty && total > 0 {
+                        eprint!("\rreading {m}: {:>3} %", done * 100 / total);
+                        shown = true;
+                    }
+                })?;
+                if shown {
+                    eprintln!();
+                }
                 println!("{}", mesh::validate::report(&m));
                 for w in &m.warnings {
                     println!("warning: {w}");

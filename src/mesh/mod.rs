@@ -190,10 +190,15 @@ impl PolyMesh {
 
 /// Load a mesh by name: `builtin:NAME[:PARAMS]` or a path to an OBJ file.
 pub fn load(source: &str) -> Result<PolyMesh> {
+    load_with_progress(source, &mut |_, _| {})
+}
+
+/// [`load`], calling `progress(bytes_read, file_bytes)` while an OBJ file is read.
+pub fn load_with_progress(source: &str, progress: &mut dyn FnMut(u64, u64)) -> Result<PolyMesh> {
     let mesh = if let Some(spec) = source.strip_prefix("builtin:") {
         primitives::build(spec)?
     } else {
-        obj::load(std::path::Path::new(source))?
+        obj::load_with_progress(std::path::Path::new(source), progress)?
     };
     mesh.check()?;
     Ok(mesh)

@@ -97,7 +97,9 @@ pub fn read(
         obj.statement(text, mtl)
             .map_err(|what| Error::new(format!("{shown}:{line}: {what}")))?;
     }
-    progress(done);
+    if done != reported {
+        progress(done);
+    }
     obj.finish(name, shown)
 }
 
@@ -400,6 +402,27 @@ mod tests {
         )
         .unwrap();
         assert_eq!(m.warnings, ["t.obj: materials not loaded: gone"]);
+    }
+
+    #[test]
+    fn progress_is_reported_while_reading() {
+        let mut text = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+        while text.len() < 3 * PROGRESS_STEP as usize {
+            text.push_str("f 1 2 3\n");
+        }
+        let mut seen = Vec::new();
+        let m = read(
+            text.as_bytes(),
+            "t",
+            "t.obj",
+            &mut |_| Ok(Vec::new()),
+            &mut |b| seen.push(b),
+        )
+        .unwrap();
+        assert_eq!(m.face_count(), (text.len() - 24) / 8);
+        assert!(seen.len() >= 3, "{seen:?}");
+        assert!(seen.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(seen.last(), Some(&(text.len() as u64)));
     }
 
     /// A file too large to load fails before any of it is read (a sparse file here).
