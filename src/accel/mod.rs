@@ -7,6 +7,8 @@ pub mod bench;
 pub mod brute;
 pub mod bvh;
 pub mod offset;
+pub mod packet;
+pub mod patch;
 pub mod triangle;
 
 use glam::Vec3;

@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 use super::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::error::{Error, Result};
-use crate::geometry::Aabb;
+use crate::geometry::Bounds;
 use crate::mesh::MeshMaterial;
 
 /// The deepest mirror recursion a scene may ask for. The Whitted tracer recurses once per
@@ -388,7 +388,7 @@ impl SceneFile {
     /// frame.
     pub fn resolve(
         &self,
-        bounds: &Aabb,
+        bounds: &Bounds,
         origin: DVec3,
         mesh_materials: &[MeshMaterial],
     ) -> Result<Scene> {
@@ -408,7 +408,7 @@ impl SceneFile {
         check_camera(&camera)?;
         let falloff = self.falloff.unwrap_or_default();
         let centre = bounds.centre();
-        let r = bounds.bounding_radius().max(f32::MIN_POSITIVE);
+        let r = bounds.aabb.bounding_radius().max(f32::MIN_POSITIVE);
         let default_light = centre + Vec3::new(-0.5, 1.0, 0.8).normalize() * 3.0 * r;
         let lights = match &self.lights {
             Some(ls) => ls.clone(),
@@ -455,7 +455,7 @@ impl SceneFile {
                 height: g
                     .height
                     .map(|h| (h - origin.y) as f32)
-                    .unwrap_or(bounds.min.y),
+                    .unwrap_or(bounds.aabb.min.y),
                 material: material(None, &grey, Some(&g.material)),
             }
         });
@@ -585,7 +585,7 @@ mod tests {
 
     #[test]
     fn effects_follow_materials_and_lights() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let s = SceneFile::default().resolve(&b, DVec3::ZERO, &[]).unwrap();
         let fx = s.effects();
         assert!(fx.shadows && fx.specular && !fx.reflections);
@@ -600,7 +600,7 @@ mod tests {
 
     #[test]
     fn mtl_illum_is_honoured() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let mtl = |illum| MeshMaterial {
             name: "m".into(),
             ka: None,
@@ -680,7 +680,7 @@ mod tests {
 
     #[test]
     fn degenerate_cameras_and_far_lights_are_errors() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let resolve = |text: &str| {
             SceneFile::parse(text)
                 .unwrap()
@@ -710,7 +710,7 @@ mod tests {
     /// values stand as they are.
     #[test]
     fn a_scene_kd_keeps_the_mtl_colour() {
-        let b = Aabb::from_points(&[Vec3::splat(-1.0), Vec3::ONE]);
+        let b = Bounds::of_points(&[Vec3::splat(-1.0), Vec3::ONE]);
         let colour = Vec3::new(0.5, 0.2, 0.1);
         let mtl = MeshMaterial {
             name: "m".into(),
