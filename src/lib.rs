@@ -4,6 +4,9 @@
 //! a [`method::Method`] (subdivision, interpolated normals); [`accel`] builds a BVH over
 //! the triangles; [`render`] traces the paper's shading model with shadows and
 //! reflections. [`flow`] strings these together for every front end.
+//!
+//! The workbench (`tui`) and the experiments' plots (`plot`) are cargo features, on by
+//! default; without them the library links no terminal or plotting crate.
 
 pub mod accel;
 pub mod error;
@@ -15,6 +18,7 @@ pub mod mesh;
 pub mod method;
 pub mod render;
 pub mod smoothing;
+#[cfg(feature = "tui")]
 pub mod tui;
 
 pub use error::{Error, Result};

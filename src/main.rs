@@ -30,10 +30,16 @@ struct Cli {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum PreviewArg {
+    /// What the terminal answers it can show (sixel, kitty, iTerm2), else half blocks.
+    Auto,
     /// Two pixels per cell with the upper half block.
     Halfblocks,
-    /// The best this build can do: half blocks.
-    Auto,
+    /// Sixel graphics (xterm -ti vt340, foot, WezTerm, mlterm).
+    Sixel,
+    /// The kitty graphics protocol (kitty, Ghostty, Konsole).
+    Kitty,
+    /// iTerm2's inline images (iTerm2, WezTerm).
+    Iterm2,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -127,7 +133,7 @@ enum Command {
         /// Where `e` writes session tables (default: results).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// How the preview is drawn; sixel and kitty are not in this build.
+        /// How the preview is drawn.
         #[arg(long, value_enum, default_value = "auto")]
         preview: PreviewArg,
     },
@@ -302,11 +308,17 @@ fn run(command: Command) -> Result<()> {
             out,
             shard,
         } => run_experiments(&target, &dirs, out, shard),
-        Command::Tui {
-            dirs,
-            out,
-            preview: PreviewArg::Halfblocks | PreviewArg::Auto,
-        } => lagrt::tui::run(lagrt::tui::Options { dirs, out }),
+        Command::Tui { dirs, out, preview } => {
+            use lagrt::tui::graphics::PreviewMode;
+            let preview = match preview {
+                PreviewArg::Auto => PreviewMode::Auto,
+                PreviewArg::Halfblocks => PreviewMode::Halfblocks,
+                PreviewArg::Sixel => PreviewMode::Sixel,
+                PreviewArg::Kitty => PreviewMode::Kitty,
+                PreviewArg::Iterm2 => PreviewMode::Iterm2,
+            };
+            lagrt::tui::run(lagrt::tui::Options { dirs, out, preview })
+        }
         Command::Info { mesh, list } => {
             if list || mesh.is_none() {
                 println!("built-in meshes (builtin:NAME[:PARAMS]):");

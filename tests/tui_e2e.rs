@@ -1,7 +1,10 @@
 //! The workbench driven as a user would: the real binary in a detached tmux session,
 //! keys sent with `tmux send-keys`, the screen read with `tmux capture-pane`.
 //!
-//! Skipped (with a message) where tmux is not installed.
+//! Skipped (with a message) where tmux is not installed, except in CI.
+//!
+//! tmux passes no sixel or kitty image here, so the preview is drawn with half blocks:
+//! the tests check that fallback, and that a signal restores the terminal.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -31,6 +34,33 @@ impl Tmux {
 
     fn screen(&self) -> String {
         self.cmd(&["capture-pane", "-p", "-t", "e2e"])
+    }
+
+    /// A tmux format of the pane, for example `#{alternate_on}`.
+    fn format(&self, f: &str) -> String {
+        self.cmd(&["display-message", "-p", "-t", "e2e", f])
+            .trim()
+            .to_string()
+    }
+
+    /// Start `lagrt tui` at 120x40 in `dir`; the pane stays after the process ends.
+    fn start(&self, dir: &Path) {
+        let bin = env!("CARGO_BIN_EXE_lagrt");
+        self.cmd(&[
+            "new-session",
+            "-d",
+            "-s",
+            "e2e",
+            "-x",
+            "120",
+            "-y",
+            "40",
+            "-c",
+            dir.to_str().unwrap(),
+            bin,
+            "tui",
+        ]);
+        self.cmd(&["set-option", "-t", "e2e", "remain-on-exit", "on"]);
     }
 
     /// Wait until the screen satisfies `ok`; the last screen on timeout.
@@ -76,10 +106,23 @@ fn session_file(dir: &Path) -> Option<PathBuf> {
         })
 }
 
+/// Whether tmux runs here; without it the tests are skipped with a message, except in CI
+/// (`CI` set), which must run them.
+fn tmux_present() -> bool {
+    let present = Command::new("tmux").arg("-V").output().is_ok();
+    assert!(
+        present || std::env::var_os("CI").is_none(),
+        "CI is set but tmux is not installed: the end-to-end tests cannot run"
+    );
+    if !present {
+        println!("skipping the tmux end-to-end tests: tmux is not installed");
+    }
+    present
+}
+
 #[test]
 fn pick_render_and_export_in_tmux() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        println!("skipping the tmux end-to-end test: tmux is not installed");
+    if !tmux_present() {
         return;
     }
     let id = format!("lagrt-test-{}", std::process::id());
@@ -87,22 +130,9 @@ fn pick_render_and_export_in_tmux() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let tmux = Tmux { socket: id };
-    let bin = env!("CARGO_BIN_EXE_lagrt");
-    tmux.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "e2e",
-        "-x",
-        "120",
-        "-y",
-        "40",
-        "-c",
-        dir.to_str().unwrap(),
-        bin,
-        "tui",
-    ]);
-    tmux.wait_for("the mesh list", |s| s.contains("Meshes"));
+    tmux.start(&dir);
+    let s = tmux.wait_for("the mesh list", |s| s.contains("Meshes"));
+    assert!(s.contains("preview: halfblocks"), "{s}");
     // Pick the icosphere by filtering for it.
     tmux.keys(&["/", "i", "c", "o", "Enter"]);
     tmux.wait_for("the filtered list", |s| s.contains("Meshes /ico"));
@@ -112,6 +142,12 @@ fn pick_render_and_export_in_tmux() {
     tmux.wait_for("the flat row", |s| {
         has_row(s, "icosphere:2", "flat") && idle(s)
     });
+    // The preview is half blocks with colours: `▀` with a foreground escape.
+    let coloured = tmux.cmd(&["capture-pane", "-e", "-p", "-t", "e2e"]);
+    let blocks = coloured
+        .lines()
+        .filter(|l| l.contains("\u{1b}[38;") && l.contains('▀'));
+    assert!(blocks.count() >= 20, "no half-block preview:\n{coloured}");
     tmux.keys(&["5"]);
     tmux.wait_for("the phong row", |s| {
         has_row(s, "icosphere:2", "phong") && idle(s)
@@ -153,13 +189,62 @@ fn pick_render_and_export_in_tmux() {
     assert_eq!(log.lines().next(), Some(header));
     assert!(log.lines().count() > rows.len().min(2));
     tmux.keys(&["q"]);
+    wait_dead(&tmux, "q quits the workbench");
+    assert_eq!(tmux.format("#{pane_dead_status}"), "0");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Wait until the pane's process has ended.
+fn wait_dead(tmux: &Tmux, what: &str) {
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !tmux.cmd(&["list-sessions"]).is_empty() && Instant::now() < deadline {
+    while tmux.format("#{pane_dead}") != "1" && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(
-        tmux.cmd(&["list-sessions"]).is_empty(),
-        "q quits the workbench"
-    );
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(tmux.format("#{pane_dead}"), "1", "{what}");
+}
+
+#[test]
+fn a_signal_restores_the_terminal_and_keeps_the_log() {
+    if !tmux_present() {
+        return;
+    }
+    for (name, number) in [("TERM", 15), ("HUP", 1), ("INT", 2)] {
+        let id = format!("lagrt-signal-{}-{name}", std::process::id());
+        let dir = std::env::temp_dir().join(&id);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let tmux = Tmux { socket: id };
+        tmux.start(&dir);
+        tmux.wait_for("the first render", |s| {
+            has_row(s, "icosphere:2", "flat") && s.lines().any(|l| l.trim() == "idle")
+        });
+        assert_eq!(
+            tmux.format("#{alternate_on}"),
+            "1",
+            "the TUI draws on the alternate screen"
+        );
+        let pid = tmux.format("#{pane_pid}");
+        let killed = Command::new("kill")
+            .args([&format!("-{name}"), &pid])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        wait_dead(&tmux, &format!("SIG{name} ends the workbench"));
+        // Back on the main screen with the cursor shown, and the message printed there.
+        assert_eq!(tmux.format("#{alternate_on}"), "0", "SIG{name}");
+        assert_eq!(tmux.format("#{cursor_flag}"), "1", "SIG{name}");
+        let s = tmux.screen();
+        assert!(
+            s.contains(&format!("lagrt: stopped by signal {number}; the log")),
+            "SIG{name}:\n{s}"
+        );
+        let log = std::fs::read_to_string(dir.join("results/tui-log.csv")).unwrap();
+        assert!(
+            log.lines()
+                .any(|l| l.starts_with("builtin:icosphere:2,flat,")),
+            "SIG{name}: {log}"
+        );
+        drop(tmux);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -5,6 +5,7 @@
 //! background with a progress callback and a cancel flag.
 
 pub mod accuracy;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod report;
 pub mod runner;

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "plot")]
 use super::plot;
 use super::report;
 use super::runner::{self, accel_name, Job, Row, Set};
@@ -572,23 +573,36 @@ pub fn write_all(e: &Experiment, rows: &[Row], out: &Path) -> Result<Vec<PathBuf
     table(Output::Baseline, baseline(e, &all))?;
     table(Output::Accuracy, accuracy(&all))?;
     table(Output::Scaling, scaling(&all))?;
+    #[cfg(feature = "plot")]
     if e.writes(Output::Table1) {
         let p = out.join(Output::Table1.file());
         if plot::contact_sheet(e, &all, out, &p)? {
             files.push(p);
         }
     }
+    #[cfg(feature = "plot")]
     if e.writes(Output::AccuracyPlot) {
         let p = out.join(Output::AccuracyPlot.file());
         if plot::accuracy_vs_time(&all, &p)? {
             files.push(p);
         }
     }
+    #[cfg(feature = "plot")]
     if e.writes(Output::ScalingPlot) {
         let p = out.join(Output::ScalingPlot.file());
         if plot::scaling(&all, &p)? {
             files.push(p);
         }
+    }
+    #[cfg(not(feature = "plot"))]
+    if let Some(o) = [Output::Table1, Output::AccuracyPlot, Output::ScalingPlot]
+        .into_iter()
+        .find(|&o| e.writes(o))
+    {
+        return Err(Error::new(format!(
+            "{} needs plotting: this lagrt was built without the `plot` feature",
+            o.file()
+        )));
     }
     if e.writes(Output::Report) {
         let p = out.join(Output::Report.file());

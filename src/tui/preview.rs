@@ -1,229 +1,108 @@
-//! The half-block image encoder: two pixels per terminal cell, the upper half block `▀`
-//! with the top pixel as foreground and the bottom pixel as background colour.
-//!
-//! Truecolor where the terminal says so (`COLORTERM=truecolor|24bit`), otherwise the
-//! nearest entry of the xterm 256-colour palette (its 6x6x6 cube and grey ramp; the 16
-//! system colours are left out because every terminal theme redefines them).
+//! The preview pane: the current render (coarse while it runs), A or the difference heat
+//! map, drawn with half blocks or a terminal graphics protocol. Owns the current shot and
+//! the graphics state, and draws itself.
 
-use ratatui::buffer::Buffer;
-use ratatui::layout::Rect;
-use ratatui::style::Color;
-use ratatui::widgets::Widget;
+use ratatui::layout::{Alignment, Constraint, Layout, Rect};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Paragraph};
+use ratatui::Frame;
 
-use crate::render::image_io::to_srgb8;
-use crate::render::Frame;
+use super::camera::Orbit;
+use super::compare::{Compare, Shot, View};
+use super::graphics::Graphics;
+use super::picture::{ColorMode, HalfBlocks, Picture};
 
-/// The upper half block: foreground paints the top half of the cell.
-pub const UPPER_HALF: &str = "▀";
-
-/// How colours reach the terminal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ColorMode {
-    /// 24-bit RGB escapes.
-    TrueColor,
-    /// The nearest xterm-256 palette index.
-    Palette256,
+/// The preview component.
+#[derive(Debug, Clone)]
+pub struct Preview {
+    pub current: Option<Shot>,
+    pub color_mode: ColorMode,
+    /// A graphics protocol; `None` draws half blocks.
+    pub graphics: Option<Graphics>,
+    /// The pane's inner size in cells.
+    pub cells: (u16, u16),
 }
 
-impl ColorMode {
-    /// The mode a terminal announces through `COLORTERM`.
-    pub fn from_colorterm(colorterm: Option<&str>) -> ColorMode {
-        match colorterm {
-            Some(v) if v.eq_ignore_ascii_case("truecolor") || v.eq_ignore_ascii_case("24bit") => {
-                ColorMode::TrueColor
+impl Preview {
+    pub fn new(color_mode: ColorMode, graphics: Option<Graphics>) -> Preview {
+        Preview {
+            current: None,
+            color_mode,
+            graphics,
+            cells: (0, 0),
+        }
+    }
+
+    /// The render size in pixels: the pane at the protocol's pixels per cell (two rows
+    /// per cell for half blocks).
+    pub fn pixels(&self) -> (u32, u32) {
+        let (cw, ch) = self
+            .graphics
+            .as_ref()
+            .map(Graphics::pixels_per_cell)
+            .unwrap_or((1, 2));
+        (self.cells.0 as u32 * cw, self.cells.1 as u32 * ch)
+    }
+
+    /// Draw the view `compare` selects, titled with what it shows; the orbit at the
+    /// bottom; `busy` says a render is on its way when there is no image yet.
+    pub fn draw(&self, f: &mut Frame, area: Rect, compare: &Compare, orbit: &Orbit, busy: bool) {
+        let (picture, title): (Option<&Picture>, Option<String>) = match compare.view {
+            View::A => (
+                compare.a.as_ref().map(|s| &s.picture),
+                compare.a.as_ref().map(|s| format!(" A: {} ", s.label)),
+            ),
+            View::Diff => (
+                compare.diff.as_ref().map(|d| &d.picture),
+                compare.diff.as_ref().map(|d| {
+                    format!(
+                        " |A-B| max {:.3} RMSE {:.4} PSNR {:.2} dB ",
+                        d.max, d.rmse, d.psnr
+                    )
+                }),
+            ),
+            View::Current => (
+                self.current.as_ref().map(|s| &s.picture),
+                self.current.as_ref().map(|s| {
+                    format!(
+                        " {}{}{} ",
+                        if compare.a.is_some() { "B: " } else { "" },
+                        s.label,
+                        if s.coarse { " (coarse)" } else { "" }
+                    )
+                }),
+            ),
+        };
+        let camera = format!(" yaw {:.0} tilt {:.0} ", orbit.yaw_deg, orbit.pitch_deg);
+        let block = Block::bordered()
+            .title(title.unwrap_or_else(|| " Preview ".into()))
+            .title_bottom(Line::from(camera).right_aligned());
+        let inner = block.inner(area);
+        f.render_widget(block, area);
+        match picture {
+            Some(p) => {
+                let drawn = self
+                    .graphics
+                    .as_ref()
+                    .is_some_and(|g| g.draw(p, inner, f.buffer_mut()));
+                if !drawn {
+                    f.render_widget(HalfBlocks { picture: p }, inner);
+                }
             }
-            _ => ColorMode::Palette256,
-        }
-    }
-
-    /// The mode of the terminal this process runs in.
-    pub fn from_env() -> ColorMode {
-        ColorMode::from_colorterm(std::env::var("COLORTERM").ok().as_deref())
-    }
-
-    /// The terminal colour for an sRGB pixel.
-    pub fn color(self, [r, g, b]: [u8; 3]) -> Color {
-        match self {
-            ColorMode::TrueColor => Color::Rgb(r, g, b),
-            ColorMode::Palette256 => Color::Indexed(nearest_xterm256([r, g, b])),
-        }
-    }
-}
-
-/// The channel levels of the xterm 6x6x6 colour cube.
-const CUBE_LEVELS: [u8; 6] = [0, 95, 135, 175, 215, 255];
-
-/// The sRGB colour of xterm-256 palette entry `index` (16..=255).
-pub fn xterm256_rgb(index: u8) -> [u8; 3] {
-    match index {
-        16..=231 => {
-            let i = index - 16;
-            [i / 36, (i / 6) % 6, i % 6].map(|l| CUBE_LEVELS[l as usize])
-        }
-        232..=255 => [8 + 10 * (index - 232); 3],
-        _ => panic!("xterm-256 index {index} is a theme colour, not a fixed one"),
-    }
-}
-
-/// The xterm-256 entry (16..=255) nearest to `rgb` in squared sRGB distance.
-pub fn nearest_xterm256(rgb: [u8; 3]) -> u8 {
-    let dist = |i: u8| {
-        xterm256_rgb(i)
-            .iter()
-            .zip(rgb)
-            .map(|(&a, b)| (a as i32 - b as i32).pow(2))
-            .sum::<i32>()
-    };
-    (16..=255u8).min_by_key(|&i| dist(i)).unwrap_or(16)
-}
-
-/// An 8-bit sRGB image, row-major, top row first.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Image {
-    pub width: u32,
-    pub height: u32,
-    pub pixels: Vec<[u8; 3]>,
-}
-
-impl Image {
-    /// The displayed (sRGB) image of a linear frame.
-    pub fn from_frame(frame: &Frame) -> Image {
-        Image {
-            width: frame.width,
-            height: frame.height,
-            pixels: frame.rgb.iter().map(|&c| to_srgb8(c)).collect(),
-        }
-    }
-
-    /// The pixel at `(x, y)`.
-    pub fn at(&self, x: u32, y: u32) -> [u8; 3] {
-        self.pixels[(y * self.width + x) as usize]
-    }
-}
-
-/// An image drawn with half blocks, scaled (nearest pixel) to fill the area: a coarse
-/// preview fills the pane as the full render will.
-pub struct HalfBlocks<'a> {
-    pub image: &'a Image,
-    pub mode: ColorMode,
-}
-
-impl Widget for HalfBlocks<'_> {
-    fn render(self, area: Rect, buf: &mut Buffer) {
-        let img = self.image;
-        if img.width == 0 || img.height == 0 || area.is_empty() {
-            return;
-        }
-        let rows_px = area.height as u32 * 2;
-        let cols = area.width as u32;
-        let sample = |x: u32, y_px: u32| {
-            let sx = (x * img.width / cols).min(img.width - 1);
-            let sy = (y_px * img.height / rows_px).min(img.height - 1);
-            self.mode.color(img.at(sx, sy))
-        };
-        for row in 0..area.height {
-            for col in 0..area.width {
-                let (x, y) = (col as u32, row as u32 * 2);
-                buf[(area.x + col, area.y + row)]
-                    .set_symbol(UPPER_HALF)
-                    .set_fg(sample(x, y))
-                    .set_bg(sample(x, y + 1));
+            None => {
+                let text = if busy {
+                    "rendering..."
+                } else {
+                    "no render yet"
+                };
+                let [_, mid, _] = Layout::vertical([
+                    Constraint::Fill(1),
+                    Constraint::Length(1),
+                    Constraint::Fill(1),
+                ])
+                .areas(inner);
+                f.render_widget(Paragraph::new(text).alignment(Alignment::Center), mid);
             }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn two_by_two_image_is_two_half_block_cells() {
-        let image = Image {
-            width: 2,
-            height: 2,
-            pixels: vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [10, 20, 30]],
-        };
-        let mut buf = Buffer::empty(Rect::new(0, 0, 2, 1));
-        HalfBlocks {
-            image: &image,
-            mode: ColorMode::TrueColor,
-        }
-        .render(buf.area, &mut buf);
-        let left = &buf[(0, 0)];
-        let right = &buf[(1, 0)];
-        assert_eq!(left.symbol(), "▀");
-        assert_eq!(right.symbol(), "▀");
-        assert_eq!(left.fg, Color::Rgb(255, 0, 0));
-        assert_eq!(left.bg, Color::Rgb(0, 0, 255));
-        assert_eq!(right.fg, Color::Rgb(0, 255, 0));
-        assert_eq!(right.bg, Color::Rgb(10, 20, 30));
-
-        HalfBlocks {
-            image: &image,
-            mode: ColorMode::Palette256,
-        }
-        .render(buf.area, &mut buf);
-        assert_eq!(buf[(0, 0)].fg, Color::Indexed(196));
-        assert_eq!(buf[(0, 0)].bg, Color::Indexed(21));
-        assert_eq!(buf[(1, 0)].fg, Color::Indexed(46));
-        assert_eq!(buf[(1, 0)].bg, Color::Indexed(233));
-    }
-
-    #[test]
-    fn palette_quantisation_picks_the_nearest_entry() {
-        // Exact cube and ramp entries map to themselves.
-        assert_eq!(nearest_xterm256([0, 0, 0]), 16);
-        assert_eq!(nearest_xterm256([255, 255, 255]), 231);
-        assert_eq!(nearest_xterm256([95, 135, 175]), 16 + 36 + 2 * 6 + 3);
-        assert_eq!(nearest_xterm256([128, 128, 128]), 244);
-        // Off-grid colours go to the closest one, checked against every entry.
-        for rgb in [[200, 30, 90], [12, 13, 14], [90, 100, 110], [250, 240, 5]] {
-            let best = nearest_xterm256(rgb);
-            let d = |i: u8| {
-                xterm256_rgb(i)
-                    .iter()
-                    .zip(rgb)
-                    .map(|(&a, b)| (a as i32 - b as i32).pow(2))
-                    .sum::<i32>()
-            };
-            assert!((16..=255u8).all(|i| d(best) <= d(i)), "{rgb:?} -> {best}");
-        }
-        assert_eq!(nearest_xterm256([200, 30, 90]), 161);
-    }
-
-    #[test]
-    fn colorterm_selects_truecolor() {
-        assert_eq!(
-            ColorMode::from_colorterm(Some("truecolor")),
-            ColorMode::TrueColor
-        );
-        assert_eq!(
-            ColorMode::from_colorterm(Some("24bit")),
-            ColorMode::TrueColor
-        );
-        assert_eq!(ColorMode::from_colorterm(None), ColorMode::Palette256);
-        assert_eq!(
-            ColorMode::from_colorterm(Some("yes")),
-            ColorMode::Palette256
-        );
-    }
-
-    #[test]
-    fn coarse_images_are_scaled_to_fill_the_area() {
-        let image = Image {
-            width: 1,
-            height: 1,
-            pixels: vec![[1, 2, 3]],
-        };
-        let mut buf = Buffer::empty(Rect::new(0, 0, 3, 2));
-        HalfBlocks {
-            image: &image,
-            mode: ColorMode::TrueColor,
-        }
-        .render(buf.area, &mut buf);
-        for c in buf.content() {
-            assert_eq!((c.fg, c.bg), (Color::Rgb(1, 2, 3), Color::Rgb(1, 2, 3)));
         }
     }
 }

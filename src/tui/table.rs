@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::camera::Orbit;
+use super::method_panel::Effects;
 use crate::experiment::runner::{utc_iso8601, utc_now, Provenance};
 use crate::flow::RunRecord;
 use crate::{Error, Result};
@@ -14,15 +16,32 @@ use crate::{Error, Result};
 /// The log every finished render is appended to, under the current directory.
 pub const LOG_PATH: &str = "results/tui-log.csv";
 
-/// The settings that make two renders comparable: same mesh, size and effects.
+/// The settings that make two renders comparable: same mesh, size, effects and view.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Setting {
     pub mesh: String,
     pub width: u32,
     pub height: u32,
-    pub shadows: bool,
-    pub reflections: bool,
-    pub shadow_terminator: bool,
+    pub effects: Effects,
+    /// Yaw, tilt and zoom of the orbit, as bits (the same key press gives the same bits).
+    pub view: [u32; 3],
+}
+
+impl Setting {
+    pub fn new(
+        mesh: &str,
+        (width, height): (u32, u32),
+        effects: Effects,
+        orbit: &Orbit,
+    ) -> Setting {
+        Setting {
+            mesh: mesh.to_string(),
+            width,
+            height,
+            effects,
+            view: [orbit.yaw_deg, orbit.pitch_deg, orbit.zoom].map(f32::to_bits),
+        }
+    }
 }
 
 /// One finished render: the flow's record, the effects it ran with, how it compares with
@@ -39,6 +58,11 @@ pub struct Row {
     pub shadows: bool,
     pub reflections: bool,
     pub shadow_terminator: bool,
+    pub ground: bool,
+    /// The orbit camera: yaw and tilt in degrees, zoom.
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+    pub zoom: f32,
     pub prepare_ms: f64,
     pub bvh_ms: f64,
     pub render_ms: f64,
@@ -63,10 +87,11 @@ pub struct Row {
 }
 
 impl Row {
-    /// A row from a flow record and the effects it ran with.
+    /// A row from a flow record and the effects and view it ran with.
     pub fn new(
         r: &RunRecord,
-        fx: (bool, bool, bool),
+        fx: &Effects,
+        orbit: &Orbit,
         angle_mean_deg: Option<f64>,
         provenance: &Provenance,
     ) -> Row {
@@ -78,9 +103,13 @@ impl Row {
             triangles: r.triangles,
             width: r.width,
             height: r.height,
-            shadows: fx.0,
-            reflections: fx.1,
-            shadow_terminator: fx.2,
+            shadows: fx.shadows,
+            reflections: fx.reflections,
+            shadow_terminator: fx.shadow_terminator,
+            ground: fx.ground,
+            yaw_deg: orbit.yaw_deg,
+            pitch_deg: orbit.pitch_deg,
+            zoom: orbit.zoom,
             prepare_ms: r.prepare_ms,
             bvh_ms: r.bvh_ms,
             render_ms: r.render_ms,
@@ -103,14 +132,18 @@ impl Row {
 
     /// The setting this row was rendered at.
     pub fn setting(&self) -> Setting {
-        Setting {
-            mesh: self.mesh.clone(),
-            width: self.width,
-            height: self.height,
+        let fx = Effects {
             shadows: self.shadows,
             reflections: self.reflections,
             shadow_terminator: self.shadow_terminator,
-        }
+            ground: self.ground,
+        };
+        let orbit = Orbit {
+            yaw_deg: self.yaw_deg,
+            pitch_deg: self.pitch_deg,
+            zoom: self.zoom,
+        };
+        Setting::new(&self.mesh, (self.width, self.height), fx, &orbit)
     }
 
     /// True for a flat render.
@@ -178,7 +211,7 @@ fn write_rows<W: Write>(out: W, rows: &[Row], header: bool) -> Result<()> {
 }
 
 /// The CSV header, in [`Row`]'s field order.
-pub const HEADER: [&str; 27] = [
+pub const HEADER: [&str; 31] = [
     "mesh",
     "method",
     "vertices",
@@ -189,6 +222,10 @@ pub const HEADER: [&str; 27] = [
     "shadows",
     "reflections",
     "shadow_terminator",
+    "ground",
+    "yaw_deg",
+    "pitch_deg",
+    "zoom",
     "prepare_ms",
     "bvh_ms",
     "render_ms",
@@ -289,6 +326,10 @@ pub(crate) mod tests {
             shadows: true,
             reflections: true,
             shadow_terminator: true,
+            ground: true,
+            yaw_deg: 30.0,
+            pitch_deg: 20.0,
+            zoom: 1.0,
             prepare_ms: 0.5,
             bvh_ms: 1.5,
             render_ms: total_ms - 2.0,
@@ -319,11 +360,15 @@ pub(crate) mod tests {
         let mut other = row("builtin:icosphere:2", "phong", 15.0, 1500);
         other.width = 10;
         assert_eq!(t.push(other).total_increase_pct, None);
+        // After an orbit, flat of the old view is no baseline.
+        let mut turned = row("builtin:icosphere:2", "phong", 15.0, 1500);
+        turned.yaw_deg += 15.0;
+        assert_eq!(t.push(turned).total_increase_pct, None);
         assert_eq!(
             t.push(row("cube", "flat", 3.0, 10)).total_increase_pct,
             Some(0.0)
         );
-        assert_eq!(t.rows.len(), 3);
+        assert_eq!(t.rows.len(), 4);
     }
 
     #[test]

@@ -1,15 +1,19 @@
 //! The background render job: one thread that runs [`flow::run`] for the newest request.
 //!
 //! A new request replaces a pending one and cancels the running one through its
-//! `AtomicBool`; results, progress and errors come back as [`Event`]s on a channel, tagged
-//! with the request id so the app can drop what a newer request superseded.
+//! `AtomicBool`; results, progress and errors go to a sink as [`Event`]s (the jobs'
+//! channel, see [`super::jobs`]), tagged with the request id so the app can drop what a
+//! newer request superseded.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::camera::Orbit;
+use super::meshes::LazyMesh;
+use super::method_panel::Effects;
+use super::scene::scene;
 use crate::flow::{self, RunConfig, RunRecord};
 use crate::mesh::PolyMesh;
 use crate::method::Method;
@@ -24,12 +28,62 @@ pub const COARSE_DIVISOR: u32 = 4;
 pub struct Request {
     /// Increasing id; events carry it back.
     pub id: u64,
-    pub mesh: Arc<PolyMesh>,
-    /// The method, scene (camera, effects) and full size (the pane in pixels).
-    pub config: RunConfig,
+    /// Loaded by the job if it is not yet.
+    pub mesh: Arc<LazyMesh>,
+    pub method: Method,
+    pub orbit: Orbit,
+    pub effects: Effects,
+    /// The full size: the pane in pixels.
+    pub size: (u32, u32),
     /// Also render flat at the same settings (for the table's increase over flat).
     pub baseline: bool,
 }
+
+impl Request {
+    /// The flow's configuration of this request for the loaded `mesh`.
+    pub fn config(&self, mesh: &PolyMesh) -> RunConfig {
+        RunConfig {
+            method: Some(self.method),
+            scene: scene(mesh, &self.orbit, &self.effects),
+            size: Some(self.size),
+            ..Default::default()
+        }
+    }
+}
+
+/// A gate a job waits at before it renders, opened by whoever holds it: tests use it to
+/// know a request is running (and not yet finished) when they send the next one.
+#[derive(Debug, Default)]
+pub struct Gate {
+    open: Mutex<bool>,
+    opened: Condvar,
+}
+
+impl Gate {
+    /// A closed gate.
+    pub fn closed() -> Arc<Gate> {
+        Arc::new(Gate::default())
+    }
+
+    /// Let every waiting and later job through.
+    pub fn open(&self) {
+        *self.open.lock().unwrap_or_else(PoisonError::into_inner) = true;
+        self.opened.notify_all();
+    }
+
+    fn wait(&self) {
+        let mut open = self.open.lock().unwrap_or_else(PoisonError::into_inner);
+        while !*open {
+            open = self
+                .opened
+                .wait(open)
+                .unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+}
+
+/// Where the worker's events go.
+pub type Sink = Box<dyn Fn(Event) + Send + Sync>;
 
 /// Which part of a job a progress event belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,29 +147,32 @@ impl Shared {
 /// The handle of the render thread.
 pub struct Worker {
     shared: Arc<Shared>,
-    /// For the worker's own reports of requests dropped before they ran.
-    tx: Sender<Event>,
-    events: Receiver<Event>,
+    /// Also for the worker's own reports of requests dropped before they ran.
+    sink: Arc<Sink>,
     thread: Option<JoinHandle<()>>,
 }
 
 impl Worker {
-    /// Start the render thread.
-    pub fn start() -> Worker {
+    /// Start the render thread, reporting to `sink`.
+    pub fn start(sink: Sink) -> Worker {
+        Worker::with_gate(sink, None)
+    }
+
+    /// Start the render thread; each job waits at `gate` (if any) before it renders.
+    pub fn with_gate(sink: Sink, gate: Option<Arc<Gate>>) -> Worker {
         let shared = Arc::new(Shared::default());
-        let (tx, events) = mpsc::channel();
+        let sink = Arc::new(sink);
         let thread = {
             let shared = Arc::clone(&shared);
-            let tx = tx.clone();
+            let sink = Arc::clone(&sink);
             std::thread::Builder::new()
                 .name("lagrt-render".into())
-                .spawn(move || serve(&shared, &tx))
+                .spawn(move || serve(&shared, &**sink, gate.as_deref()))
                 .expect("cannot start the render thread")
         };
         Worker {
             shared,
-            tx,
-            events,
+            sink,
             thread: Some(thread),
         }
     }
@@ -125,7 +182,7 @@ impl Worker {
     pub fn submit(&self, req: Request) {
         let mut slot = self.shared.lock();
         if let Some(old) = slot.pending.replace(req) {
-            let _ = self.tx.send(Event::Cancelled { id: old.id });
+            (self.sink)(Event::Cancelled { id: old.id });
         }
         if let Some(c) = &slot.running {
             c.store(true, Ordering::Relaxed);
@@ -137,7 +194,7 @@ impl Worker {
     pub fn cancel(&self) {
         let mut slot = self.shared.lock();
         if let Some(old) = slot.pending.take() {
-            let _ = self.tx.send(Event::Cancelled { id: old.id });
+            (self.sink)(Event::Cancelled { id: old.id });
         }
         if let Some(c) = &slot.running {
             c.store(true, Ordering::Relaxed);
@@ -147,16 +204,6 @@ impl Worker {
     /// False once the render thread has ended (it only ends on a panic or shutdown).
     pub fn is_running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
-    }
-
-    /// The next event, if one is waiting.
-    pub fn try_event(&self) -> Option<Event> {
-        self.events.try_recv().ok()
-    }
-
-    /// Wait up to `timeout` for the next event.
-    pub fn wait_event(&self, timeout: Duration) -> Option<Event> {
-        self.events.recv_timeout(timeout).ok()
     }
 }
 
@@ -178,7 +225,7 @@ impl Drop for Worker {
 }
 
 /// The thread body: take the newest request, run it, repeat until shut down.
-fn serve(shared: &Shared, tx: &Sender<Event>) {
+fn serve(shared: &Shared, sink: &(dyn Fn(Event) + Sync), gate: Option<&Gate>) {
     loop {
         let (req, cancel) = {
             let mut slot = shared.lock();
@@ -197,25 +244,49 @@ fn serve(shared: &Shared, tx: &Sender<Event>) {
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
-        run_job(&req, &cancel, &|e| {
-            let _ = tx.send(e);
-        });
+        run_job(&req, &cancel, sink, gate);
         shared.lock().running = None;
     }
 }
 
-/// Run one request to its end: coarse preview, flat baseline if asked, the full render,
-/// then the error against the analytic surface. Sends every step through `send`.
-pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)) {
+/// Run one request to its end: load the mesh if needed, coarse preview, flat baseline if
+/// asked, the full render, then the error against the analytic surface. Sends every step
+/// through `send`; waits at `gate` (if any) after its first progress event.
+pub fn run_job(
+    req: &Request,
+    cancel: &AtomicBool,
+    send: &(dyn Fn(Event) + Sync),
+    gate: Option<&Gate>,
+) {
     let id = req.id;
     let start = Instant::now();
-    let stage = |cfg: &RunConfig, which: Stage| stage(req, cfg, which, start, cancel, send);
     let stopped = || cancel.load(Ordering::Relaxed);
     let outcome = (|| -> Result<Option<Event>> {
-        let (w, h) = req.config.size.unwrap_or((64, 64));
+        send(Event::Progress {
+            id,
+            stage: Stage::Coarse,
+            done: 0,
+            total: 0,
+            rays_per_second: 0.0,
+            elapsed: Duration::ZERO,
+        });
+        let mesh = match req.mesh.load() {
+            Ok(l) => Arc::clone(&l.mesh),
+            Err(e) => return Err(crate::Error::new(e.clone())),
+        };
+        if let Some(g) = gate {
+            g.wait();
+        }
+        if stopped() {
+            return Ok(None);
+        }
+        let config = req.config(&mesh);
+        let stage =
+            |cfg: &RunConfig, which: Stage| stage(&mesh, id, cfg, which, start, cancel, send);
+        let (w, h) = req.size;
         let coarse = RunConfig {
             size: Some(((w / COARSE_DIVISOR).max(1), (h / COARSE_DIVISOR).max(1))),
-            ..req.config.clone()
+            ..config.clone()
         };
         let out = stage(&coarse, Stage::Coarse)?;
         if stopped() || out.record.cancelled {
@@ -225,11 +296,10 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
             id,
             frame: out.frame,
         });
-        let is_flat = req.config.method.unwrap_or(Method::Flat) == Method::Flat;
-        if req.baseline && !is_flat {
+        if req.baseline && req.method != Method::Flat {
             let flat = RunConfig {
                 method: Some(Method::Flat),
-                ..req.config.clone()
+                ..config.clone()
             };
             let out = stage(&flat, Stage::Baseline)?;
             if stopped() || out.record.cancelled {
@@ -240,11 +310,11 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
                 record: out.record,
             });
         }
-        let full = stage(&req.config, Stage::Full)?;
+        let full = stage(&config, Stage::Full)?;
         if stopped() || full.record.cancelled {
             return Ok(None);
         }
-        let angular_error_deg = angular_error(req, &|cfg| stage(cfg, Stage::Error))?;
+        let angular_error_deg = angular_error(&mesh, &config, &|cfg| stage(cfg, Stage::Error))?;
         if stopped() {
             return Ok(None);
         }
@@ -264,7 +334,8 @@ pub fn run_job(req: &Request, cancel: &AtomicBool, send: &(dyn Fn(Event) + Sync)
 
 /// One flow run with progress events: one as it starts, then one per tile.
 fn stage(
-    req: &Request,
+    mesh: &PolyMesh,
+    id: u64,
     cfg: &RunConfig,
     stage: Stage,
     job_start: Instant,
@@ -272,7 +343,7 @@ fn stage(
     send: &(dyn Fn(Event) + Sync),
 ) -> Result<flow::RunOutput> {
     let event = |done, total, rays_per_second| Event::Progress {
-        id: req.id,
+        id,
         stage,
         done,
         total,
@@ -295,31 +366,30 @@ fn stage(
         };
         send(event(p.tiles_done, p.tiles_total, rate))
     };
-    flow::run(&req.mesh, cfg, Some(&progress), Some(cancel))
+    flow::run(mesh, cfg, Some(&progress), Some(cancel))
 }
 
 /// The mean angle, in degrees, between the shading normal at each pixel's hit (the normal
 /// pass) and the analytic surface's normal at the closest point to that hit (the hit from
 /// the depth pass), over the pixels that see the mesh. `None` without an analytic surface.
 fn angular_error(
-    req: &Request,
+    mesh: &PolyMesh,
+    config: &RunConfig,
     run: &dyn Fn(&RunConfig) -> Result<flow::RunOutput>,
 ) -> Result<Option<f64>> {
-    let Some(analytic) = req.mesh.analytic else {
+    let Some(analytic) = mesh.analytic else {
         return Ok(None);
     };
     let pass = |pass| RunConfig {
         pass,
-        ..req.config.clone()
+        ..config.clone()
     };
     let normals = run(&pass(Pass::Normal))?;
     let depth = run(&pass(Pass::Depth))?;
     if normals.record.cancelled || depth.record.cancelled {
         return Ok(None);
     }
-    let mesh = &req.mesh;
-    let mut scene = req
-        .config
+    let mut scene = config
         .scene
         .resolve(&mesh.bounds(), mesh.origin, &mesh.materials);
     let (w, h) = (normals.frame.width, normals.frame.height);
@@ -354,25 +424,38 @@ fn angular_error(
 mod tests {
     use super::*;
     use crate::mesh;
+    use std::sync::mpsc::{self, Receiver};
 
     fn request(id: u64, method: &str, size: (u32, u32)) -> Request {
         Request {
             id,
-            mesh: Arc::new(mesh::load("builtin:icosphere:1").unwrap()),
-            config: RunConfig {
-                method: Some(method.parse().unwrap()),
-                size: Some(size),
-                ..Default::default()
-            },
+            mesh: Arc::new(LazyMesh::new(|| mesh::load("builtin:icosphere:1"))),
+            method: method.parse().unwrap(),
+            orbit: Orbit::default(),
+            effects: Effects::default(),
+            size,
             baseline: true,
         }
     }
 
-    fn events_until_end(w: &Worker, id: u64) -> Vec<Event> {
+    /// A worker whose jobs wait at `gate` before they render, and its events.
+    fn worker(gate: Option<Arc<Gate>>) -> (Worker, Receiver<Event>) {
+        let (tx, rx) = mpsc::channel();
+        let tx = Mutex::new(tx);
+        let w = Worker::with_gate(
+            Box::new(move |e| {
+                let _ = tx.lock().unwrap().send(e);
+            }),
+            gate,
+        );
+        (w, rx)
+    }
+
+    fn events_until_end(rx: &Receiver<Event>, id: u64) -> Vec<Event> {
         let mut out = Vec::new();
         let deadline = Instant::now() + Duration::from_secs(60);
         while Instant::now() < deadline {
-            let Some(e) = w.wait_event(Duration::from_millis(100)) else {
+            let Ok(e) = rx.recv_timeout(Duration::from_millis(100)) else {
                 continue;
             };
             let end = matches!(
@@ -388,14 +471,20 @@ mod tests {
         panic!("request {id} did not finish in time: {out:?}");
     }
 
+    fn run(req: &Request) -> Vec<Event> {
+        let events = Mutex::new(Vec::new());
+        run_job(
+            req,
+            &AtomicBool::new(false),
+            &|e| events.lock().unwrap().push(e),
+            None,
+        );
+        events.into_inner().unwrap()
+    }
+
     #[test]
     fn a_job_sends_coarse_baseline_and_finished_with_the_error() {
-        let req = request(7, "phong", (32, 24));
-        let events = Mutex::new(Vec::new());
-        run_job(&req, &AtomicBool::new(false), &|e| {
-            events.lock().unwrap().push(e)
-        });
-        let events = events.into_inner().unwrap();
+        let events = run(&request(7, "phong", (32, 24)));
         let Some(Event::Coarse { frame, .. }) =
             events.iter().find(|e| matches!(e, Event::Coarse { .. }))
         else {
@@ -416,93 +505,128 @@ mod tests {
         };
         assert_eq!((frame.width, frame.height), (32, 24));
         assert_eq!(record.method, "phong");
+        // Phong normals of the 80-triangle icosphere are off by a few degrees between
+        // vertices; flat normals of the same mesh by more.
         let err = angular_error_deg.expect("the icosphere has an analytic sphere");
-        assert!(err > 0.0 && err < 10.0, "{err}");
+        let flat = run(&request(8, "flat", (32, 24)));
+        let Some(Event::Finished {
+            angular_error_deg: Some(flat_err),
+            ..
+        }) = flat.last()
+        else {
+            panic!("no finished flat render: {flat:?}");
+        };
+        assert!(err > 0.5 && err < 5.0, "{err}");
+        assert!(err < 0.8 * flat_err, "phong {err} vs flat {flat_err}");
     }
 
     #[test]
     fn flat_normals_of_a_fine_sphere_are_closer_than_of_a_coarse_one() {
         let err = |source: &str| {
-            let req = Request {
-                mesh: Arc::new(mesh::load(source).unwrap()),
-                ..request(1, "flat", (24, 24))
-            };
-            let run = |cfg: &RunConfig| flow::run(&req.mesh, cfg, None, None);
-            angular_error(&req, &run).unwrap().unwrap()
+            let mesh = mesh::load(source).unwrap();
+            let config = request(1, "flat", (24, 24)).config(&mesh);
+            let run = |cfg: &RunConfig| flow::run(&mesh, cfg, None, None);
+            angular_error(&mesh, &config, &run).unwrap().unwrap()
         };
         assert!(err("builtin:icosphere:3") < err("builtin:icosphere:1"));
     }
 
     #[test]
-    fn an_unavailable_method_fails_with_the_flow_error() {
-        let req = request(3, "lagrange-curve:16", (16, 16));
-        let events = Mutex::new(Vec::new());
-        run_job(&req, &AtomicBool::new(false), &|e| {
-            events.lock().unwrap().push(e)
-        });
-        let events = events.into_inner().unwrap();
-        let last = events.last().unwrap();
+    fn a_method_the_flow_refuses_fails_with_the_flow_error() {
+        // Eight Catmull-Clark levels of 20,480 triangles exceed the subdivision limit.
+        let req = Request {
+            mesh: Arc::new(LazyMesh::new(|| mesh::load("builtin:icosphere:5"))),
+            ..request(3, "catmull-clark:8", (16, 16))
+        };
+        let events = run(&req);
+        let Some(Event::Failed { id: 3, error }) = events.last() else {
+            panic!("expected a failure: {events:?}");
+        };
+        assert!(error.contains("catmull-clark:8 would make"), "{error}");
+    }
+
+    #[test]
+    fn a_mesh_that_does_not_load_fails_with_its_error() {
+        let req = Request {
+            mesh: Arc::new(LazyMesh::new(|| mesh::load("builtin:nonesuch"))),
+            ..request(4, "flat", (16, 16))
+        };
+        let events = run(&req);
         assert!(
-            matches!(
-                last,
-                Event::Failed { id: 3, .. } | Event::Finished { id: 3, .. }
-            ),
-            "{last:?}"
+            matches!(events.last(), Some(Event::Failed { id: 4, error }) if error.contains("nonesuch")),
+            "{events:?}"
         );
     }
 
     #[test]
     fn a_newer_request_cancels_the_running_one() {
-        let w = Worker::start();
-        // Large enough to still be running when the second request arrives.
-        w.submit(request(1, "flat", (1600, 1200)));
-        match w.wait_event(Duration::from_secs(30)) {
-            Some(Event::Progress { id: 1, .. }) | Some(Event::Coarse { id: 1, .. }) => {}
+        let gate = Gate::closed();
+        let (w, rx) = worker(Some(Arc::clone(&gate)));
+        w.submit(request(1, "flat", (64, 48)));
+        // Request 1 has started: it waits at the gate until request 2 is in.
+        match rx.recv_timeout(Duration::from_secs(30)) {
+            Ok(Event::Progress { id: 1, .. }) => {}
             other => panic!("expected the first request to start, got {other:?}"),
         }
         w.submit(request(2, "flat", (16, 16)));
-        let events = events_until_end(&w, 2);
+        gate.open();
+        let events = events_until_end(&rx, 2);
         assert!(events
             .iter()
             .any(|e| matches!(e, Event::Cancelled { id: 1 })));
-        assert!(!events
-            .iter()
-            .any(|e| matches!(e, Event::Finished { id: 1, .. })));
+        assert!(!events.iter().any(|e| matches!(
+            e,
+            Event::Finished { id: 1, .. } | Event::Coarse { id: 1, .. }
+        )));
         assert!(matches!(events.last(), Some(Event::Finished { id: 2, .. })));
     }
 
     #[test]
     fn a_pending_request_is_replaced_by_a_newer_one() {
-        let w = Worker::start();
-        w.submit(request(1, "flat", (1600, 1200)));
-        w.submit(request(2, "flat", (1600, 1200)));
+        let gate = Gate::closed();
+        let (w, rx) = worker(Some(Arc::clone(&gate)));
+        w.submit(request(1, "flat", (64, 48)));
+        w.submit(request(2, "flat", (64, 48)));
         w.submit(request(3, "flat", (16, 16)));
-        let events = events_until_end(&w, 3);
+        gate.open();
+        let events = events_until_end(&rx, 3);
         assert!(!events
             .iter()
             .any(|e| matches!(e, Event::Finished { id: 1 | 2, .. })));
+        assert!(events
+            .iter()
+            .any(|e| matches!(e, Event::Cancelled { id: 2 })));
+        assert!(matches!(events.last(), Some(Event::Finished { id: 3, .. })));
     }
 
     #[test]
     fn cancel_reports_a_pending_request_that_never_ran() {
-        let w = Worker::start();
-        w.submit(request(1, "flat", (1600, 1200)));
+        let gate = Gate::closed();
+        let (w, rx) = worker(Some(Arc::clone(&gate)));
+        w.submit(request(1, "flat", (64, 48)));
         w.submit(request(2, "flat", (16, 16)));
         w.cancel();
-        let events = events_until_end(&w, 2);
+        gate.open();
+        let events = events_until_end(&rx, 2);
         assert!(matches!(events.last(), Some(Event::Cancelled { id: 2 })));
         assert!(!events
             .iter()
-            .any(|e| matches!(e, Event::Finished { .. } | Event::Coarse { id: 2, .. })));
+            .any(|e| matches!(e, Event::Finished { .. } | Event::Coarse { .. })));
     }
 
     #[test]
     fn cancel_stops_the_running_request() {
-        let w = Worker::start();
-        w.submit(request(5, "flat", (1600, 1200)));
-        let _ = w.wait_event(Duration::from_secs(30));
+        let gate = Gate::closed();
+        let (w, rx) = worker(Some(Arc::clone(&gate)));
+        w.submit(request(5, "flat", (64, 48)));
+        assert!(matches!(
+            rx.recv_timeout(Duration::from_secs(30)),
+            Ok(Event::Progress { id: 5, .. })
+        ));
         w.cancel();
-        let events = events_until_end(&w, 5);
+        gate.open();
+        let events = events_until_end(&rx, 5);
         assert!(matches!(events.last(), Some(Event::Cancelled { id: 5 })));
+        assert!(!events.iter().any(|e| matches!(e, Event::Coarse { .. })));
     }
 }
