@@ -7,9 +7,11 @@
 pub mod accuracy;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod process;
 pub mod report;
 pub mod runner;
 pub mod spec;
+pub mod surface_error;
 pub mod tables;
 
 pub use runner::{merge, run, run_file, Event, RunOptions, Shard, Summary};

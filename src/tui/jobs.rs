@@ -177,6 +177,7 @@ fn run_experiment(file: &std::path::Path, out: PathBuf, cancel: &AtomicBool, tx:
                 shard: None,
                 progress: Some(&on_event),
                 cancel: Some(cancel),
+                exe: None,
             },
         )
     });
