@@ -13,8 +13,8 @@ use crate::error::Result;
 use crate::measure::alloc;
 use crate::mesh::PolyMesh;
 use crate::method::Method;
-use crate::render::{self, Frame, Pass, Progress, RenderOptions, RenderStats, SceneFile};
-use crate::smoothing::{self, FieldVisitor, Prepared, ShadingField};
+use crate::render::{self, Frame, Pass, Progress, RenderOptions, RenderStats, SceneFile, Spp};
+use crate::smoothing::{self, FieldVisitor, Prepared, ShadingField, SmoothAngle};
 
 /// How rays find triangles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -38,6 +38,10 @@ pub struct RunConfig {
     pub threads: usize,
     pub pass: Pass,
     pub accel: AccelKind,
+    /// Samples per pixel of the shaded pass (default one: the pixel centre).
+    pub spp: Spp,
+    /// Edges sharper than this are creases (default off: the paper's rule).
+    pub smooth_angle: SmoothAngle,
 }
 
 /// What one run produced and cost: the `--stats json` object and a CSV row's measures.
@@ -45,7 +49,10 @@ pub struct RunConfig {
 pub struct RunRecord {
     pub mesh: String,
     pub method: String,
+    /// Smooth angle, degrees (0: off).
+    pub smooth_angle: f32,
     pub accel: AccelKind,
+    pub spp: u32,
     pub vertices: usize,
     pub faces: usize,
     pub triangles: usize,
@@ -97,7 +104,7 @@ pub fn run(
     alloc::reset_peak();
     alloc::reset_peak_rss();
     let start = Instant::now();
-    let prepared = smoothing::prepare(mesh, method)?;
+    let prepared = smoothing::prepare_with(mesh, method, cfg.smooth_angle)?;
     let bvh_start = Instant::now();
     let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
         .map(|t| prepared.mesh.corners(t))
@@ -111,6 +118,7 @@ pub fn run(
     let opts = RenderOptions {
         threads: cfg.threads,
         pass: cfg.pass,
+        spp: cfg.spp,
         progress,
         cancel,
     };
@@ -151,7 +159,9 @@ fn record(
     RunRecord {
         mesh: mesh.name.clone(),
         method: p.method.to_string(),
+        smooth_angle: p.smooth_angle.get(),
         accel,
+        spp: s.spp,
         vertices: p.vertices,
         faces: p.faces,
         triangles: p.triangles(),

@@ -10,7 +10,8 @@ use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
 use lagrt::method::Method;
-use lagrt::render::{image_io, Pass, SceneFile};
+use lagrt::render::{image_io, Pass, SceneFile, Spp};
+use lagrt::smoothing::SmoothAngle;
 use lagrt::{mesh, Error, Result};
 
 #[global_allocator]
@@ -77,6 +78,14 @@ enum Command {
         /// Acceleration: bvh, or brute-force (every ray against every face, as the paper).
         #[arg(long, value_enum, default_value = "bvh")]
         accel: AccelArg,
+        /// Samples per pixel (1..=64): stratified jitter inside each pixel, anti-aliasing
+        /// the shaded image (debug passes stay one ray per pixel centre).
+        #[arg(long, default_value = "1")]
+        spp: Spp,
+        /// Smooth by angle, degrees (0..=180; 0 = off, the paper's rule): edges sharper
+        /// than this split the vertex normals and are creases for subdivision.
+        #[arg(long, default_value = "0")]
+        smooth_angle: SmoothAngle,
     },
     /// Subdivide a mesh and write it as OBJ (polygons kept, world coordinates).
     Subdivide {
@@ -184,6 +193,8 @@ fn run(command: Command) -> Result<()> {
             stats,
             aov,
             accel,
+            spp,
+            smooth_angle,
         } => {
             let mesh = mesh::load(&mesh)?;
             let scene = match scene {
@@ -201,6 +212,8 @@ fn run(command: Command) -> Result<()> {
                     AccelArg::Bvh => AccelKind::Bvh,
                     AccelArg::BruteForce => AccelKind::BruteForce,
                 },
+                spp,
+                smooth_angle,
             };
             let output = flow::run(&mesh, &cfg, None, None)?;
             image_io::write(&output.frame, pass, &out)?;

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::measure::metrics::{self, AngularError};
 use crate::mesh::{Analytic, PolyMesh};
 use crate::render::surface::SurfaceHit;
-use crate::render::{self, Frame, Pass, RenderOptions, SceneFile, Surface};
+use crate::render::{self, Frame, Pass, RenderOptions, SceneFile, Spp, Surface};
 
 /// An analytic surface as something the renderer traces: the exact hit (in f64) and the
 /// true normal as both geometric and shading normal.
@@ -68,12 +68,14 @@ pub struct Reference {
 }
 
 /// Render the analytic surface `mesh` approximates with the scene every method of the mesh
-/// sees (resolved against the mesh, as [`crate::flow::run`] does).
+/// sees (resolved against the mesh, as [`crate::flow::run`] does), the shaded image with
+/// the methods' `spp` (the normals, the masks of the angular error, at one).
 pub fn reference(
     mesh: &PolyMesh,
     scene: &SceneFile,
     size: (u32, u32),
     threads: usize,
+    spp: Spp,
 ) -> Result<Reference> {
     let analytic = mesh.analytic.ok_or_else(|| {
         Error::new(format!(
@@ -88,6 +90,7 @@ pub fn reference(
         let opts = RenderOptions {
             threads,
             pass,
+            spp,
             ..Default::default()
         };
         render::render(&surface, &scene, &opts).map(|(f, _)| f)
@@ -127,7 +130,7 @@ mod tests {
     #[test]
     fn the_analytic_sphere_matches_itself_and_is_smooth() {
         let m = mesh::load("builtin:icosphere:2").unwrap();
-        let r = reference(&m, &SceneFile::default(), (32, 32), 1).unwrap();
+        let r = reference(&m, &SceneFile::default(), (32, 32), 1, Spp::ONE).unwrap();
         let hits = r.normals.face.iter().filter(|&&f| f == 0).count();
         assert!(hits > 200, "{hits}");
         let a = compare(&r.shaded, &r.normals, &r);
@@ -141,6 +144,6 @@ mod tests {
     #[test]
     fn meshes_without_a_surface_are_refused() {
         let m = mesh::load("builtin:cube").unwrap();
-        assert!(reference(&m, &SceneFile::default(), (8, 8), 1).is_err());
+        assert!(reference(&m, &SceneFile::default(), (8, 8), 1, Spp::ONE).is_err());
     }
 }

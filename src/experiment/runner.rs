@@ -88,6 +88,8 @@ impl Job {
             && row.height == self.height
             && row.repeats == self.repeats
             && row.warmup == self.warmup
+            && row.spp == e.spp.get()
+            && row.smooth_angle == e.smooth_angle.get()
     }
 }
 
@@ -145,8 +147,14 @@ pub struct Row {
     pub in_average: bool,
     pub source: String,
     pub method: String,
+    /// Smooth angle, degrees (0: off, the paper's rule; absent in older files).
+    #[serde(default)]
+    pub smooth_angle: f32,
     /// `bvh` or `brute-force`.
     pub accel: String,
+    /// Samples per pixel of the shaded image (absent in older files: 1).
+    #[serde(default = "one_spp")]
+    pub spp: u32,
     /// 1-based index of this measured run.
     pub repeat: u32,
     pub repeats: u32,
@@ -190,6 +198,10 @@ pub struct Row {
     pub date: String,
     pub cpu: String,
     pub cores: usize,
+}
+
+fn one_spp() -> u32 {
+    1
 }
 
 /// The machine and code a run was measured on.
@@ -420,7 +432,9 @@ impl Row {
             in_average: true,
             source: String::new(),
             method: String::new(),
+            smooth_angle: 0.0,
             accel: String::new(),
+            spp: 1,
             repeat: 0,
             repeats: 0,
             warmup: 0,
@@ -747,6 +761,8 @@ fn run_job(
         threads: e.threads,
         pass: Pass::Shaded,
         accel: job.accel,
+        spp: e.spp,
+        smooth_angle: e.smooth_angle,
     };
     let runs = job.warmup + job.repeats;
     let mut rows = Vec::with_capacity(job.repeats as usize);
@@ -778,7 +794,9 @@ fn run_job(
                 None => spec.source.clone(),
             },
             method: job.method.to_string(),
+            smooth_angle: r.smooth_angle,
             accel: accel_name(job.accel).into(),
+            spp: r.spp,
             repeat: i + 1 - job.warmup,
             repeats: job.repeats,
             warmup: job.warmup,
@@ -829,6 +847,7 @@ fn run_job(
                 &e.scene,
                 (job.width, job.height),
                 e.threads,
+                e.spp,
             )?);
         }
         if let Some(r) = reference.as_ref() {

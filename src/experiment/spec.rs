@@ -11,7 +11,8 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 use crate::method::Method;
-use crate::render::SceneFile;
+use crate::render::{SceneFile, Spp};
+use crate::smoothing::SmoothAngle;
 
 /// What an experiment writes besides `runs.csv` (always written).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
@@ -129,6 +130,12 @@ pub struct ExperimentFile {
     /// Largest input mesh (faces) the brute-force comparison (its brute-force and BVH
     /// runs) runs on. Default: no limit.
     pub brute_force_max_faces: Option<usize>,
+    /// Samples per pixel of the shaded images (anti-aliasing), 1..=64. Default 1, the
+    /// paper's one ray per pixel; the accuracy experiment's normal masks stay at one.
+    pub spp: Option<u32>,
+    /// Smooth angle in degrees, 0..=180: edges sharper than it are creases for every
+    /// method. Default 0, off (the paper's rule).
+    pub smooth_angle: Option<f32>,
 }
 
 /// A mesh of a checked experiment.
@@ -174,6 +181,8 @@ pub struct Experiment {
     pub accuracy: bool,
     pub max_faces: Vec<(Method, usize)>,
     pub brute_force: Option<BruteForceSpec>,
+    pub spp: Spp,
+    pub smooth_angle: SmoothAngle,
     /// The folder relative mesh paths are tried against (besides the working directory).
     pub base_dir: PathBuf,
     /// The file's text, copied next to the results so `merge` can regenerate them.
@@ -343,6 +352,9 @@ impl Experiment {
             }
         };
         let accuracy = f.accuracy.unwrap_or(false);
+        let spp = Spp::new(f.spp.unwrap_or(1)).map_err(|e| key_err("spp", e))?;
+        let smooth_angle = SmoothAngle::degrees(f.smooth_angle.unwrap_or(0.0))
+            .map_err(|e| key_err("smooth_angle", e))?;
         let outputs = match f.outputs {
             Some(o) => {
                 if o.contains(&Output::Baseline) && brute_force.is_none() {
@@ -386,6 +398,8 @@ impl Experiment {
             accuracy,
             max_faces,
             brute_force,
+            spp,
+            smooth_angle,
             base_dir: dir.to_path_buf(),
             text: text.to_string(),
         })
@@ -435,6 +449,9 @@ mod tests {
         assert_eq!((e.width, e.height, e.warmup, e.repeats), (256, 256, 1, 5));
         assert_eq!(e.meshes[0].name, "builtin:cube");
         assert!(e.writes(Output::Report) && !e.writes(Output::Accuracy));
+        assert_eq!((e.spp, e.smooth_angle), (Spp::ONE, SmoothAngle::OFF));
+        let e = parse(&format!("spp = 16\nsmooth_angle = 30\n{OK}")).unwrap();
+        assert_eq!((e.spp.get(), e.smooth_angle.get()), (16, 30.0));
     }
 
     #[test]
@@ -448,6 +465,9 @@ mod tests {
             ("brute_force_max_faces = 3\n", "brute_force_max_faces"),
             ("[scene]\nwidht = 2\n", "scene"),
             ("[max_faces]\n\"loop:x\" = 3\n", "max_faces"),
+            ("spp = 0\n", "spp"),
+            ("spp = 65\n", "spp"),
+            ("smooth_angle = 200\n", "smooth_angle"),
         ];
         for (extra, key) in cases {
             let text = if extra.starts_with("methods") {

@@ -6,6 +6,7 @@
 pub mod camera;
 pub mod image_io;
 pub mod integrator;
+pub mod sampling;
 pub mod scene;
 pub mod surface;
 
@@ -17,6 +18,7 @@ use rayon::prelude::*;
 
 use integrator::{Integrator, RayCounts};
 pub use integrator::{GROUND_FACE, NO_FACE};
+pub use sampling::Spp;
 pub use scene::{Scene, SceneFile};
 pub use surface::{MeshSurface, Surface};
 
@@ -92,10 +94,12 @@ pub struct RenderStats {
     pub rays_reflection: u64,
     pub triangle_tests: u64,
     pub box_tests: u64,
-    /// Pixels whose value was NaN or infinite, written as black instead.
+    /// Samples whose value was NaN or infinite, taken as black instead.
     pub nonfinite_samples: u64,
     pub render_ms: f64,
     pub threads: usize,
+    /// Samples per pixel traced (one for every pass but the shaded one).
+    pub spp: u32,
     /// True when the render stopped early on request.
     pub cancelled: bool,
 }
@@ -113,6 +117,10 @@ pub struct RenderOptions<'a> {
     /// Worker threads; 0 means all cores.
     pub threads: usize,
     pub pass: Pass,
+    /// Samples per pixel of the shaded pass (anti-aliasing). The other passes write raw
+    /// values that do not average (ids, depths, the normals accuracy is measured on), so
+    /// they always trace one ray through each pixel centre.
+    pub spp: Spp,
     /// Called after every tile, from the worker that finished it.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
     /// Checked before every tile; set it to stop the render early.
@@ -124,6 +132,7 @@ impl Default for RenderOptions<'_> {
         RenderOptions {
             threads: 0,
             pass: Pass::Shaded,
+            spp: Spp::ONE,
             progress: None,
             cancel: None,
         }
@@ -144,7 +153,7 @@ pub fn render<S: Surface>(
     };
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, |ray, n| {
+            run_tiles(scene, opts, opts.spp, |ray, n| {
                 integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
             })
         };
@@ -160,7 +169,7 @@ pub fn render<S: Surface>(
             (true, true, false) => tiles!(true, true, false),
             (true, true, true) => tiles!(true, true, true),
         },
-        pass => run_tiles(scene, opts, |ray, n| {
+        pass => run_tiles(scene, opts, Spp::ONE, |ray, n| {
             let Some((h, _)) = integrator.closest(ray, n) else {
                 return (Vec3::ZERO, NO_FACE);
             };
@@ -183,13 +192,45 @@ pub fn render<S: Surface>(
     }
 }
 
-/// Run `shade` for every pixel centre, tile by tile in parallel.
-fn run_tiles<F>(scene: &Scene, opts: &RenderOptions, shade: F) -> Result<(Frame, RenderStats)>
+/// Run `shade` for `spp` samples of every pixel (its centre at one), tile by tile in
+/// parallel. A pixel is the mean of its samples, each NaN or infinite one counted and
+/// taken as black; its polygon is the one seen by the sample nearest its centre.
+fn run_tiles<F>(
+    scene: &Scene,
+    opts: &RenderOptions,
+    spp: Spp,
+    shade: F,
+) -> Result<(Frame, RenderStats)>
 where
     F: Fn(&crate::accel::Ray, &mut RayCounts) -> (Vec3, u32) + Sync,
 {
     let (w, h) = (scene.width, scene.height);
     let rays = scene.camera.rays(w, h);
+    let sample = |x: f32, y: f32, n: &mut RayCounts, nonfinite: &mut u64| {
+        n.primary += 1;
+        let (c, id) = shade(&rays.ray(x, y), n);
+        if c.is_finite() {
+            (c, id)
+        } else {
+            *nonfinite += 1;
+            (Vec3::ZERO, id)
+        }
+    };
+    let pixel = |x: u32, y: u32, n: &mut RayCounts, nonfinite: &mut u64| {
+        if spp == Spp::ONE {
+            return sample(x as f32 + 0.5, y as f32 + 0.5, n, nonfinite);
+        }
+        let (mut sum, mut id, mut nearest) = (Vec3::ZERO, NO_FACE, f32::INFINITY);
+        for (dx, dy) in sampling::pixel_offsets(spp, y as u64 * w as u64 + x as u64) {
+            let (c, face) = sample(x as f32 + dx, y as f32 + dy, n, nonfinite);
+            sum += c;
+            let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
+            if d < nearest {
+                (id, nearest) = (face, d);
+            }
+        }
+        (sum / spp.get() as f32, id)
+    };
     let tiles_x = w.div_ceil(TILE);
     let tiles_total = (tiles_x * h.div_ceil(TILE)) as usize;
     let done = AtomicUsize::new(0);
@@ -219,13 +260,7 @@ where
                     let x1 = (x0 + TILE).min(w);
                     for y in y0..(y0 + TILE).min(h) {
                         for x in x0..x1 {
-                            let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-                            n.primary += 1;
-                            let (mut c, id) = shade(&ray, &mut n);
-                            if !c.is_finite() {
-                                nonfinite += 1;
-                                c = Vec3::ZERO;
-                            }
+                            let (c, id) = pixel(x, y, &mut n, &mut nonfinite);
                             let i = ((y - y0) * w + x) as usize;
                             rgb[i] = c;
                             face[i] = id;
@@ -260,6 +295,7 @@ where
     };
     let mut stats = RenderStats {
         threads,
+        spp: spp.get(),
         ..Default::default()
     };
     for (n, nonfinite) in results {
@@ -273,4 +309,107 @@ where
     stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
     stats.cancelled = cancelled.load(Ordering::Relaxed);
     Ok((frame, stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::Bvh;
+    use crate::method::Method;
+    use crate::smoothing::phong::PhongField;
+    use crate::smoothing::{self, Field};
+
+    /// Run `f` with an icosphere shaded with phong and the default scene at `size x size`.
+    fn with_sphere<R>(size: u32, f: impl FnOnce(&MeshSurface<Bvh, PhongField>, &Scene) -> R) -> R {
+        let mesh = crate::mesh::primitives::icosphere(1);
+        let p = smoothing::prepare(&mesh, Method::Phong(Default::default())).unwrap();
+        let corners: Vec<_> = (0..p.mesh.tris.len() as u32)
+            .map(|t| p.mesh.corners(t))
+            .collect();
+        let bvh = Bvh::build(&corners);
+        let mut scene = SceneFile::default().resolve(&mesh.view_bounds(), mesh.origin, &[]);
+        (scene.width, scene.height) = (size, size);
+        let Field::Phong(field) = &p.field else {
+            unreachable!("phong prepares a phong field")
+        };
+        let surface = MeshSurface {
+            mesh: &p.mesh,
+            accel: &bvh,
+            field,
+        };
+        f(&surface, &scene)
+    }
+
+    fn render_sphere(size: u32, spp: u32, threads: usize) -> (Frame, RenderStats) {
+        with_sphere(size, |surface, scene| {
+            let opts = RenderOptions {
+                threads,
+                spp: Spp::new(spp).unwrap(),
+                ..Default::default()
+            };
+            render(surface, scene, &opts).unwrap()
+        })
+    }
+
+    #[test]
+    fn one_sample_is_the_pixel_centre_ray() {
+        let (frame, stats) = render_sphere(24, 1, 1);
+        assert_eq!(stats.rays_primary, 24 * 24);
+        assert_eq!(stats.spp, 1);
+        with_sphere(24, |surface, scene| {
+            let fx = scene.effects();
+            assert!(fx.shadows && fx.specular && !fx.reflections);
+            let integrator = Integrator {
+                surface,
+                scene,
+                shadow_terminator: fx.shadow_terminator,
+            };
+            let rays = scene.camera.rays(24, 24);
+            let mut n = RayCounts::default();
+            for y in 0..24 {
+                for x in 0..24 {
+                    let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    let (c, id) = integrator.trace::<true, true, false>(&ray, 0, &mut n);
+                    let i = (y * 24 + x) as usize;
+                    let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                    assert_eq!(bits(frame.rgb[i]), bits(c));
+                    assert_eq!(frame.face[i], id);
+                }
+            }
+        });
+    }
+
+    #[test]
+    fn samples_smooth_the_silhouette_the_same_on_any_thread_count() {
+        let (one, _) = render_sphere(32, 1, 1);
+        let (aa, stats) = render_sphere(32, 16, 1);
+        assert_eq!(stats.rays_primary, 16 * 32 * 32);
+        assert_eq!(stats.nonfinite_samples, 0);
+        assert_eq!(render_sphere(32, 16, 2).0, aa);
+        // The mean brightness stays; the pixels that change are the silhouette's (a
+        // 4-neighbour on the other side of it at one sample), where sphere and background mix.
+        let mean = |f: &Frame| f.rgb.iter().sum::<Vec3>() / f.rgb.len() as f32;
+        assert!((mean(&aa) - mean(&one)).length() < 0.02 * mean(&one).length());
+        let hit = |x: i32, y: i32| {
+            let (x, y) = (x.clamp(0, 31), y.clamp(0, 31));
+            one.face[(y * 32 + x) as usize] != NO_FACE
+        };
+        let silhouette = |i: usize| {
+            let (x, y) = ((i % 32) as i32, (i / 32) as i32);
+            [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .any(|(dx, dy)| hit(x + dx, y + dy) != hit(x, y))
+        };
+        let changed: Vec<usize> = (0..aa.rgb.len())
+            .filter(|&i| (aa.rgb[i] - one.rgb[i]).length() > 0.05)
+            .collect();
+        let on_edge = changed.iter().filter(|&&i| silhouette(i)).count();
+        assert!(
+            on_edge * 5 >= changed.len() * 4,
+            "{on_edge} of {}",
+            changed.len()
+        );
+        let changed = changed.len();
+        assert!(changed > 0 && changed < aa.rgb.len() / 4, "{changed}");
+    }
 }
