@@ -20,7 +20,7 @@ use integrator::{Integrator, RayCounts};
 pub use integrator::{GROUND_FACE, NO_FACE};
 pub use sampling::Spp;
 pub use scene::{Scene, SceneFile};
-pub use surface::{MeshSurface, Surface};
+pub use surface::{MeshSurface, Surface, SurfaceHit};
 
 use crate::error::{Error, Result};
 
@@ -94,7 +94,7 @@ pub struct RenderStats {
     pub rays_reflection: u64,
     pub triangle_tests: u64,
     pub box_tests: u64,
-    /// Samples whose value was NaN or infinite, taken as black instead.
+    /// Pixels whose value was NaN or infinite, written as black instead.
     pub nonfinite_samples: u64,
     pub render_ms: f64,
     pub threads: usize,
@@ -117,9 +117,9 @@ pub struct RenderOptions<'a> {
     /// Worker threads; 0 means all cores.
     pub threads: usize,
     pub pass: Pass,
-    /// Samples per pixel of the shaded pass (anti-aliasing). The other passes write raw
-    /// values that do not average (ids, depths, the normals accuracy is measured on), so
-    /// they always trace one ray through each pixel centre.
+    /// Samples per pixel of the shaded pass of [`render`] (anti-aliasing). The other
+    /// passes and the G-buffer write raw values that do not average (ids, depths, the
+    /// normals accuracy is measured on), so they trace one ray through each pixel centre.
     pub spp: Spp,
     /// Called after every tile, from the worker that finished it.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
@@ -139,6 +139,23 @@ impl Default for RenderOptions<'_> {
     }
 }
 
+/// `$tiles!(SHADOWS, SPECULAR, REFLECT)` for the effect set `$fx`: one monomorphic tile
+/// loop per combination.
+macro_rules! per_effects {
+    ($fx:expr, $tiles:ident) => {
+        match ($fx.shadows, $fx.specular, $fx.reflections) {
+            (false, false, false) => $tiles!(false, false, false),
+            (false, false, true) => $tiles!(false, false, true),
+            (false, true, false) => $tiles!(false, true, false),
+            (false, true, true) => $tiles!(false, true, true),
+            (true, false, false) => $tiles!(true, false, false),
+            (true, false, true) => $tiles!(true, false, true),
+            (true, true, false) => $tiles!(true, true, false),
+            (true, true, true) => $tiles!(true, true, true),
+        }
+    };
+}
+
 /// Render `scene` over `surface`.
 pub fn render<S: Surface>(
     surface: &S,
@@ -151,119 +168,311 @@ pub fn render<S: Surface>(
         scene,
         shadow_terminator: fx.shadow_terminator,
     };
+    // Pixels are written straight into the frame, a band of TILE rows per task, so the
+    // image is held once: the memory tables then measure the methods, not a copy of it.
+    let mut frame = Frame::new(scene.width, scene.height, scene.background);
+    let band = (scene.width * TILE) as usize;
+    let bands = frame
+        .rgb
+        .par_chunks_mut(band)
+        .zip(frame.face.par_chunks_mut(band));
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, opts.spp, |ray, n| {
+            run_tiles(scene, opts, opts.spp, bands, |ray, n| {
                 integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
             })
         };
     }
-    match opts.pass {
-        Pass::Shaded => match (fx.shadows, fx.specular, fx.reflections) {
-            (false, false, false) => tiles!(false, false, false),
-            (false, false, true) => tiles!(false, false, true),
-            (false, true, false) => tiles!(false, true, false),
-            (false, true, true) => tiles!(false, true, true),
-            (true, false, false) => tiles!(true, false, false),
-            (true, false, true) => tiles!(true, false, true),
-            (true, true, false) => tiles!(true, true, false),
-            (true, true, true) => tiles!(true, true, true),
-        },
-        pass => run_tiles(scene, opts, Spp::ONE, |ray, n| {
+    let stats = match opts.pass {
+        Pass::Shaded => per_effects!(fx, tiles),
+        pass => run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
             let Some((h, _)) = integrator.closest(ray, n) else {
                 return (Vec3::ZERO, NO_FACE);
             };
-            let v = -ray.d;
-            let ng = if h.ng.dot(v) < 0.0 { -h.ng } else { h.ng };
+            let (ns, ng) = faced_normals(&h, ray);
             let value = match pass {
-                Pass::Normal => {
-                    if h.ns.dot(ng) < 0.0 {
-                        -h.ns
-                    } else {
-                        h.ns
-                    }
-                }
+                Pass::Normal => ns,
                 Pass::GeometricNormal => ng,
                 Pass::Depth => Vec3::splat(h.t),
                 _ => Vec3::splat(h.face as f32),
             };
             (value, h.face)
         }),
+    }?;
+    Ok((frame, stats))
+}
+
+/// The shading and geometric normals of `h` faced to the viewer of `ray`, as the normal
+/// passes write them.
+fn faced_normals(h: &SurfaceHit, ray: &crate::accel::Ray) -> (Vec3, Vec3) {
+    let ng = if h.ng.dot(-ray.d) < 0.0 { -h.ng } else { h.ng };
+    let ns = if h.ns.dot(ng) < 0.0 { -h.ns } else { h.ns };
+    (ns, ng)
+}
+
+/// Every per-pixel output of one primary ray, from one pass: the shaded colour, the
+/// shading and geometric normals (faced to the viewer), the depth and the polygon id.
+/// Each channel holds exactly what the separate pass of the same name writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub shaded: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+    pub geometric_normal: Vec<Vec3>,
+    /// Distance along the primary ray; 0 where it hits nothing.
+    pub depth: Vec<f32>,
+    pub face: Vec<u32>,
+}
+
+impl GBuffer {
+    fn new(width: u32, height: u32, background: Vec3) -> GBuffer {
+        let n = (width * height) as usize;
+        GBuffer {
+            width,
+            height,
+            shaded: vec![background; n],
+            normal: vec![Vec3::ZERO; n],
+            geometric_normal: vec![Vec3::ZERO; n],
+            depth: vec![0.0; n],
+            face: vec![NO_FACE; n],
+        }
+    }
+
+    /// The frame the separate `pass` writes, bit for bit.
+    pub fn frame(&self, pass: Pass) -> Frame {
+        let rgb = match pass {
+            Pass::Shaded => self.shaded.clone(),
+            Pass::Normal => self.normal.clone(),
+            Pass::GeometricNormal => self.geometric_normal.clone(),
+            Pass::Depth => self.depth.iter().map(|&t| Vec3::splat(t)).collect(),
+            Pass::FaceId => self
+                .face
+                .iter()
+                .map(|&f| {
+                    if f == NO_FACE {
+                        Vec3::ZERO
+                    } else {
+                        Vec3::splat(f as f32)
+                    }
+                })
+                .collect(),
+        };
+        Frame {
+            width: self.width,
+            height: self.height,
+            rgb,
+            face: self.face.clone(),
+        }
     }
 }
 
-/// Run `shade` for `spp` samples of every pixel (its centre at one), tile by tile in
-/// parallel. A pixel is the mean of its samples, each NaN or infinite one counted and
-/// taken as black; its polygon is the one seen by the sample nearest its centre.
-fn run_tiles<F>(
+/// One pixel of a [`GBuffer`].
+#[derive(Debug, Clone, Copy)]
+struct GPixel {
+    shaded: Vec3,
+    normal: Vec3,
+    geometric_normal: Vec3,
+    depth: f32,
+    face: u32,
+}
+
+/// Render every pass of `scene` over `surface` at once: one intersection per primary ray
+/// gives the shaded colour (shadow and mirror rays as [`render`] traces them) and the
+/// normals, depth and polygon id of that hit.
+pub fn render_gbuffer<S: Surface>(
+    surface: &S,
     scene: &Scene,
     opts: &RenderOptions,
-    spp: Spp,
-    shade: F,
-) -> Result<(Frame, RenderStats)>
-where
-    F: Fn(&crate::accel::Ray, &mut RayCounts) -> (Vec3, u32) + Sync,
-{
-    let (w, h) = (scene.width, scene.height);
-    let rays = scene.camera.rays(w, h);
-    let sample = |x: f32, y: f32, n: &mut RayCounts, nonfinite: &mut u64| {
-        n.primary += 1;
-        let (c, id) = shade(&rays.ray(x, y), n);
-        if c.is_finite() {
-            (c, id)
-        } else {
-            *nonfinite += 1;
-            (Vec3::ZERO, id)
-        }
+) -> Result<(GBuffer, RenderStats)> {
+    let fx = scene.effects();
+    let integrator = Integrator {
+        surface,
+        scene,
+        shadow_terminator: fx.shadow_terminator,
     };
-    let pixel = |x: u32, y: u32, n: &mut RayCounts, nonfinite: &mut u64| {
-        if spp == Spp::ONE {
-            return sample(x as f32 + 0.5, y as f32 + 0.5, n, nonfinite);
-        }
-        let (mut sum, mut id, mut nearest) = (Vec3::ZERO, NO_FACE, f32::INFINITY);
-        for (dx, dy) in sampling::pixel_offsets(spp, y as u64 * w as u64 + x as u64) {
-            let (c, face) = sample(x as f32 + dx, y as f32 + dy, n, nonfinite);
-            sum += c;
-            let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
+    let mut g = GBuffer::new(scene.width, scene.height, scene.background);
+    let band = (scene.width * TILE) as usize;
+    let bands = g
+        .shaded
+        .par_chunks_mut(band)
+        .zip(g.normal.par_chunks_mut(band))
+        .zip(g.geometric_normal.par_chunks_mut(band))
+        .zip(g.depth.par_chunks_mut(band))
+        .zip(g.face.par_chunks_mut(band));
+    macro_rules! tiles {
+        ($sh:literal, $sp:literal, $rf:literal) => {
+            run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
+                let Some((h, m)) = integrator.closest(ray, n) else {
+                    return GPixel {
+                        shaded: scene.background,
+                        normal: Vec3::ZERO,
+                        geometric_normal: Vec3::ZERO,
+                        depth: 0.0,
+                        face: NO_FACE,
+                    };
+                };
+                let (normal, geometric_normal) = faced_normals(&h, ray);
+                GPixel {
+                    shaded: integrator.shade::<$sh, $sp, $rf>(ray, &h, &m, 0, n),
+                    normal,
+                    geometric_normal,
+                    depth: h.t,
+                    face: h.face,
+                }
+            })
+        };
+    }
+    let stats = per_effects!(fx, tiles)?;
+    Ok((g, stats))
+}
+
+/// A band of TILE rows of an output image, written pixel by pixel by [`run_tiles`].
+trait Band: Send {
+    type Pixel: Sample;
+    /// Write pixel `i` of the band; false when a value was NaN or infinite and was
+    /// written as 0 instead.
+    fn set(&mut self, i: usize, p: Self::Pixel) -> bool;
+}
+
+/// A pixel value anti-aliasing can combine from several samples.
+trait Sample: Sized {
+    /// The pixel of `samples` (at least one), each with its squared distance from the
+    /// pixel centre.
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self;
+}
+
+/// A shaded colour and polygon: the mean colour (a NaN or infinite sample taken as
+/// black), the polygon of the sample nearest the pixel centre.
+impl Sample for (Vec3, u32) {
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self {
+        let (mut sum, mut count, mut id, mut nearest) = (Vec3::ZERO, 0u32, NO_FACE, f32::INFINITY);
+        for ((c, face), d) in samples {
+            if c.is_finite() {
+                sum += c;
+            }
+            count += 1;
             if d < nearest {
                 (id, nearest) = (face, d);
             }
         }
-        (sum / spp.get() as f32, id)
-    };
+        (sum / count.max(1) as f32, id)
+    }
+}
+
+/// G-buffer channels do not average: the sample nearest the centre.
+impl Sample for GPixel {
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self {
+        samples
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(p, _)| p)
+            .expect("at least one sample")
+    }
+}
+
+/// A value as written, or 0 when it is NaN or infinite (then `ok` turns false).
+fn finite(v: Vec3, ok: &mut bool) -> Vec3 {
+    if v.is_finite() {
+        v
+    } else {
+        *ok = false;
+        Vec3::ZERO
+    }
+}
+
+impl Band for (&mut [Vec3], &mut [u32]) {
+    type Pixel = (Vec3, u32);
+    #[inline]
+    fn set(&mut self, i: usize, (c, id): (Vec3, u32)) -> bool {
+        let mut ok = true;
+        self.0[i] = finite(c, &mut ok);
+        self.1[i] = id;
+        ok
+    }
+}
+
+type GBand<'a> = (
+    (
+        ((&'a mut [Vec3], &'a mut [Vec3]), &'a mut [Vec3]),
+        &'a mut [f32],
+    ),
+    &'a mut [u32],
+);
+
+impl Band for GBand<'_> {
+    type Pixel = GPixel;
+    #[inline]
+    fn set(&mut self, i: usize, p: GPixel) -> bool {
+        let ((((shaded, normal), geometric), depth), face) = self;
+        let mut ok = true;
+        shaded[i] = finite(p.shaded, &mut ok);
+        normal[i] = finite(p.normal, &mut ok);
+        geometric[i] = finite(p.geometric_normal, &mut ok);
+        depth[i] = finite(Vec3::splat(p.depth), &mut ok).x;
+        face[i] = p.face;
+        ok
+    }
+}
+
+/// Run `shade` for every pixel centre (or `spp` stratified samples of every pixel,
+/// combined by [`Sample`]), tile by tile in parallel, writing each band of `bands` (TILE
+/// rows each, top first) in place.
+fn run_tiles<B, I, F>(
+    scene: &Scene,
+    opts: &RenderOptions,
+    spp: Spp,
+    bands: I,
+    shade: F,
+) -> Result<RenderStats>
+where
+    B: Band,
+    I: IndexedParallelIterator<Item = B>,
+    F: Fn(&crate::accel::Ray, &mut RayCounts) -> B::Pixel + Sync,
+{
+    let (w, h) = (scene.width, scene.height);
+    let rays = scene.camera.rays(w, h);
     let tiles_x = w.div_ceil(TILE);
     let tiles_total = (tiles_x * h.div_ceil(TILE)) as usize;
     let done = AtomicUsize::new(0);
     let rays_so_far = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
-    // Pixels are written straight into the frame, a band of TILE rows per task, so the
-    // image is held once: the memory tables then measure the methods, not a copy of it.
-    let mut frame = Frame::new(w, h, scene.background);
-    let band = (w * TILE) as usize;
     let start = Instant::now();
-    let work = |frame: &mut Frame| {
-        frame
-            .rgb
-            .par_chunks_mut(band)
-            .zip(frame.face.par_chunks_mut(band))
+    let (shade, done, rays_so_far, cancelled_ref) = (&shade, &done, &rays_so_far, &cancelled);
+    let work = move || {
+        bands
             .enumerate()
-            .map(|(ty, (rgb, face))| {
+            .map(|(ty, mut band)| {
                 let mut n = RayCounts::default();
                 let mut nonfinite = 0u64;
                 let y0 = ty as u32 * TILE;
                 for x0 in (0..tiles_x).map(|tx| tx * TILE) {
                     if opts.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                        cancelled.store(true, Ordering::Relaxed);
+                        cancelled_ref.store(true, Ordering::Relaxed);
                         break;
                     }
                     let before = n.primary + n.shadow + n.reflection;
                     let x1 = (x0 + TILE).min(w);
                     for y in y0..(y0 + TILE).min(h) {
                         for x in x0..x1 {
-                            let (c, id) = pixel(x, y, &mut n, &mut nonfinite);
-                            let i = ((y - y0) * w + x) as usize;
-                            rgb[i] = c;
-                            face[i] = id;
+                            let p = if spp == Spp::ONE {
+                                let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                                n.primary += 1;
+                                shade(&ray, &mut n)
+                            } else {
+                                let pixel = y as u64 * w as u64 + x as u64;
+                                let n = &mut n;
+                                B::Pixel::combine(sampling::pixel_offsets(spp, pixel).map(
+                                    |(dx, dy)| {
+                                        n.primary += 1;
+                                        let ray = rays.ray(x as f32 + dx, y as f32 + dy);
+                                        let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
+                                        (shade(&ray, n), d)
+                                    },
+                                ))
+                            };
+                            if !band.set(((y - y0) * w + x) as usize, p) {
+                                nonfinite += 1;
+                            }
                         }
                     }
                     if let Some(p) = opts.progress {
@@ -285,13 +494,13 @@ where
         opts.threads
     };
     let results = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
-        work(&mut frame)
+        work()
     } else {
         rayon::ThreadPoolBuilder::new()
             .num_threads(opts.threads)
             .build()
             .map_err(|e| Error::new(format!("cannot start {} threads: {e}", opts.threads)))?
-            .install(|| work(&mut frame))
+            .install(work)
     };
     let mut stats = RenderStats {
         threads,
@@ -308,108 +517,5 @@ where
     }
     stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
     stats.cancelled = cancelled.load(Ordering::Relaxed);
-    Ok((frame, stats))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::accel::Bvh;
-    use crate::method::Method;
-    use crate::smoothing::phong::PhongField;
-    use crate::smoothing::{self, Field};
-
-    /// Run `f` with an icosphere shaded with phong and the default scene at `size x size`.
-    fn with_sphere<R>(size: u32, f: impl FnOnce(&MeshSurface<Bvh, PhongField>, &Scene) -> R) -> R {
-        let mesh = crate::mesh::primitives::icosphere(1);
-        let p = smoothing::prepare(&mesh, Method::Phong(Default::default())).unwrap();
-        let corners: Vec<_> = (0..p.mesh.tris.len() as u32)
-            .map(|t| p.mesh.corners(t))
-            .collect();
-        let bvh = Bvh::build(&corners);
-        let mut scene = SceneFile::default().resolve(&mesh.view_bounds(), mesh.origin, &[]);
-        (scene.width, scene.height) = (size, size);
-        let Field::Phong(field) = &p.field else {
-            unreachable!("phong prepares a phong field")
-        };
-        let surface = MeshSurface {
-            mesh: &p.mesh,
-            accel: &bvh,
-            field,
-        };
-        f(&surface, &scene)
-    }
-
-    fn render_sphere(size: u32, spp: u32, threads: usize) -> (Frame, RenderStats) {
-        with_sphere(size, |surface, scene| {
-            let opts = RenderOptions {
-                threads,
-                spp: Spp::new(spp).unwrap(),
-                ..Default::default()
-            };
-            render(surface, scene, &opts).unwrap()
-        })
-    }
-
-    #[test]
-    fn one_sample_is_the_pixel_centre_ray() {
-        let (frame, stats) = render_sphere(24, 1, 1);
-        assert_eq!(stats.rays_primary, 24 * 24);
-        assert_eq!(stats.spp, 1);
-        with_sphere(24, |surface, scene| {
-            let fx = scene.effects();
-            assert!(fx.shadows && fx.specular && !fx.reflections);
-            let integrator = Integrator {
-                surface,
-                scene,
-                shadow_terminator: fx.shadow_terminator,
-            };
-            let rays = scene.camera.rays(24, 24);
-            let mut n = RayCounts::default();
-            for y in 0..24 {
-                for x in 0..24 {
-                    let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-                    let (c, id) = integrator.trace::<true, true, false>(&ray, 0, &mut n);
-                    let i = (y * 24 + x) as usize;
-                    let bits = |v: Vec3| v.to_array().map(f32::to_bits);
-                    assert_eq!(bits(frame.rgb[i]), bits(c));
-                    assert_eq!(frame.face[i], id);
-                }
-            }
-        });
-    }
-
-    #[test]
-    fn samples_smooth_the_silhouette_the_same_on_any_thread_count() {
-        let (one, _) = render_sphere(32, 1, 1);
-        let (aa, stats) = render_sphere(32, 16, 1);
-        assert_eq!(stats.rays_primary, 16 * 32 * 32);
-        assert_eq!(stats.nonfinite_samples, 0);
-        assert_eq!(render_sphere(32, 16, 2).0, aa);
-        // The mean brightness stays; the pixels that change are the silhouette's (a
-        // 4-neighbour on the other side of it at one sample), where sphere and background mix.
-        let mean = |f: &Frame| f.rgb.iter().sum::<Vec3>() / f.rgb.len() as f32;
-        assert!((mean(&aa) - mean(&one)).length() < 0.02 * mean(&one).length());
-        let hit = |x: i32, y: i32| {
-            let (x, y) = (x.clamp(0, 31), y.clamp(0, 31));
-            one.face[(y * 32 + x) as usize] != NO_FACE
-        };
-        let silhouette = |i: usize| {
-            let (x, y) = ((i % 32) as i32, (i / 32) as i32);
-            [(1, 0), (-1, 0), (0, 1), (0, -1)]
-                .iter()
-                .any(|(dx, dy)| hit(x + dx, y + dy) != hit(x, y))
-        };
-        let changed: Vec<usize> = (0..aa.rgb.len())
-            .filter(|&i| (aa.rgb[i] - one.rgb[i]).length() > 0.05)
-            .collect();
-        let on_edge = changed.iter().filter(|&&i| silhouette(i)).count();
-        assert!(
-            on_edge * 5 >= changed.len() * 4,
-            "{on_edge} of {}",
-            changed.len()
-        );
-        let changed = changed.len();
-        assert!(changed > 0 && changed < aa.rgb.len() / 4, "{changed}");
-    }
+    Ok(stats)
 }

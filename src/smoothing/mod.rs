@@ -9,6 +9,7 @@ pub mod crease;
 pub mod flat;
 pub mod lagrange_curve;
 pub mod lagrange_quadratic;
+pub mod lagrange_surface;
 pub mod loop_subdivision;
 pub mod normals;
 pub mod phong;
@@ -134,9 +135,12 @@ pub trait ShadingField: Sync {
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3;
 
     /// Where shadow rays from `hit` start. The flat hit point, unless the field implies a
-    /// curved surface (the shadow-terminator fix of Hanika 2021).
+    /// curved surface (the shadow-terminator fix of Hanika 2021). `back_facing`: the hit is
+    /// seen from the side opposite the winding, where the curved surface is the one the
+    /// negated normals imply (the normals as wound would move the point through the
+    /// triangle, away from the viewer's side).
     #[inline]
-    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
+    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         hit.p
     }
 
@@ -151,6 +155,8 @@ pub enum Field {
     Phong(phong::PhongField),
     LagrangeCurve(lagrange_curve::LagrangeCurveField),
     LagrangeQuadratic(lagrange_quadratic::LagrangeQuadraticField),
+    /// Curved patches, traced by `accel::patch` rather than as the flat triangles.
+    LagrangeSurface(lagrange_surface::LagrangeSurfaceField),
 }
 
 /// Something to run with the concrete field type: how generic code (the renderer) gets a
@@ -168,6 +174,7 @@ impl Field {
             Field::Phong(f) => v.visit(f),
             Field::LagrangeCurve(f) => v.visit(f),
             Field::LagrangeQuadratic(f) => v.visit(f),
+            Field::LagrangeSurface(f) => v.visit(f),
         }
     }
 
@@ -265,6 +272,15 @@ pub fn prepare_with(
         Method::LagrangeQuadratic(rule) => Field::LagrangeQuadratic(
             lagrange_quadratic::LagrangeQuadraticField::new(&poly, &tri, rule),
         ),
+        Method::LagrangeSurface {
+            alpha_milli,
+            shading,
+        } => Field::LagrangeSurface(lagrange_surface::LagrangeSurfaceField::new(
+            &poly,
+            &tri,
+            Method::alpha(alpha_milli),
+            shading,
+        )),
     };
     Ok(Prepared {
         method,

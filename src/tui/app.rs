@@ -143,6 +143,7 @@ impl ExperimentRun {
                         shard: None,
                         progress: Some(&on_event),
                         cancel: Some(&cancel),
+                        exe: None,
                     },
                 );
                 let outcome = match result {
@@ -1276,9 +1277,12 @@ mod tests {
             camera: Some(Orbit::default().camera(&mesh)),
             ..Default::default()
         };
-        let ours = scene.resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials);
-        let theirs =
-            SceneFile::default().resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials);
+        let ours = scene
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
+        let theirs = SceneFile::default()
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
         assert!(ours.camera.eye.distance(theirs.camera.eye) < 1e-4);
         assert!(ours.camera.target.distance(theirs.camera.target) < 1e-6);
     }
