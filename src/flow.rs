@@ -18,8 +18,10 @@ use crate::measure::alloc;
 use crate::measure::record::{self, utc_now, Provenance};
 use crate::mesh::{MeshMaterial, PolyMesh};
 use crate::method::Method;
-use crate::render::{self, Frame, GBuffer, Pass, Progress, RenderOptions, RenderStats, SceneFile};
-use crate::smoothing::{self, FieldVisitor, Prepared, ShadingField};
+use crate::render::{
+    self, Frame, GBuffer, Pass, Progress, RenderOptions, RenderStats, SceneFile, Spp,
+};
+use crate::smoothing::{self, FieldVisitor, Prepared, ShadingField, SmoothAngle};
 
 /// How rays find triangles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -66,6 +68,10 @@ pub struct RunConfig {
     pub threads: usize,
     pub pass: Pass,
     pub accel: AccelKind,
+    /// Samples per pixel of the shaded pass (default one: the pixel centre).
+    pub spp: Spp,
+    /// Edges sharper than this are creases (default off: the paper's rule).
+    pub smooth_angle: SmoothAngle,
 }
 
 pub use crate::measure::record::RunRecord;
@@ -98,6 +104,8 @@ pub struct Session {
     bvh_ms: f64,
     heap_peak_bytes: usize,
     heap_retained_bytes: usize,
+    /// Samples per pixel of shaded frames (see [`Session::set_spp`]).
+    spp: Spp,
 }
 
 impl Session {
@@ -106,6 +114,17 @@ impl Session {
     pub fn new(
         mesh: &PolyMesh,
         method: Method,
+        accel: AccelKind,
+        threads: usize,
+    ) -> Result<Session> {
+        Self::with_smooth_angle(mesh, method, SmoothAngle::OFF, accel, threads)
+    }
+
+    /// [`Session::new`] with the edges sharper than `smooth_angle` as creases.
+    pub fn with_smooth_angle(
+        mesh: &PolyMesh,
+        method: Method,
+        smooth_angle: SmoothAngle,
         accel: AccelKind,
         threads: usize,
     ) -> Result<Session> {
@@ -118,7 +137,7 @@ impl Session {
         let heap_before = alloc::current();
         alloc::reset_peak();
         let (prepared, accel_box, bvh_ms) = pool.install(|| -> Result<_> {
-            let prepared = smoothing::prepare(mesh, method)?;
+            let prepared = smoothing::prepare_with(mesh, method, smooth_angle)?;
             let bvh_start = Instant::now();
             let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
                 .map(|t| prepared.mesh.corners(t))
@@ -152,7 +171,14 @@ impl Session {
             bvh_ms,
             heap_peak_bytes,
             heap_retained_bytes,
+            spp: Spp::ONE,
         })
+    }
+
+    /// Samples per pixel of the shaded frames [`Session::render`] makes from now on
+    /// (the TUI's final pass, `--spp`); the G-buffer stays one ray per pixel.
+    pub fn set_spp(&mut self, spp: Spp) {
+        self.spp = spp;
     }
 
     /// What the method made.
@@ -195,6 +221,7 @@ impl Session {
         RenderOptions {
             threads: self.threads(),
             pass,
+            spp: self.spp,
             progress,
             cancel,
         }
@@ -232,7 +259,9 @@ impl Session {
         RunRecord {
             mesh: self.mesh_name.clone(),
             method: p.method.to_string(),
+            smooth_angle: p.smooth_angle.get(),
             accel: self.accel_kind.name().into(),
+            spp: s.spp,
             vertices: p.vertices,
             faces: p.faces,
             triangles: p.triangles(),
@@ -271,12 +300,14 @@ pub fn run(
     cancel: Option<&AtomicBool>,
 ) -> Result<RunOutput> {
     let load_start = record::load_average();
-    let session = Session::new(
+    let mut session = Session::with_smooth_angle(
         mesh,
         cfg.method.unwrap_or(Method::Flat),
+        cfg.smooth_angle,
         cfg.accel,
         cfg.threads,
     )?;
+    session.set_spp(cfg.spp);
     let scene = session.scene(&cfg.scene, cfg.size)?;
     let heap_before = alloc::current();
     alloc::reset_peak();
@@ -463,6 +494,7 @@ reflectivity = 0.2
             threads: 2,
             pass,
             accel: AccelKind::Bvh,
+            ..Default::default()
         }
     }
 

@@ -75,6 +75,8 @@ pub fn measure(job: &MeasureJob) -> Result<Measurement> {
         threads: e.threads,
         pass: Pass::Shaded,
         accel: j.accel,
+        spp: e.spp,
+        smooth_angle: e.smooth_angle,
     };
     let out = flow::run(&mesh, &cfg, None, None)?;
     let mut images = None;

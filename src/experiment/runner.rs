@@ -157,8 +157,14 @@ pub struct Row {
     pub faces_in: usize,
     pub mesh: String,
     pub method: String,
+    /// Smooth angle, degrees (0: off, the paper's rule; absent in older files).
+    #[serde(default)]
+    pub smooth_angle: f32,
     /// `bvh` or `brute-force`.
     pub accel: String,
+    /// Samples per pixel of the shaded image (absent in older files: 1).
+    #[serde(default = "crate::measure::record::one_spp")]
+    pub spp: u32,
     /// Faces and triangles after the method (subdivision multiplies them).
     pub vertices: usize,
     pub faces: usize,
@@ -240,7 +246,9 @@ impl Row {
             faces_in: c.faces_in,
             mesh: spec.name.clone(),
             method: c.job.method.to_string(),
+            smooth_angle: r.smooth_angle,
             accel: r.accel.clone(),
+            spp: r.spp,
             vertices: r.vertices,
             faces: r.faces,
             triangles: r.triangles,

@@ -19,8 +19,14 @@ use crate::error::{Error, Result};
 pub struct RunRecord {
     pub mesh: String,
     pub method: String,
+    /// Smooth angle, degrees (0: off, the paper's rule).
+    #[serde(default)]
+    pub smooth_angle: f32,
     /// `bvh` or `brute-force`.
     pub accel: String,
+    /// Samples per pixel of the shaded image.
+    #[serde(default = "one_spp")]
+    pub spp: u32,
     /// Vertices, polygons and triangles of the mesh as the method left it.
     pub vertices: usize,
     pub faces: usize,
@@ -288,6 +294,11 @@ pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
         rows.push(row.map_err(|e| Error::new(format!("{}: row {}: {e}", path.display(), i + 1)))?);
     }
     Ok(rows)
+}
+
+/// The samples per pixel of rows written before anti-aliasing existed.
+pub fn one_spp() -> u32 {
+    1
 }
 
 #[cfg(test)]

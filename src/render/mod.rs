@@ -6,6 +6,7 @@
 pub mod camera;
 pub mod image_io;
 pub mod integrator;
+pub mod sampling;
 pub mod scene;
 pub mod surface;
 
@@ -17,6 +18,7 @@ use rayon::prelude::*;
 
 use integrator::{Integrator, RayCounts};
 pub use integrator::{GROUND_FACE, NO_FACE};
+pub use sampling::Spp;
 pub use scene::{Scene, SceneFile};
 pub use surface::{MeshSurface, Surface, SurfaceHit};
 
@@ -96,6 +98,8 @@ pub struct RenderStats {
     pub nonfinite_samples: u64,
     pub render_ms: f64,
     pub threads: usize,
+    /// Samples per pixel traced (one for every pass but the shaded one).
+    pub spp: u32,
     /// True when the render stopped early on request.
     pub cancelled: bool,
 }
@@ -113,6 +117,10 @@ pub struct RenderOptions<'a> {
     /// Worker threads; 0 means all cores.
     pub threads: usize,
     pub pass: Pass,
+    /// Samples per pixel of the shaded pass of [`render`] (anti-aliasing). The other
+    /// passes and the G-buffer write raw values that do not average (ids, depths, the
+    /// normals accuracy is measured on), so they trace one ray through each pixel centre.
+    pub spp: Spp,
     /// Called after every tile, from the worker that finished it.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
     /// Checked before every tile; set it to stop the render early.
@@ -124,6 +132,7 @@ impl Default for RenderOptions<'_> {
         RenderOptions {
             threads: 0,
             pass: Pass::Shaded,
+            spp: Spp::ONE,
             progress: None,
             cancel: None,
         }
@@ -169,14 +178,14 @@ pub fn render<S: Surface>(
         .zip(frame.face.par_chunks_mut(band));
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, bands, |ray, n| {
+            run_tiles(scene, opts, opts.spp, bands, |ray, n| {
                 integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
             })
         };
     }
     let stats = match opts.pass {
         Pass::Shaded => per_effects!(fx, tiles),
-        pass => run_tiles(scene, opts, bands, |ray, n| {
+        pass => run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
             let Some((h, _)) = integrator.closest(ray, n) else {
                 return (Vec3::ZERO, NO_FACE);
             };
@@ -293,7 +302,7 @@ pub fn render_gbuffer<S: Surface>(
         .zip(g.face.par_chunks_mut(band));
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, bands, |ray, n| {
+            run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
                 let Some((h, m)) = integrator.closest(ray, n) else {
                     return GPixel {
                         shaded: scene.background,
@@ -320,10 +329,45 @@ pub fn render_gbuffer<S: Surface>(
 
 /// A band of TILE rows of an output image, written pixel by pixel by [`run_tiles`].
 trait Band: Send {
-    type Pixel;
+    type Pixel: Sample;
     /// Write pixel `i` of the band; false when a value was NaN or infinite and was
     /// written as 0 instead.
     fn set(&mut self, i: usize, p: Self::Pixel) -> bool;
+}
+
+/// A pixel value anti-aliasing can combine from several samples.
+trait Sample: Sized {
+    /// The pixel of `samples` (at least one), each with its squared distance from the
+    /// pixel centre.
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self;
+}
+
+/// A shaded colour and polygon: the mean colour (a NaN or infinite sample taken as
+/// black), the polygon of the sample nearest the pixel centre.
+impl Sample for (Vec3, u32) {
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self {
+        let (mut sum, mut count, mut id, mut nearest) = (Vec3::ZERO, 0u32, NO_FACE, f32::INFINITY);
+        for ((c, face), d) in samples {
+            if c.is_finite() {
+                sum += c;
+            }
+            count += 1;
+            if d < nearest {
+                (id, nearest) = (face, d);
+            }
+        }
+        (sum / count.max(1) as f32, id)
+    }
+}
+
+/// G-buffer channels do not average: the sample nearest the centre.
+impl Sample for GPixel {
+    fn combine(samples: impl Iterator<Item = (Self, f32)>) -> Self {
+        samples
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(p, _)| p)
+            .expect("at least one sample")
+    }
 }
 
 /// A value as written, or 0 when it is NaN or infinite (then `ok` turns false).
@@ -370,11 +414,13 @@ impl Band for GBand<'_> {
     }
 }
 
-/// Run `shade` for every pixel centre, tile by tile in parallel, writing each band of
-/// `bands` (TILE rows each, top first) in place.
+/// Run `shade` for every pixel centre (or `spp` stratified samples of every pixel,
+/// combined by [`Sample`]), tile by tile in parallel, writing each band of `bands` (TILE
+/// rows each, top first) in place.
 fn run_tiles<B, I, F>(
     scene: &Scene,
     opts: &RenderOptions,
+    spp: Spp,
     bands: I,
     shade: F,
 ) -> Result<RenderStats>
@@ -408,9 +454,22 @@ where
                     let x1 = (x0 + TILE).min(w);
                     for y in y0..(y0 + TILE).min(h) {
                         for x in x0..x1 {
-                            let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-                            n.primary += 1;
-                            let p = shade(&ray, &mut n);
+                            let p = if spp == Spp::ONE {
+                                let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                                n.primary += 1;
+                                shade(&ray, &mut n)
+                            } else {
+                                let pixel = y as u64 * w as u64 + x as u64;
+                                let n = &mut n;
+                                B::Pixel::combine(sampling::pixel_offsets(spp, pixel).map(
+                                    |(dx, dy)| {
+                                        n.primary += 1;
+                                        let ray = rays.ray(x as f32 + dx, y as f32 + dy);
+                                        let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
+                                        (shade(&ray, n), d)
+                                    },
+                                ))
+                            };
                             if !band.set(((y - y0) * w + x) as usize, p) {
                                 nonfinite += 1;
                             }
@@ -445,6 +504,7 @@ where
     };
     let mut stats = RenderStats {
         threads,
+        spp: spp.get(),
         ..Default::default()
     };
     for (n, nonfinite) in results {
