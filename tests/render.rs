@@ -163,7 +163,7 @@ fn pixels_match_the_papers_equations() {
     let m = mesh::load("builtin:icosphere:4").unwrap();
     let text = "ambient = [0.3, 0.25, 0.2]\n\
         [material]\ncolor = [0.8, 0.6, 0.4]\nka = 0.2\nkd = 0.7\nks = 0.6\nn = 20\n\
-        [[lights]]\nposition = [2.0, 3.0, 4.0]\nintensity = 5.0\ncolor = [1.0, 0.9, 0.8]\n";
+        [[lights]]\nposition = [-3.0, 1.0, 1.0]\nintensity = 5.0\ncolor = [1.0, 0.9, 0.8]\n";
     let (frame, _) = render(&m, text, SIZE, Pass::Shaded);
     let scene = SceneFile::parse(text)
         .unwrap()
@@ -175,7 +175,7 @@ fn pixels_match_the_papers_equations() {
         .collect();
     let bvh = Bvh::build(&tris);
     let rays = scene.camera.rays(SIZE, SIZE);
-    let light_pos = Vec3::new(2.0, 3.0, 4.0) - m.origin.as_vec3();
+    let light_pos = Vec3::new(-3.0, 1.0, 1.0) - m.origin.as_vec3();
     let light_rgb = Vec3::new(1.0, 0.9, 0.8) * 5.0;
     let colour = Vec3::new(0.8, 0.6, 0.4);
     let (ia, ka, kd, ks, n) = (

@@ -100,6 +100,9 @@ pub fn run(opts: Options) -> Result<()> {
     read_terminal(jobs.sender());
     let result = event_loop(&mut terminal, &mut app, &mut jobs);
     ratatui::restore();
+    // restore() leaves the alternate screen and raw mode; the cursor the terminal hid is
+    // shown only when the terminal is dropped, which a signal's early exit must not wait for.
+    let _ = crossterm::execute!(std::io::stdout(), crossterm::cursor::Show);
     if let Some(n) = app.signal {
         eprintln!(
             "lagrt: stopped by signal {n}; the log {} is kept",

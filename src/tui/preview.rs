@@ -74,8 +74,14 @@ impl Preview {
             ),
         };
         let camera = format!(" yaw {:.0} tilt {:.0} ", orbit.yaw_deg, orbit.pitch_deg);
+        // How the preview reaches the terminal, so a user (and the tmux test) can tell a
+        // real-pixel protocol from the half-block fallback.
+        let protocol = self.graphics.as_ref().map_or("halfblocks", |g| {
+            super::graphics::protocol_name(g.protocol())
+        });
         let block = Block::bordered()
             .title(title.unwrap_or_else(|| " Preview ".into()))
+            .title_bottom(Line::from(format!(" preview: {protocol} ")).left_aligned())
             .title_bottom(Line::from(camera).right_aligned());
         let inner = block.inner(area);
         f.render_widget(block, area);
