@@ -1012,3 +1012,24 @@ level = 2
     assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The paper suite renders like the paper's renderer, with reflections: its scene makes
+/// every method cast reflection rays (checked on the first mesh, small).
+#[test]
+fn the_paper_scene_casts_reflection_rays() {
+    let e = lagrt::experiment::Experiment::load(std::path::Path::new("experiments/paper.toml"))
+        .expect("paper.toml loads");
+    let mesh = lagrt::mesh::load(&e.meshes[0].source).unwrap();
+    for method in ["flat", "lagrange-curve:16"] {
+        let cfg = lagrt::flow::RunConfig {
+            method: Some(method.parse().unwrap()),
+            scene: e.scene.clone(),
+            size: Some((24, 24)),
+            threads: 1,
+            ..Default::default()
+        };
+        let out = lagrt::flow::run(&mesh, &cfg, None, None).unwrap();
+        assert!(out.record.rays_reflection > 0, "{method}: {:?}", out.record);
+        assert!(out.record.rays_shadow > 0, "{method}");
+    }
+}
