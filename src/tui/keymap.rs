@@ -12,7 +12,7 @@ pub enum Action {
     Up,
     Down,
     StartFilter,
-    /// A method key 1..=7.
+    /// A method key 1..=8.
     Method(u8),
     /// Step the level N or samples K up (`true`) or down.
     Param(bool),
@@ -53,7 +53,7 @@ const fn ch(c: char) -> KeyCode {
     KeyCode::Char(c)
 }
 
-/// The method key pressed, 1..=7.
+/// The method key pressed, 1..=8.
 fn method_key(code: KeyCode) -> Action {
     match code {
         KeyCode::Char(c @ '1'..='9') => Action::Method(c as u8 - b'0'),
@@ -85,9 +85,9 @@ pub const KEYMAP: &[Binding] = &[
         action: method_key,
     },
     Binding {
-        keys: &[ch('5'), ch('6'), ch('7')],
-        label: "5 6 7",
-        help: "phong, lagrange-quadratic, loop:N",
+        keys: &[ch('5'), ch('6'), ch('7'), ch('8')],
+        label: "5 6 7 8",
+        help: "phong, lagrange-quadratic, loop:N, lagrange-surface",
         action: method_key,
     },
     Binding {

@@ -1,4 +1,4 @@
-//! The method panel: the method keys 1-7 with their level or samples, and the effect
+//! The method panel: the method keys 1-8 with their level or samples, and the effect
 //! switches of the scene. Owns its state and draws itself.
 
 use ratatui::layout::Rect;
@@ -10,20 +10,20 @@ use ratatui::Frame;
 /// The highest subdivision level `+` reaches: each level multiplies faces by four.
 pub const MAX_LEVEL: u32 = 5;
 
-/// The method keys 1-7 and their parameter (level N or samples K).
+/// The method keys 1-8 and their parameter (level N or samples K).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MethodChoice {
-    /// 1..=7.
+    /// 1..=8.
     pub key: u8,
     /// The parameter of each key's method (unused for flat, phong, quadratic).
-    pub params: [u32; 7],
+    pub params: [u32; 8],
 }
 
 impl Default for MethodChoice {
     fn default() -> Self {
         MethodChoice {
             key: 1,
-            params: [0, 1, 1, 16, 0, 0, 1],
+            params: [0, 1, 1, 16, 0, 0, 1, 0],
         }
     }
 }
@@ -39,13 +39,14 @@ impl MethodChoice {
             4 => format!("lagrange-curve:{p}"),
             5 => "phong".into(),
             6 => "lagrange-quadratic".into(),
-            _ => format!("loop:{p}"),
+            7 => format!("loop:{p}"),
+            _ => "lagrange-surface".into(),
         }
     }
 
-    /// Choose method key `key` (1..=7); false for a key without a method.
+    /// Choose method key `key` (1..=8); false for a key without a method.
     pub fn select(&mut self, key: u8) -> bool {
-        let ok = (1..=7).contains(&key);
+        let ok = (1..=8).contains(&key);
         if ok {
             self.key = key;
         }
@@ -151,7 +152,7 @@ mod tests {
     #[test]
     fn levels_and_samples_step_within_their_ranges_and_are_kept_per_method() {
         let mut m = MethodChoice::default();
-        let strings: Vec<String> = (1..=7)
+        let strings: Vec<String> = (1..=8)
             .map(|k| {
                 assert!(m.select(k));
                 m.method_string()
@@ -166,10 +167,11 @@ mod tests {
                 "lagrange-curve:16",
                 "phong",
                 "lagrange-quadratic",
-                "loop:1"
+                "loop:1",
+                "lagrange-surface"
             ]
         );
-        assert!(!m.select(8));
+        assert!(!m.select(9) && !m.select(0));
         m.select(3);
         for _ in 0..10 {
             m.step(true);
