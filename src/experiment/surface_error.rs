@@ -188,20 +188,23 @@ mod tests {
         flow::run(mesh, &cfg, None, None).unwrap().frame
     }
 
+    /// The analytic reference of `mesh` under [`SIDE_VIEW`] and that scene resolved.
+    fn side_view(
+        mesh: &PolyMesh,
+    ) -> (crate::experiment::accuracy::Reference, crate::render::Scene) {
+        let file = SceneFile::parse(SIDE_VIEW).unwrap();
+        let reference =
+            crate::experiment::accuracy::reference(mesh, &file, (SIZE, SIZE), 1).unwrap();
+        let scene = file
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
+        (reference, scene)
+    }
+
     fn errors(source: &str, method: &str) -> SurfaceError {
         let mesh = mesh::load(source).unwrap();
         let analytic = mesh.analytic.unwrap();
-        let reference = crate::experiment::accuracy::reference(
-            &mesh,
-            &SceneFile::parse(SIDE_VIEW).unwrap(),
-            (SIZE, SIZE),
-            1,
-        )
-        .unwrap();
-        let scene = SceneFile::parse(SIDE_VIEW)
-            .unwrap()
-            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
-            .unwrap();
+        let (reference, scene) = side_view(&mesh);
         let rays = scene.camera.rays(SIZE, SIZE);
         let normals = frames(&mesh, method, Pass::Normal);
         let depth = frames(&mesh, method, Pass::Depth);
@@ -243,17 +246,7 @@ mod tests {
     #[test]
     fn identical_masks_have_zero_silhouette_error() {
         let mesh = mesh::load("builtin:icosphere:2").unwrap();
-        let r = crate::experiment::accuracy::reference(
-            &mesh,
-            &SceneFile::parse(SIDE_VIEW).unwrap(),
-            (SIZE, SIZE),
-            1,
-        )
-        .unwrap();
-        let scene = SceneFile::parse(SIDE_VIEW)
-            .unwrap()
-            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
-            .unwrap();
+        let (r, scene) = side_view(&mesh);
         let rays = scene.camera.rays(SIZE, SIZE);
         // The true surface judged against itself: its depth pass gives its own hit points.
         let depth = {
