@@ -6,7 +6,7 @@
 //! file's, so groups that share vertices stay joined; vertices no face uses are dropped.
 //! MTL files are read with tobj.
 
-use std::io::BufRead;
+use std::io::{BufRead, Read};
 use std::path::Path;
 
 use glam::DVec3;
@@ -53,8 +53,28 @@ pub fn load_with_progress(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Re
 
 /// The materials of MTL text.
 pub fn read_mtl(mut reader: impl BufRead) -> std::result::Result<Vec<MeshMaterial>, String> {
-    let (materials, _) = tobj::load_mtl_buf(&mut reader).map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    reader
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    check_colours(&bytes)?;
+    let (materials, _) = tobj::load_mtl_buf(&mut &bytes[..]).map_err(|e| e.to_string())?;
     Ok(materials.iter().map(convert_material).collect())
+}
+
+/// tobj 4.0.5 panics (an `unwrap` in `parse_float3`) on a colour line with fewer than
+/// three numbers, such as `Kd 0.5 0.5`: refuse those lines first, naming them. Found by the
+/// `obj` fuzz target.
+fn check_colours(mtl: &[u8]) -> std::result::Result<(), String> {
+    for (i, line) in String::from_utf8_lossy(mtl).lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+            if words.take(3).count() < 3 {
+                return Err(format!("line {}: `{key}` needs three numbers", i + 1));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Parse OBJ text from `reader` into a checked mesh named `name`; errors start with
@@ -454,5 +474,13 @@ mod tests {
             let wb = m.origin + m.positions[b as usize].as_dvec3();
             assert!((wa - wb).abs().max_element() < 1e-6, "{wa} vs {wb}");
         }
+    }
+
+    /// The `obj` fuzz target's first crash: a colour with two numbers panicked inside tobj.
+    #[test]
+    fn a_short_colour_line_is_an_error_not_a_panic() {
+        let e = read_mtl("newmtl shiny\nKd 0.5 0.5\nNs 40\n".as_bytes()).unwrap_err();
+        assert!(e.contains("line 2") && e.contains("Kd"), "{e}");
+        assert!(read_mtl("newmtl ok\nKd 0.5 0.5 0.5\n".as_bytes()).is_ok());
     }
 }
