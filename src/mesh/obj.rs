@@ -6,7 +6,7 @@
 //! file's, so groups that share vertices stay joined; vertices no face uses are dropped.
 //! MTL files are read with tobj.
 
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 use std::path::Path;
 
 use glam::DVec3;
