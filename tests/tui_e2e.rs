@@ -190,6 +190,11 @@ fn pick_render_and_export_in_tmux() {
     assert!(log.lines().count() > rows.len().min(2));
     tmux.keys(&["q"]);
     wait_dead(&tmux, "q quits the workbench");
+    // tmux may mark the pane dead before it records the exit status: poll for it.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while tmux.format("#{pane_dead_status}").is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
     assert_eq!(tmux.format("#{pane_dead_status}"), "0");
     std::fs::remove_dir_all(&dir).unwrap();
 }
