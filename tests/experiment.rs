@@ -683,6 +683,7 @@ fn measure_gives_the_record_render_gives() {
     for k in a.keys().filter(|k| *k != "cancelled") {
         assert!(header.contains(k), "runs.csv lacks {k}");
     }
+    std::fs::remove_dir_all(png.parent().unwrap()).unwrap();
 }
 
 #[test]
