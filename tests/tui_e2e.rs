@@ -10,6 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+/// The tmux tests take turns: each starts workbenches whose renders race the keys it sends,
+/// and two at once on a 2-core machine make those races flaky.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// A tmux server on its own socket, killed when dropped (also when a check fails).
 struct Tmux {
     socket: String,
@@ -122,6 +126,7 @@ fn tmux_present() -> bool {
 
 #[test]
 fn pick_render_and_export_in_tmux() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !tmux_present() {
         return;
     }
@@ -220,6 +225,7 @@ fn wait_dead(tmux: &Tmux, what: &str) {
 
 #[test]
 fn a_signal_restores_the_terminal_and_keeps_the_log() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !tmux_present() {
         return;
     }
