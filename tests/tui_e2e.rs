@@ -159,8 +159,10 @@ fn pick_render_and_export_in_tmux() {
     });
     // The paper's method: its row.
     tmux.keys(&["4"]);
+    // Idle as well: the status line names the running request as "icosphere:2
+    // lagrange-curve:16" too, which `has_row` alone would take for the finished row.
     let s = tmux.wait_for("lagrange-curve:16", |s| {
-        has_row(s, "icosphere:2", "lagrange-curve:16")
+        has_row(s, "icosphere:2", "lagrange-curve:16") && idle(s)
     });
     assert!(
         has_row(&s, "icosphere:2", "lagrange-curve:16"),
