@@ -240,6 +240,31 @@ impl Session {
             .install(|| self.accel.frame(&self.prepared, scene, &opts))
     }
 
+    /// Render one pass of `scene` and its record: the session's costs with the render's,
+    /// the heap peak of the build or of the render on top of what the session holds
+    /// (whichever is higher), the process's peak resident set and the load average
+    /// before and after the render.
+    pub fn measured(
+        &self,
+        scene: &render::Scene,
+        pass: Pass,
+        progress: Option<&(dyn Fn(Progress) + Sync)>,
+        cancel: Option<&AtomicBool>,
+    ) -> Result<(Frame, RunRecord)> {
+        let load_start = record::load_average();
+        let heap_before = alloc::current();
+        alloc::reset_peak();
+        let (frame, stats) = self.render(scene, pass, progress, cancel)?;
+        let mut record = self.record(scene, &stats);
+        record.heap_peak_bytes = record
+            .heap_peak_bytes
+            .max(alloc::peak().saturating_sub(heap_before) + self.heap_retained_bytes);
+        record.peak_rss_bytes = alloc::peak_rss();
+        record.load_start = load_start;
+        record.load_end = record::load_average();
+        Ok((frame, record))
+    }
+
     /// Render every pass of `scene` at once (see [`render::GBuffer`]).
     pub fn gbuffer(
         &self,
@@ -309,17 +334,9 @@ pub fn run(
     )?;
     session.set_spp(cfg.spp);
     let scene = session.scene(&cfg.scene, cfg.size)?;
-    let heap_before = alloc::current();
-    alloc::reset_peak();
-    let (frame, stats) = session.render(&scene, cfg.pass, progress, cancel)?;
-    let mut record = session.record(&scene, &stats);
-    // The run's peak: the build's, or the render's on top of what the session holds.
-    record.heap_peak_bytes = record
-        .heap_peak_bytes
-        .max(alloc::peak().saturating_sub(heap_before) + session.heap_retained_bytes);
-    record.peak_rss_bytes = alloc::peak_rss();
+    let (frame, mut record) = session.measured(&scene, cfg.pass, progress, cancel)?;
+    // The whole run's load: from before the preparation.
     record.load_start = load_start;
-    record.load_end = record::load_average();
     Ok(RunOutput {
         frame,
         record,

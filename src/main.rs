@@ -9,9 +9,11 @@ use lagrt::accel::bench::{self, BenchConfig, RayKind, RaySource};
 use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
+use lagrt::mesh::topology::EdgeMap;
 use lagrt::method::Method;
 use lagrt::render::{image_io, Pass, SceneFile, Spp};
-use lagrt::smoothing::SmoothAngle;
+use lagrt::smoothing::crease::Creases;
+use lagrt::smoothing::{subdivision, SmoothAngle};
 use lagrt::{mesh, Error, Result};
 
 #[global_allocator]
@@ -104,6 +106,10 @@ enum Command {
         /// Output OBJ file.
         #[arg(long, short)]
         out: PathBuf,
+        /// Smooth by angle, degrees (0..=180; 0 = off): edges sharper than this stay
+        /// sharp creases through every level (and split the patches' vertex normals).
+        #[arg(long, default_value = "0")]
+        smooth_angle: SmoothAngle,
     },
     /// Measure closest-hit ray throughput of the BVH (no shading) and its build time.
     Bench {
@@ -274,9 +280,14 @@ fn run(command: Command) -> Result<()> {
             );
             Ok(())
         }
-        Command::Subdivide { mesh, method, out } => {
+        Command::Subdivide {
+            mesh,
+            method,
+            out,
+            smooth_angle,
+        } => {
             if let Some(params) = method.strip_prefix("lagrange-surface:") {
-                return tessellate_patches(&mesh, params, &out);
+                return tessellate_patches(&mesh, params, smooth_angle, &out);
             }
             let method: Method = method.parse()?;
             let Method::Subdivide {
@@ -292,10 +303,16 @@ fn run(command: Command) -> Result<()> {
                 )));
             };
             let mesh = mesh::load(&mesh)?;
-            let sub = lagrt::smoothing::subdivision::subdivide(&mesh, scheme, levels)?;
+            let creases = Creases::by_angle(&mesh, &EdgeMap::new(&mesh), smooth_angle);
+            let (sub, _) = subdivision::subdivide_creased(&mesh, scheme, levels, creases)?;
             mesh::obj::write(&sub, &out)?;
+            let creased = if smooth_angle.is_off() {
+                String::new()
+            } else {
+                format!(", edges over {smooth_angle} degrees kept sharp")
+            };
             eprintln!(
-                "wrote {}: {} {method}, {} vertices, {} faces",
+                "wrote {}: {} {method}{creased}, {} vertices, {} faces",
                 out.display(),
                 mesh.name,
                 sub.positions.len(),
@@ -572,7 +589,12 @@ impl Printer {
 
 /// `lagrt subdivide --method lagrange-surface:N[:ALPHA]`: the `lagrange-surface` patches of
 /// `mesh` tessellated `N` times, written as OBJ.
-fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result<()> {
+fn tessellate_patches(
+    mesh: &str,
+    params: &str,
+    smooth_angle: SmoothAngle,
+    out: &std::path::Path,
+) -> Result<()> {
     let bad = |why: String| {
         Error::new(format!(
             "subdivide: method 'lagrange-surface:{params}': {why} (expected \
@@ -591,7 +613,7 @@ fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result
         format!("lagrange-surface:{alpha}").parse()?
     };
     let mesh = mesh::load(mesh)?;
-    let prepared = lagrt::smoothing::prepare(&mesh, method)?;
+    let prepared = lagrt::smoothing::prepare_with(&mesh, method, smooth_angle)?;
     let lagrt::smoothing::Field::LagrangeSurface(field) = &prepared.field else {
         return Err(bad("not a patch method".into()));
     };

@@ -590,6 +590,30 @@ fn the_subdivide_command_writes_polygons_in_world_coordinates() {
             "{bad}"
         );
     }
+    // Smooth by angle: the cube's 90-degree edges are creases, so its corners stay put.
+    let corner = |m: &lagrt::mesh::PolyMesh| {
+        m.positions
+            .iter()
+            .any(|p| p.abs().cmpge(Vec3::splat(0.999)).all())
+    };
+    assert!(!corner(&back), "without creases the corners move in");
+    let creased = std::process::Command::new(env!("CARGO_BIN_EXE_lagrt"))
+        .args(["subdivide", "builtin:cube", "-m", "catmull-clark:2"])
+        .args(["--smooth-angle", "30", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&creased.stderr);
+    assert!(creased.status.success(), "{said}");
+    assert!(said.contains("edges over 30 degrees kept sharp"), "{said}");
+    let sharp = lagrt::mesh::load(out.to_str().unwrap()).unwrap();
+    assert_eq!(sharp.face_count(), 96);
+    assert!(corner(&sharp), "creased corners stay at the cube's corners");
+    // Every vertex of a creased cube stays on the cube's surface.
+    assert!(sharp
+        .positions
+        .iter()
+        .all(|p| (p.abs().max_element() - 1.0).abs() < 1e-5));
     let files: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
     assert_eq!(files.len(), 1, "no temporary file left behind");
 }

@@ -180,7 +180,7 @@ fn pick_render_and_export_in_tmux() {
     let mut lines = text.lines();
     let header = lines.next().unwrap();
     assert!(header.starts_with("mesh,method,"), "{header}");
-    for col in ["render_ms", "heap_peak_bytes", "angle_mean_deg"] {
+    for col in ["render_ms", "heap_peak_bytes", "spp", "normal_err_mean_deg"] {
         assert!(header.split(',').any(|c| c == col), "{col} in {header}");
     }
     let rows: Vec<&str> = lines.collect();

@@ -5,7 +5,7 @@
 //! progress and the results. Every change that shows on screen sets [`App::dirty`]: the
 //! loop redraws only then.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use crossterm::event::{Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
@@ -21,7 +21,6 @@ use super::preview::Preview;
 use super::status::{Activity, ExperimentProgress, ProgressView, Status};
 use super::table::{self, Row, Setting, Table};
 use super::worker::{self, Request};
-use crate::experiment::runner::Provenance;
 use crate::method::Method;
 
 /// The experiment `E` runs, relative to the current directory.
@@ -37,8 +36,6 @@ pub struct Settings {
     pub color_mode: ColorMode,
     /// The experiment `E` runs; it writes to `out_dir/<its stem>`.
     pub experiment_file: PathBuf,
-    /// Commit and machine, written into every logged row.
-    pub provenance: Provenance,
 }
 
 impl Default for Settings {
@@ -48,9 +45,16 @@ impl Default for Settings {
             log_path: PathBuf::from(table::LOG_PATH),
             color_mode: ColorMode::from_env(),
             experiment_file: PathBuf::from(PAPER_EXPERIMENT),
-            provenance: Provenance::detect(Path::new(".")),
         }
     }
+}
+
+/// Seconds since 1970, UTC (0 if the clock is before it).
+fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
 }
 
 /// The workbench's state.
@@ -213,6 +217,14 @@ impl App {
                 fx.ground = !fx.ground;
                 self.request()
             }
+            Action::CycleSpp => {
+                self.panel.cycle_spp();
+                self.request()
+            }
+            Action::CycleSmoothAngle => {
+                self.panel.cycle_smooth_angle();
+                self.request()
+            }
             Action::Orbit(deg) => {
                 self.orbit.orbit(deg);
                 self.request()
@@ -323,11 +335,7 @@ impl App {
 
     /// Export the table to `out_dir/session-...csv` and name it in the status line.
     fn export(&mut self) {
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0);
-        match table::export(&self.settings.out_dir, &self.table.rows, now) {
+        match table::export(&self.settings.out_dir, &self.table.rows, unix_now()) {
             Ok(p) => {
                 let n = self.table.rows.len();
                 self.info(format!("exported {n} rows to {}", p.display()));
@@ -371,7 +379,8 @@ impl App {
         // A mesh not loaded yet has no flat row either.
         let baseline = match entry.mesh.get() {
             Some(Ok(l)) => {
-                let setting = Setting::new(&l.mesh.name, (w, h), fx, &self.orbit);
+                let spp = self.panel.spp.get();
+                let setting = Setting::new(&l.mesh.name, (w, h), spp, fx, &self.orbit);
                 self.table.flat_at(&setting).is_none()
             }
             _ => true,
@@ -389,6 +398,8 @@ impl App {
             orbit: self.orbit,
             effects: fx,
             size: (w, h),
+            spp: self.panel.spp,
+            smooth_angle: self.panel.smooth_angle,
             baseline,
         })))
     }
@@ -430,14 +441,8 @@ impl App {
         }
         self.dirty = true;
         let label = active.label.clone();
-        let row = |app: &App, record: &crate::flow::RunRecord, angle: Option<f64>| {
-            Row::new(
-                record,
-                &app.panel.effects,
-                &app.orbit,
-                angle,
-                &app.settings.provenance,
-            )
+        let row = |app: &App, record: crate::flow::RunRecord, normal_err: Option<f64>| {
+            Row::new(record, &app.panel.effects, &app.orbit, normal_err)
         };
         match event {
             W::Coarse { frame, .. } => {
@@ -462,7 +467,7 @@ impl App {
                 });
             }
             W::Baseline { record, .. } => {
-                let r = row(self, &record, None);
+                let r = row(self, record, None);
                 self.log(&r);
                 self.table.add_baseline(r);
             }
@@ -470,16 +475,24 @@ impl App {
                 frame,
                 record,
                 angular_error_deg,
+                prepared,
+                elapsed,
                 ..
             } => {
                 self.preview.current = Some(self.shot(frame, false));
                 self.render = None;
                 self.compare.view = Default::default();
-                let r = row(self, &record, angular_error_deg);
+                let r = row(self, record, angular_error_deg);
                 let r = self.table.push(r).clone();
+                let rec = &r.record;
+                // What this key press waited for, and what the method costs in all.
+                let kept = if prepared { "" } else { ", prepared earlier" };
                 self.info(format!(
-                    "rendered {label} in {:.1} ms ({} triangles)",
-                    r.total_ms, r.triangles
+                    "{label} in {:.0} ms: render {:.1} ms, method total {:.1} ms{kept} ({} triangles)",
+                    elapsed.as_secs_f64() * 1e3,
+                    rec.render_ms,
+                    rec.total_ms,
+                    rec.triangles
                 ));
                 self.log(&r);
             }
@@ -515,8 +528,14 @@ impl App {
 
     /// Append `row` to the running log; a failure goes to the status line.
     fn log(&mut self, row: &Row) {
-        if let Err(e) = table::append_log(&self.settings.log_path, row) {
-            self.error(format!("cannot write the log: {e}"));
+        match table::append_log(&self.settings.log_path, row, unix_now()) {
+            Ok(None) => {}
+            Ok(Some(kept)) => self.info(format!(
+                "{} had older columns: kept as {}, a new log begun",
+                self.settings.log_path.display(),
+                kept.display()
+            )),
+            Err(e) => self.error(format!("cannot write the log: {e}")),
         }
     }
 }
@@ -560,7 +579,6 @@ mod tests {
                 log_path: dir.join("results/tui-log.csv"),
                 color_mode: ColorMode::TrueColor,
                 experiment_file: dir.join("experiments/paper.toml"),
-                ..Settings::default()
             },
             None,
         );
@@ -580,6 +598,7 @@ mod tests {
         let events = Mutex::new(Vec::new());
         worker::run_job(
             req,
+            &mut worker::Sessions::default(),
             &AtomicBool::new(false),
             &|e| events.lock().unwrap().push(e),
             None,
@@ -678,6 +697,10 @@ mod tests {
         assert!(!request(a.handle_key(key('r'))).effects.reflections);
         assert!(!request(a.handle_key(key('t'))).effects.shadow_terminator);
         assert!(!request(a.handle_key(key('g'))).effects.ground);
+        assert_eq!(request(a.handle_key(key('a'))).spp.get(), 4);
+        let creased = request(a.handle_key(key('n')));
+        assert_eq!(creased.smooth_angle.get(), 30.0);
+        assert_eq!(creased.spp.get(), 4);
         let home = request(a.handle_key(key('0'))).orbit;
         assert_eq!(home, Orbit::default());
         let turned = request(a.handle_key(key('l'))).orbit;
@@ -744,11 +767,11 @@ mod tests {
         assert_eq!(a.table.rows.len(), 1);
         let row = &a.table.rows[0];
         assert_eq!(
-            (row.mesh.as_str(), row.method.as_str()),
+            (row.record.mesh.as_str(), row.record.method.as_str()),
             ("builtin:icosphere:1", "phong")
         );
-        assert!(row.total_increase_pct.is_some());
-        assert!(row.angle_mean_deg.is_some());
+        assert!(row.versus.total_increase_pct.is_some());
+        assert!(row.versus.normal_err_mean_deg.is_some());
         assert!(a.preview.current.as_ref().is_some_and(|s| !s.coarse));
         let log = std::fs::read_to_string(&a.settings.log_path).unwrap();
         assert_eq!(log.lines().count(), 3, "header, baseline, phong: {log}");
@@ -774,7 +797,7 @@ mod tests {
         let last = a.handle_key(key('1'));
         drive(&mut a, &mut jobs, last, |a| a.render.is_none());
         assert_eq!(a.table.rows.len(), 1, "only the newest request lands");
-        assert_eq!(a.table.rows[0].method, "flat");
+        assert_eq!(a.table.rows[0].record.method, "flat");
         let _ = std::fs::remove_dir_all(a.settings.log_path.parent().unwrap().parent().unwrap());
     }
 

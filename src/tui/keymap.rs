@@ -20,6 +20,10 @@ pub enum Action {
     ToggleReflections,
     ToggleTerminator,
     ToggleGround,
+    /// Samples per pixel: 1, 4, 16.
+    CycleSpp,
+    /// Smooth by angle: off, 30, 60 degrees.
+    CycleSmoothAngle,
     /// Orbit by this many degrees of yaw.
     Orbit(f32),
     /// Tilt by this many degrees of pitch.
@@ -106,6 +110,18 @@ pub const KEYMAP: &[Binding] = &[
             KeyCode::Char('t') => Action::ToggleTerminator,
             _ => Action::ToggleGround,
         },
+    },
+    Binding {
+        keys: &[ch('a')],
+        label: "a",
+        help: "anti-aliasing: 1, 4 or 16 samples per pixel",
+        action: |_| Action::CycleSpp,
+    },
+    Binding {
+        keys: &[ch('n')],
+        label: "n",
+        help: "smooth by angle: off, 30 or 60 degrees (creases)",
+        action: |_| Action::CycleSmoothAngle,
     },
     Binding {
         keys: &[ch('h'), KeyCode::Left, ch('l'), KeyCode::Right],
@@ -237,6 +253,8 @@ mod tests {
         assert_eq!(action(ch('g')), Some(Action::ToggleGround));
         assert_eq!(action(ch('K')), Some(Action::Tilt(ORBIT_STEP_DEG)));
         assert_eq!(action(KeyCode::Left), Some(Action::Orbit(-ORBIT_STEP_DEG)));
+        assert_eq!(action(ch('a')), Some(Action::CycleSpp));
+        assert_eq!(action(ch('n')), Some(Action::CycleSmoothAngle));
         assert_eq!(action(ch('x')), None);
     }
 }

@@ -7,6 +7,9 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Paragraph};
 use ratatui::Frame;
 
+use crate::render::Spp;
+use crate::smoothing::SmoothAngle;
+
 /// The highest subdivision level `+` reaches: each level multiplies faces by four.
 pub const MAX_LEVEL: u32 = 5;
 
@@ -107,14 +110,52 @@ fn on_off(b: bool) -> &'static str {
     }
 }
 
+/// The samples per pixel `a` steps through.
+pub const SPP_STEPS: [u32; 3] = [1, 4, 16];
+/// The smooth angles `n` steps through, degrees (0: off, the paper's rule).
+pub const SMOOTH_ANGLE_STEPS: [f32; 3] = [0.0, 30.0, 60.0];
+
 /// The panel component.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct MethodPanel {
     pub choice: MethodChoice,
     pub effects: Effects,
+    /// Samples per pixel of the full render (the coarse preview takes one).
+    pub spp: Spp,
+    /// Edges sharper than this are creases.
+    pub smooth_angle: SmoothAngle,
+}
+
+impl Default for MethodPanel {
+    fn default() -> Self {
+        MethodPanel {
+            choice: MethodChoice::default(),
+            effects: Effects::default(),
+            spp: Spp::ONE,
+            smooth_angle: SmoothAngle::OFF,
+        }
+    }
+}
+
+/// The step after `now` in `steps`, round; the first when `now` is none of them.
+fn next_step<T: PartialEq + Copy>(steps: &[T], now: T) -> T {
+    let i = steps.iter().position(|&s| s == now).map_or(0, |i| i + 1);
+    steps[i % steps.len()]
 }
 
 impl MethodPanel {
+    /// The next samples per pixel: 1, 4, 16, then 1 again.
+    pub fn cycle_spp(&mut self) {
+        let n = next_step(&SPP_STEPS, self.spp.get());
+        self.spp = Spp::new(n).expect("the steps lie in Spp's range");
+    }
+
+    /// The next smooth angle: off, 30, 60 degrees, then off again.
+    pub fn cycle_smooth_angle(&mut self) {
+        let d = next_step(&SMOOTH_ANGLE_STEPS, self.smooth_angle.get());
+        self.smooth_angle = SmoothAngle::degrees(d).expect("the steps lie in 0..=180");
+    }
+
     /// Draw the method, the switches and the zoom.
     pub fn draw(&self, f: &mut Frame, area: Rect, zoom: f32) {
         let fx = &self.effects;
@@ -136,7 +177,15 @@ impl MethodPanel {
                 on_off(fx.shadow_terminator),
                 on_off(fx.ground)
             )),
-            Line::raw(format!("zoom {zoom:.2}")),
+            Line::raw(format!(
+                "spp {}  angle {}  zoom {zoom:.2}",
+                self.spp.get(),
+                if self.smooth_angle.is_off() {
+                    "off".to_string()
+                } else {
+                    format!("{}°", self.smooth_angle)
+                }
+            )),
         ];
         f.render_widget(
             Paragraph::new(lines).block(Block::bordered().title(" Method ")),
@@ -148,6 +197,25 @@ impl MethodPanel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn samples_and_smooth_angles_cycle_through_their_steps() {
+        let mut p = MethodPanel::default();
+        let spp: Vec<u32> = (0..4)
+            .map(|_| {
+                p.cycle_spp();
+                p.spp.get()
+            })
+            .collect();
+        assert_eq!(spp, [4, 16, 1, 4]);
+        let angles: Vec<f32> = (0..4)
+            .map(|_| {
+                p.cycle_smooth_angle();
+                p.smooth_angle.get()
+            })
+            .collect();
+        assert_eq!(angles, [30.0, 60.0, 0.0, 30.0]);
+    }
 
     #[test]
     fn levels_and_samples_step_within_their_ranges_and_are_kept_per_method() {

@@ -36,67 +36,70 @@ fn columns(width: u16) -> Vec<Column> {
             header: "mesh",
             width: name_w,
             cell: |r| {
-                r.mesh
-                    .strip_prefix("builtin:")
-                    .unwrap_or(&r.mesh)
-                    .to_string()
+                let m = &r.record.mesh;
+                m.strip_prefix("builtin:").unwrap_or(m).to_string()
             },
         },
         Column {
             header: "method",
             width: method_w,
-            cell: |r| r.method.clone(),
+            cell: |r| r.record.method.clone(),
         },
     ];
     if wide {
         cols.push(Column {
             header: "faces",
             width: 7,
-            cell: |r| r.faces.to_string(),
+            cell: |r| r.record.faces.to_string(),
         });
     }
     cols.push(Column {
         header: "tris",
         width: 7,
-        cell: |r| r.triangles.to_string(),
+        cell: |r| r.record.triangles.to_string(),
     });
     if wide {
         cols.push(Column {
             header: "prep ms",
             width: 8,
-            cell: |r| format!("{:.1}", r.prepare_ms),
+            cell: |r| format!("{:.1}", r.record.prepare_ms),
         });
         cols.push(Column {
             header: "bvh ms",
             width: 8,
-            cell: |r| format!("{:.1}", r.bvh_ms),
+            cell: |r| format!("{:.1}", r.record.bvh_ms),
+        });
+        cols.push(Column {
+            header: "spp",
+            width: 3,
+            cell: |r| r.record.spp.to_string(),
         });
     }
     cols.extend([
         Column {
             header: if wide { "render ms" } else { "rend ms" },
             width: if wide { 9 } else { 8 },
-            cell: |r| format!("{:.1}", r.render_ms),
+            cell: |r| format!("{:.1}", r.record.render_ms),
         },
         Column {
             header: "heap",
             width: 9,
-            cell: |r| human_bytes(r.heap_peak_bytes),
+            cell: |r| human_bytes(r.record.heap_peak_bytes),
         },
         Column {
             header: "+time",
             width: 7,
-            cell: |r| opt(r.total_increase_pct, pct),
+            cell: |r| opt(r.versus.total_increase_pct, pct),
         },
         Column {
             header: "+heap",
             width: 7,
-            cell: |r| opt(r.heap_peak_increase_pct, pct),
+            cell: |r| opt(r.versus.heap_peak_increase_pct, pct),
         },
         Column {
             header: if wide { "err deg" } else { "err" },
             width: if wide { 7 } else { 5 },
-            cell: |r| opt(r.angle_mean_deg, |v| format!("{v:.2}")),
+            cell: |r| opt(r.versus.normal_err_mean_deg, |v| format!("{v:.2}")),
         },
     ]);
     cols

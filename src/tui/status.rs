@@ -173,20 +173,25 @@ pub fn draw_gauge(
             ..
         }) => {
             let stage = match p.stage {
-                Stage::Coarse => "coarse",
-                Stage::Baseline => "flat baseline",
-                Stage::Full => "full",
-                Stage::Error => "normal error",
+                Stage::Prepare => "",
+                Stage::Coarse => " coarse",
+                Stage::Baseline => " flat baseline",
+                Stage::Full => " full",
+                Stage::Error => " normal error",
             };
             let ratio = p.done as f64 / p.total.max(1) as f64;
-            let text = if p.total == 0 {
+            // No tile yet: a stage starting, or the mesh loading and the method's (or the
+            // baseline's) preparation and BVH build, which a kept session skips.
+            let text = if p.total == 0 && p.stage != Stage::Prepare {
+                format!("{label}{stage}: starting  (Esc cancels)")
+            } else if p.total == 0 {
                 format!(
-                    "{label} {stage}: preparing and building the BVH  {:.1} s  (Esc cancels)",
+                    "{label}{stage}: preparing the mesh and building its BVH  {:.1} s  (Esc cancels)",
                     p.elapsed.as_secs_f64()
                 )
             } else {
                 format!(
-                    "{label} {stage} {:.0}%  {:.2} Mrays/s  {:.1} s  (Esc cancels)",
+                    "{label}{stage} {:.0}%  {:.2} Mrays/s  {:.1} s  (Esc cancels)",
                     ratio * 100.0,
                     p.rays_per_second / 1e6,
                     p.elapsed.as_secs_f64()

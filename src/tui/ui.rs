@@ -113,7 +113,7 @@ mod tests {
         });
         app.panel.choice.key = 5;
         let mut flat = row("builtin:icosphere:2", "flat", 10.0, 40_000);
-        flat.angle_mean_deg = Some(4.12);
+        flat.versus.normal_err_mean_deg = Some(4.12);
         app.table.push(flat);
         app.table
             .push(row("builtin:icosphere:2", "phong", 12.5, 52_000));
@@ -129,7 +129,9 @@ mod tests {
             false,
             ColorMode::Palette256,
         ));
-        app.status.text = "rendered icosphere:2 phong in 12.5 ms (320 triangles)".into();
+        app.status.text =
+            "icosphere:2 phong in 31 ms: render 10.5 ms, method total 12.5 ms (320 triangles)"
+                .into();
         app
     }
 

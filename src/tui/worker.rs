@@ -1,4 +1,5 @@
-//! The background render job: one thread that runs [`flow::run`] for the newest request.
+//! The background render job: one thread that renders the newest request from a kept
+//! [`Session`] of its mesh and method, preparing one only when none is kept.
 //!
 //! A new request replaces a pending one and cancels the running one through its
 //! `AtomicBool`; results, progress and errors go to a sink as [`Event`]s (the jobs'
@@ -14,10 +15,11 @@ use super::camera::Orbit;
 use super::meshes::LazyMesh;
 use super::method_panel::Effects;
 use super::scene::scene;
-use crate::flow::{self, RunConfig, RunRecord};
-use crate::mesh::PolyMesh;
+use crate::flow::{AccelKind, RunRecord, Session};
+use crate::mesh::{Analytic, PolyMesh};
 use crate::method::Method;
-use crate::render::{Frame, Pass, GROUND_FACE, NO_FACE};
+use crate::render::{self, Frame, GBuffer, Pass, Spp, GROUND_FACE, NO_FACE};
+use crate::smoothing::SmoothAngle;
 use crate::Result;
 
 /// The divisor of the coarse preview's resolution.
@@ -35,20 +37,12 @@ pub struct Request {
     pub effects: Effects,
     /// The full size: the pane in pixels.
     pub size: (u32, u32),
+    /// Samples per pixel of the full render and the baseline (the coarse preview takes one).
+    pub spp: Spp,
+    /// Edges sharper than this are creases.
+    pub smooth_angle: SmoothAngle,
     /// Also render flat at the same settings (for the table's increase over flat).
     pub baseline: bool,
-}
-
-impl Request {
-    /// The flow's configuration of this request for the loaded `mesh`.
-    pub fn config(&self, mesh: &PolyMesh) -> RunConfig {
-        RunConfig {
-            method: Some(self.method),
-            scene: scene(mesh, &self.orbit, &self.effects),
-            size: Some(self.size),
-            ..Default::default()
-        }
-    }
 }
 
 /// A gate a job waits at before it renders, opened by whoever holds it: tests use it to
@@ -88,6 +82,8 @@ pub type Sink = Box<dyn Fn(Event) + Send + Sync>;
 /// Which part of a job a progress event belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
+    /// Loading the mesh, preparing it with the method and building its BVH.
+    Prepare,
     Coarse,
     Baseline,
     Full,
@@ -112,12 +108,16 @@ pub enum Event {
     /// The flat render of the same settings finished.
     Baseline { id: u64, record: RunRecord },
     /// The full render finished; `angular_error_deg` is set where the mesh has an analytic
-    /// surface.
+    /// surface; `prepared` is false when a kept session had the mesh prepared already (the
+    /// record's preparation and build times are then those of that earlier request).
     Finished {
         id: u64,
         frame: Frame,
         record: RunRecord,
         angular_error_deg: Option<f64>,
+        prepared: bool,
+        /// From the job's start to its end: what the user waited.
+        elapsed: Duration,
     },
     /// The request stopped on a cancel or a newer request.
     Cancelled { id: u64 },
@@ -226,6 +226,7 @@ impl Drop for Worker {
 
 /// The thread body: take the newest request, run it, repeat until shut down.
 fn serve(shared: &Shared, sink: &(dyn Fn(Event) + Sync), gate: Option<&Gate>) {
+    let mut sessions = Sessions::default();
     loop {
         let (req, cancel) = {
             let mut slot = shared.lock();
@@ -244,16 +245,83 @@ fn serve(shared: &Shared, sink: &(dyn Fn(Event) + Sync), gate: Option<&Gate>) {
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
-        run_job(&req, &cancel, sink, gate);
+        run_job(&req, &mut sessions, &cancel, sink, gate);
         shared.lock().running = None;
     }
 }
 
-/// Run one request to its end: load the mesh if needed, coarse preview, flat baseline if
-/// asked, the full render, then the error against the analytic surface. Sends every step
-/// through `send`; waits at `gate` (if any) after its first progress event.
+/// The sessions the worker keeps between requests: the method's and flat's (the
+/// baseline), so an orbit, a resize or a switch of the effects renders again without
+/// preparing the mesh or building its BVH again. Two at most, the older dropped first.
+#[derive(Default)]
+pub struct Sessions {
+    kept: Vec<Kept>,
+    /// Sessions built so far.
+    builds: u64,
+}
+
+struct Kept {
+    mesh: Arc<PolyMesh>,
+    method: Method,
+    smooth_angle: SmoothAngle,
+    session: Session,
+}
+
+impl Sessions {
+    /// How many sessions are kept at most.
+    const KEEP: usize = 2;
+
+    /// The session of `method` on `mesh`; `build` is called (and the session built) only
+    /// when none is kept.
+    fn get(
+        &mut self,
+        mesh: &Arc<PolyMesh>,
+        method: Method,
+        smooth_angle: SmoothAngle,
+        build: impl FnOnce(),
+    ) -> Result<&mut Session> {
+        let found = self.kept.iter().position(|k| {
+            Arc::ptr_eq(&k.mesh, mesh) && k.method == method && k.smooth_angle == smooth_angle
+        });
+        let kept = match found {
+            Some(i) => self.kept.remove(i),
+            None => {
+                build();
+                self.builds += 1;
+                // Drop what goes before building, so two old sessions and the new one
+                // are never held at once.
+                self.kept.truncate(Self::KEEP - 1);
+                Kept {
+                    mesh: Arc::clone(mesh),
+                    method,
+                    smooth_angle,
+                    session: Session::with_smooth_angle(
+                        mesh,
+                        method,
+                        smooth_angle,
+                        AccelKind::Bvh,
+                        0,
+                    )?,
+                }
+            }
+        };
+        self.kept.insert(0, kept);
+        Ok(&mut self.kept[0].session)
+    }
+
+    /// How many sessions were built (each a preparation and a BVH build).
+    pub fn builds(&self) -> u64 {
+        self.builds
+    }
+}
+
+/// Run one request to its end: load the mesh if needed, prepare it (unless a kept
+/// session has it), coarse preview, flat baseline if asked, the full render, then the
+/// error against the analytic surface. Sends every step through `send`; waits at `gate`
+/// (if any) after its first progress event.
 pub fn run_job(
     req: &Request,
+    sessions: &mut Sessions,
     cancel: &AtomicBool,
     send: &(dyn Fn(Event) + Sync),
     gate: Option<&Gate>,
@@ -261,15 +329,18 @@ pub fn run_job(
     let id = req.id;
     let start = Instant::now();
     let stopped = || cancel.load(Ordering::Relaxed);
-    let outcome = (|| -> Result<Option<Event>> {
+    let progress = |stage, done, total, rays_per_second| {
         send(Event::Progress {
             id,
-            stage: Stage::Coarse,
-            done: 0,
-            total: 0,
-            rays_per_second: 0.0,
-            elapsed: Duration::ZERO,
-        });
+            stage,
+            done,
+            total,
+            rays_per_second,
+            elapsed: start.elapsed(),
+        })
+    };
+    let outcome = (|| -> Result<Option<Event>> {
+        progress(Stage::Prepare, 0, 0, 0.0);
         let mesh = match req.mesh.load() {
             Ok(l) => Arc::clone(&l.mesh),
             Err(e) => return Err(crate::Error::new(e.clone())),
@@ -280,49 +351,59 @@ pub fn run_job(
         if stopped() {
             return Ok(None);
         }
-        let config = req.config(&mesh);
-        let stage =
-            |cfg: &RunConfig, which: Stage| stage(&mesh, id, cfg, which, start, cancel, send);
+        let file = scene(&mesh, &req.orbit, &req.effects);
+        let mut prepared = false;
+        let session = sessions.get(&mesh, req.method, req.smooth_angle, || {
+            prepared = true;
+            progress(Stage::Prepare, 0, 0, 0.0);
+        })?;
         let (w, h) = req.size;
-        let coarse = RunConfig {
-            size: Some(((w / COARSE_DIVISOR).max(1), (h / COARSE_DIVISOR).max(1))),
-            ..config.clone()
-        };
-        let out = stage(&coarse, Stage::Coarse)?;
-        if stopped() || out.record.cancelled {
+        let coarse = session.scene(
+            &file,
+            Some(((w / COARSE_DIVISOR).max(1), (h / COARSE_DIVISOR).max(1))),
+        )?;
+        let full = session.scene(&file, Some(req.size))?;
+        session.set_spp(Spp::ONE);
+        let (frame, record) = render(session, &coarse, Stage::Coarse, cancel, &progress)?;
+        if stopped() || record.cancelled {
             return Ok(None);
         }
-        send(Event::Coarse {
-            id,
-            frame: out.frame,
-        });
+        send(Event::Coarse { id, frame });
         if req.baseline && req.method != Method::Flat {
-            let flat = RunConfig {
-                method: Some(Method::Flat),
-                ..config.clone()
-            };
-            let out = stage(&flat, Stage::Baseline)?;
-            if stopped() || out.record.cancelled {
+            let flat = sessions.get(&mesh, Method::Flat, req.smooth_angle, || {
+                progress(Stage::Prepare, 0, 0, 0.0)
+            })?;
+            flat.set_spp(req.spp);
+            let (_, record) = render(flat, &full, Stage::Baseline, cancel, &progress)?;
+            if stopped() || record.cancelled {
                 return Ok(None);
             }
-            send(Event::Baseline {
-                id,
-                record: out.record,
-            });
+            send(Event::Baseline { id, record });
         }
-        let full = stage(&config, Stage::Full)?;
-        if stopped() || full.record.cancelled {
+        let session = sessions.get(&mesh, req.method, req.smooth_angle, || {})?;
+        session.set_spp(req.spp);
+        let (frame, record) = render(session, &full, Stage::Full, cancel, &progress)?;
+        if stopped() || record.cancelled {
             return Ok(None);
         }
-        let angular_error_deg = angular_error(&mesh, &config, &|cfg| stage(cfg, Stage::Error))?;
-        if stopped() {
-            return Ok(None);
-        }
+        progress(Stage::Error, 0, 1, 0.0);
+        let angular_error_deg = match mesh.analytic {
+            Some(analytic) => {
+                let (g, stats) = session.gbuffer(&full, None, Some(cancel))?;
+                if stopped() || stats.cancelled {
+                    return Ok(None);
+                }
+                angular_error(&g, &full, &analytic)
+            }
+            None => None,
+        };
         Ok(Some(Event::Finished {
             id,
-            frame: full.frame,
-            record: full.record,
+            frame,
+            record,
             angular_error_deg,
+            prepared,
+            elapsed: start.elapsed(),
         }))
     })();
     send(match outcome {
@@ -332,28 +413,18 @@ pub fn run_job(
     });
 }
 
-/// One flow run with progress events: one as it starts, then one per tile.
-fn stage(
-    mesh: &PolyMesh,
-    id: u64,
-    cfg: &RunConfig,
+/// One measured render of `scene` with a progress event as it starts and one per tile.
+fn render(
+    session: &Session,
+    scene: &render::Scene,
     stage: Stage,
-    job_start: Instant,
     cancel: &AtomicBool,
-    send: &(dyn Fn(Event) + Sync),
-) -> Result<flow::RunOutput> {
-    let event = |done, total, rays_per_second| Event::Progress {
-        id,
-        stage,
-        done,
-        total,
-        rays_per_second,
-        elapsed: job_start.elapsed(),
-    };
-    send(event(0, 0, 0.0));
-    // The rate counts from the first finished tile: preparation and the BVH come before.
+    progress: &(dyn Fn(Stage, usize, usize, f64) + Sync),
+) -> Result<(Frame, RunRecord)> {
+    progress(stage, 0, 0, 0.0);
+    // The rate counts from the first finished tile.
     let first: Mutex<Option<(Instant, u64)>> = Mutex::new(None);
-    let progress = |p: crate::render::Progress| {
+    let tile = |p: crate::render::Progress| {
         let (t0, r0) = *first
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -364,60 +435,36 @@ fn stage(
         } else {
             0.0
         };
-        send(event(p.tiles_done, p.tiles_total, rate))
+        progress(stage, p.tiles_done, p.tiles_total, rate)
     };
-    flow::run(mesh, cfg, Some(&progress), Some(cancel))
+    session.measured(scene, Pass::Shaded, Some(&tile), Some(cancel))
 }
 
-/// The mean angle, in degrees, between the shading normal at each pixel's hit (the normal
-/// pass) and the analytic surface's normal at the closest point to that hit (the hit from
-/// the depth pass), over the pixels that see the mesh. `None` without an analytic surface.
-fn angular_error(
-    mesh: &PolyMesh,
-    config: &RunConfig,
-    run: &dyn Fn(&RunConfig) -> Result<flow::RunOutput>,
-) -> Result<Option<f64>> {
-    let Some(analytic) = mesh.analytic else {
-        return Ok(None);
-    };
-    let pass = |pass| RunConfig {
-        pass,
-        ..config.clone()
-    };
-    let normals = run(&pass(Pass::Normal))?;
-    let depth = run(&pass(Pass::Depth))?;
-    if normals.record.cancelled || depth.record.cancelled {
-        return Ok(None);
-    }
-    let mut scene = config
-        .scene
-        .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)?;
-    let (w, h) = (normals.frame.width, normals.frame.height);
-    (scene.width, scene.height) = (w, h);
-    let rays = scene.camera.rays(w, h);
+/// The mean angle, in degrees, between the shading normal at each pixel's hit and the
+/// analytic surface's normal at the closest point to that hit, over the pixels that see
+/// the mesh. `None` when no pixel does.
+fn angular_error(g: &GBuffer, scene: &render::Scene, analytic: &Analytic) -> Option<f64> {
+    let rays = scene.camera.rays(g.width, g.height);
     let (mut sum, mut n) = (0.0f64, 0usize);
-    for y in 0..h {
-        for x in 0..w {
-            let i = (y * w + x) as usize;
-            let face = normals.frame.face[i];
-            if face == NO_FACE || face == GROUND_FACE {
-                continue;
-            }
-            let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-            let d = ray.d.as_dvec3();
-            let p = ray.o.as_dvec3() + d * depth.frame.rgb[i].x as f64;
-            let (_, mut truth) = analytic.closest_point(p);
-            if truth.dot(-d) < 0.0 {
-                truth = -truth;
-            }
-            let Some(ns) = normals.frame.rgb[i].as_dvec3().try_normalize() else {
-                continue;
-            };
-            sum += ns.dot(truth).clamp(-1.0, 1.0).acos().to_degrees();
-            n += 1;
+    for (i, &face) in g.face.iter().enumerate() {
+        if face == NO_FACE || face == GROUND_FACE {
+            continue;
         }
+        let (x, y) = (i as u32 % g.width, i as u32 / g.width);
+        let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+        let d = ray.d.as_dvec3();
+        let p = ray.o.as_dvec3() + d * g.depth[i] as f64;
+        let (_, mut truth) = analytic.closest_point(p);
+        if truth.dot(-d) < 0.0 {
+            truth = -truth;
+        }
+        let Some(ns) = g.normal[i].as_dvec3().try_normalize() else {
+            continue;
+        };
+        sum += ns.dot(truth).clamp(-1.0, 1.0).acos().to_degrees();
+        n += 1;
     }
-    Ok((n > 0).then(|| sum / n as f64))
+    (n > 0).then(|| sum / n as f64)
 }
 
 #[cfg(test)]
@@ -434,6 +481,8 @@ mod tests {
             orbit: Orbit::default(),
             effects: Effects::default(),
             size,
+            spp: Spp::ONE,
+            smooth_angle: SmoothAngle::OFF,
             baseline: true,
         }
     }
@@ -472,9 +521,14 @@ mod tests {
     }
 
     fn run(req: &Request) -> Vec<Event> {
+        run_with(req, &mut Sessions::default())
+    }
+
+    fn run_with(req: &Request, sessions: &mut Sessions) -> Vec<Event> {
         let events = Mutex::new(Vec::new());
         run_job(
             req,
+            sessions,
             &AtomicBool::new(false),
             &|e| events.lock().unwrap().push(e),
             None,
@@ -520,15 +574,91 @@ mod tests {
         assert!(err < 0.8 * flat_err, "phong {err} vs flat {flat_err}");
     }
 
+    fn finished(events: &[Event]) -> (&Frame, &RunRecord, Option<f64>, bool) {
+        match events.last() {
+            Some(Event::Finished {
+                frame,
+                record,
+                angular_error_deg,
+                prepared,
+                ..
+            }) => (frame, record, *angular_error_deg, *prepared),
+            _ => panic!("no finished render: {events:?}"),
+        }
+    }
+
     #[test]
     fn flat_normals_of_a_fine_sphere_are_closer_than_of_a_coarse_one() {
-        let err = |source: &str| {
-            let mesh = mesh::load(source).unwrap();
-            let config = request(1, "flat", (24, 24)).config(&mesh);
-            let run = |cfg: &RunConfig| flow::run(&mesh, cfg, None, None);
-            angular_error(&mesh, &config, &run).unwrap().unwrap()
+        let err = |source: &'static str| {
+            let req = Request {
+                mesh: Arc::new(LazyMesh::new(move || mesh::load(source))),
+                ..request(1, "flat", (24, 24))
+            };
+            finished(&run(&req)).2.unwrap()
         };
         assert!(err("builtin:icosphere:3") < err("builtin:icosphere:1"));
+    }
+
+    #[test]
+    fn after_an_orbit_or_a_switch_back_to_flat_only_a_render_runs() {
+        let preparing = |events: &[Event]| {
+            events
+                .iter()
+                .filter(|e| {
+                    matches!(
+                        e,
+                        Event::Progress {
+                            stage: Stage::Prepare,
+                            ..
+                        }
+                    )
+                })
+                .count()
+        };
+        let mut sessions = Sessions::default();
+        let first = request(1, "phong", (32, 24));
+        let events = run_with(&first, &mut sessions);
+        let (_, record, _, prepared) = finished(&events);
+        assert!(prepared);
+        // As the job starts, then building phong and flat.
+        assert_eq!(preparing(&events), 3);
+        // Phong and its flat baseline.
+        assert_eq!(sessions.builds(), 2);
+        let orbit = Orbit {
+            yaw_deg: first.orbit.yaw_deg + 15.0,
+            ..first.orbit
+        };
+        let second = Request {
+            id: 2,
+            orbit,
+            ..first.clone()
+        };
+        let events = run_with(&second, &mut sessions);
+        let (_, again, _, prepared) = finished(&events);
+        assert!(!prepared);
+        assert_eq!(sessions.builds(), 2, "an orbit prepares nothing");
+        // One preparing event as the job starts, none for a build.
+        assert_eq!(preparing(&events), 1);
+        // The same session: the same preparation and build, another view.
+        assert_eq!(
+            (again.prepare_ms, again.bvh_ms),
+            (record.prepare_ms, record.bvh_ms)
+        );
+        assert_ne!(again.rays_shadow, record.rays_shadow);
+        let back_to_flat = Request {
+            id: 3,
+            method: Method::Flat,
+            ..second.clone()
+        };
+        assert!(!finished(&run_with(&back_to_flat, &mut sessions)).3);
+        assert_eq!(sessions.builds(), 2, "the baseline's flat session is kept");
+        let other = Request {
+            id: 4,
+            method: "lagrange-curve:8".parse().unwrap(),
+            ..second
+        };
+        assert!(finished(&run_with(&other, &mut sessions)).3);
+        assert_eq!(sessions.builds(), 3);
     }
 
     #[test]
