@@ -134,11 +134,13 @@ enum Command {
         stats: Option<StatsFormat>,
     },
     /// Run experiments: `experiment FILE.toml`, `experiment all` (every file in
-    /// experiments/ into results/<stem>/), or `experiment merge DIR... --out DIR`.
+    /// experiments/ into results/<stem>/), `experiment merge DIR... --out DIR`, or
+    /// `experiment compare COMMITTED RERUN` (how well a rerun reproduces the time table).
     Experiment {
-        /// An experiment file (TOML), `all`, or `merge`.
+        /// An experiment file (TOML), `all`, `merge` or `compare`.
         target: String,
-        /// With `merge`: the result folders of the shards to join.
+        /// With `merge`: the result folders of the shards to join; with `compare`: the
+        /// committed folder and the rerun's.
         dirs: Vec<PathBuf>,
         /// Output folder (default results/<file stem>; required for merge).
         #[arg(long)]
@@ -447,9 +449,20 @@ fn run_experiments(
         );
         return Ok(());
     }
+    if target == "compare" {
+        let [committed, rerun] = dirs else {
+            return Err(Error::new(
+                "experiment compare: name two result folders: COMMITTED RERUN",
+            ));
+        };
+        let s = experiment::stability::compare(committed, rerun)?;
+        println!("{s}");
+        return Ok(());
+    }
     if !dirs.is_empty() {
         return Err(Error::new(format!(
-            "experiment {target}: unexpected extra arguments (only merge takes folders)"
+            "experiment {target}: unexpected extra arguments (only merge and compare take \
+             folders)"
         )));
     }
     let files: Vec<PathBuf> = if target == "all" {

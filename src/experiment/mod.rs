@@ -11,6 +11,7 @@ pub mod process;
 pub mod report;
 pub mod runner;
 pub mod spec;
+pub mod stability;
 pub mod surface_error;
 pub mod tables;
 
