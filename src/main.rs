@@ -165,19 +165,18 @@ enum Command {
     },
 }
 
+/// `WxH` for `--size`, under the same caps as a scene file's `width` and `height`.
 fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("size '{s}' must be WxH, for example 512x512"))?;
-    let p = |v: &str| -> std::result::Result<u32, String> {
-        match v.parse::<u32>() {
-            Ok(n) if (1..=16384).contains(&n) => Ok(n),
-            _ => Err(format!(
-                "size '{s}': '{v}' is not a whole number in 1..=16384"
-            )),
-        }
+    let p = |v: &str| {
+        v.parse::<u32>()
+            .map_err(|_| format!("size '{s}': '{v}' is not a whole number"))
     };
-    Ok((p(w)?, p(h)?))
+    let (w, h) = (p(w)?, p(h)?);
+    lagrt::render::scene::check_image_size(w, h).map_err(|e| format!("size {e}"))?;
+    Ok((w, h))
 }
 
 fn main() -> ExitCode {

@@ -205,6 +205,15 @@ fn bad_arguments_fail_with_one_line_starting_lagrt() {
         (&["render", "builtin:cube", "--size", "0x5"][..], "0x5"),
         (&["render", "builtin:cube", "--size", "5"], "WxH"),
         (
+            &["render", "builtin:cube", "--size", "16385x1"],
+            "1..=16384",
+        ),
+        (
+            &["render", "builtin:cube", "--size", "16384x16384"],
+            "268435456 pixels, at most 67108864",
+        ),
+        (&["bench", "builtin:cube", "--size", "9000x9000"], "pixels"),
+        (
             &["render", "builtin:cube", "--method", "gouraud"],
             "gouraud",
         ),

@@ -244,10 +244,12 @@ pub fn parse_rays(bytes: &[u8]) -> Result<Vec<Ray>> {
         .collect()
 }
 
+/// The largest ray file read: one ray per pixel of the largest image a scene may have.
+pub const MAX_RAYS_BYTES: u64 = crate::render::scene::MAX_IMAGE_PIXELS * RAY_BYTES as u64;
+
 /// Read and parse a ray file; errors name the file.
 pub fn read_rays(path: &std::path::Path) -> Result<Vec<Ray>> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let bytes = crate::render::scene::read_capped(path, MAX_RAYS_BYTES)?;
     parse_rays(&bytes).map_err(|e| Error::new(format!("{}: {e}", path.display())))
 }
 
@@ -532,5 +534,13 @@ mod tests {
             e.starts_with(&path.display().to_string()) && e.contains("30 bytes"),
             "{e}"
         );
+        // A ray file over the cap fails before it is read.
+        std::fs::File::create(&path)
+            .unwrap()
+            .set_len(MAX_RAYS_BYTES + RAY_BYTES as u64)
+            .unwrap();
+        let e = read_rays(&path).unwrap_err().0;
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.contains("bytes, more than"), "{e}");
     }
 }

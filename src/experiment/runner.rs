@@ -965,6 +965,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_pre_subdivided_analytic_mesh_keeps_its_surface() {
+        let text = "methods = [\"flat\"]\n[[meshes]]\nsource = \"builtin:icosphere:1\"\npre = \"loop:1\"\n";
+        let e = Experiment::parse(text, "t", Path::new(".")).unwrap();
+        let m = load_mesh(&e, &e.meshes[0]).unwrap();
+        assert!(m.face_count() == 320 && m.analytic.is_some(), "{m:?}");
+    }
+
+    #[test]
     fn shards_partition_the_plan() {
         let s: Shard = "2/3".parse().unwrap();
         assert_eq!(

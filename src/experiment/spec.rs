@@ -14,6 +14,9 @@ use crate::method::Method;
 use crate::render::{SceneFile, Spp};
 use crate::smoothing::SmoothAngle;
 
+/// The largest experiment file read (they are a few hundred bytes); checked before reading.
+pub const MAX_EXPERIMENT_BYTES: u64 = 1 << 20;
+
 /// What an experiment writes besides `runs.csv` (always written).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -214,8 +217,7 @@ fn count(key: &str, v: Option<u32>, default: u32, lo: u32) -> Result<u32> {
 impl Experiment {
     /// Read and check an experiment file; errors name the file and the key.
     pub fn load(path: &Path) -> Result<Experiment> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+        let text = crate::render::scene::read_text(path, MAX_EXPERIMENT_BYTES)?;
         let stem = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -444,6 +446,21 @@ mod tests {
     }
 
     const OK: &str = "methods = [\"flat\"]\n[[meshes]]\nsource = \"builtin:cube\"\n";
+
+    #[test]
+    fn huge_experiment_files_fail_before_reading() {
+        let path = std::env::temp_dir().join(format!("lagrt-huge-{}.exp.toml", std::process::id()));
+        std::fs::File::create(&path)
+            .unwrap()
+            .set_len(MAX_EXPERIMENT_BYTES + 1)
+            .unwrap();
+        let e = Experiment::load(&path).unwrap_err().0;
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            e.starts_with(&path.display().to_string()) && e.contains("bytes, more than"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn defaults_apply() {

@@ -13,10 +13,14 @@ use glam::DVec3;
 
 use super::{MeshMaterial, PolyMesh};
 use crate::error::{Error, Result};
+use crate::render::scene::read_capped;
 
 /// The largest OBJ file read: about 2.5 GB of mesh in memory, far beyond what renders in
 /// useful time. Checked before reading, so a huge file fails at once.
 pub const MAX_OBJ_BYTES: u64 = 4 << 30;
+
+/// The largest MTL file read: material libraries are a few KB; checked before reading.
+pub const MAX_MTL_BYTES: u64 = 16 << 20;
 
 /// Progress is reported after every this many bytes read.
 const PROGRESS_STEP: u64 = 4 << 20;
@@ -43,8 +47,8 @@ pub fn load_with_progress(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Re
         .unwrap_or_else(|| shown.clone());
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut mtl = |lib: &str| {
-        let f = std::fs::File::open(dir.join(lib)).map_err(|e| format!("{lib}: {e}"))?;
-        read_mtl(std::io::BufReader::new(f)).map_err(|e| format!("{lib}: {e}"))
+        let bytes = read_capped(&dir.join(lib), MAX_MTL_BYTES).map_err(|e| e.0)?;
+        read_mtl(&bytes[..]).map_err(|e| format!("{lib}: {e}"))
     };
     let reader = std::io::BufReader::with_capacity(1 << 16, file);
     let mut report = |done: u64| progress(done, bytes);
@@ -454,6 +458,23 @@ mod tests {
         let e = load(&path).unwrap_err().0;
         std::fs::remove_file(&path).unwrap();
         assert!(e.contains("bytes, more than"), "{e}");
+        // A huge MTL file is not read either: the mesh loads with a warning naming it.
+        let dir = std::env::temp_dir().join(format!("lagrt-huge-mtl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("m.obj"),
+            "mtllib big.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        )
+        .unwrap();
+        let f = std::fs::File::create(dir.join("big.mtl")).unwrap();
+        f.set_len(MAX_MTL_BYTES + 1).unwrap();
+        let m = load(&dir.join("m.obj"));
+        std::fs::remove_dir_all(&dir).unwrap();
+        let w = &m.unwrap().warnings;
+        assert!(
+            w.len() == 1 && w[0].contains("big.mtl") && w[0].contains("bytes, more than"),
+            "{w:?}"
+        );
     }
 
     #[test]

@@ -32,47 +32,78 @@ pub struct EdgeUse {
 impl EdgeMap {
     /// Build the edge map of `mesh`. Edges of a face that repeats a vertex consecutively
     /// (a zero-length edge) are recorded like any other, so counts stay consistent.
+    ///
+    /// The corners are bucketed by their edge's smaller endpoint (a counting sort), then
+    /// each vertex's few corners sorted by (larger endpoint, corner): the order of one sort
+    /// by (edge, corner), at 8 bytes a corner instead of 16 and in linear time, which is
+    /// what lets `lagrt info` answer on millions of faces.
     pub fn new(mesh: &PolyMesh) -> EdgeMap {
-        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(mesh.indices.len());
-        for f in 0..mesh.face_count() {
-            let face = mesh.face(f);
-            let start = mesh.face_starts[f];
-            for k in 0..face.len() {
-                let (a, b) = (face[k], face[(k + 1) % face.len()]);
-                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-                keyed.push((key, start + k as u32));
-            }
-        }
-        keyed.sort_unstable();
+        let corners = mesh.indices.len();
+        let vertices = mesh.indices.iter().max().map_or(0, |&v| v as usize + 1);
         // Which face owns each index slot.
-        let mut face_of_slot = vec![0u32; mesh.indices.len()];
+        let mut face_of_slot = vec![0u32; corners];
         for f in 0..mesh.face_count() {
             for s in mesh.face_starts[f]..mesh.face_starts[f + 1] {
                 face_of_slot[s as usize] = f as u32;
             }
         }
-        let mut map = EdgeMap {
-            corner_edges: vec![0; mesh.indices.len()],
-            ..Default::default()
+        let edge_of_slot = |s: usize| {
+            let f = face_of_slot[s] as usize;
+            let (start, end) = (
+                mesh.face_starts[f] as usize,
+                mesh.face_starts[f + 1] as usize,
+            );
+            let (a, b) = (
+                mesh.indices[s],
+                mesh.indices[if s + 1 == end { start } else { s + 1 }],
+            );
+            (a.min(b), a.max(b))
         };
-        let mut i = 0;
-        while i < keyed.len() {
-            let key = keyed[i].0;
-            let e = map.edges.len() as u32;
-            map.edges.push([(key >> 32) as u32, key as u32]);
-            map.edge_starts.push(map.edge_uses.len() as u32);
-            while i < keyed.len() && keyed[i].0 == key {
-                let slot = keyed[i].1;
-                let face = face_of_slot[slot as usize];
-                let corner = slot - mesh.face_starts[face as usize];
-                let a = mesh.indices[slot as usize];
-                map.edge_uses.push(EdgeUse {
-                    face,
-                    corner,
-                    reversed: a as u64 != key >> 32,
-                });
-                map.corner_edges[slot as usize] = e;
-                i += 1;
+        // ends[v] is where vertex v's bucket ends, after the counting sort.
+        let mut ends = vec![0u32; vertices + 1];
+        for s in 0..corners {
+            ends[edge_of_slot(s).0 as usize + 1] += 1;
+        }
+        for v in 1..=vertices {
+            ends[v] += ends[v - 1];
+        }
+        let mut bucketed = vec![(0u32, 0u32); corners];
+        for s in 0..corners {
+            let (lo, hi) = edge_of_slot(s);
+            let at = &mut ends[lo as usize];
+            bucketed[*at as usize] = (hi, s as u32);
+            *at += 1;
+        }
+        let bucket = |v: usize| {
+            let begin = if v == 0 { 0 } else { ends[v - 1] as usize };
+            begin..ends[v] as usize
+        };
+        let mut edge_count = 0;
+        for v in 0..vertices {
+            let b = &mut bucketed[bucket(v)];
+            b.sort_unstable();
+            edge_count += b.chunk_by(|x, y| x.0 == y.0).count();
+        }
+        let mut map = EdgeMap {
+            edges: Vec::with_capacity(edge_count),
+            edge_starts: Vec::with_capacity(edge_count + 1),
+            edge_uses: Vec::with_capacity(corners),
+            corner_edges: vec![0; corners],
+        };
+        for lo in 0..vertices {
+            for run in bucketed[bucket(lo)].chunk_by(|x, y| x.0 == y.0) {
+                let e = map.edges.len() as u32;
+                map.edges.push([lo as u32, run[0].0]);
+                map.edge_starts.push(map.edge_uses.len() as u32);
+                for &(_, slot) in run {
+                    let face = face_of_slot[slot as usize];
+                    map.edge_uses.push(EdgeUse {
+                        face,
+                        corner: slot - mesh.face_starts[face as usize],
+                        reversed: mesh.indices[slot as usize] != lo as u32,
+                    });
+                    map.corner_edges[slot as usize] = e;
+                }
             }
         }
         map.edge_starts.push(map.edge_uses.len() as u32);

@@ -30,20 +30,35 @@ pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
 /// The largest scene file read: scene files are a few hundred bytes.
 pub const MAX_SCENE_BYTES: u64 = 1 << 20;
 
-/// Read a text file of at most `max` bytes; the size is checked before reading.
-pub fn read_text(path: &Path, max: u64) -> Result<String> {
+/// Read a file of at most `max` bytes. The size is checked before reading, so a huge file
+/// fails at once naming itself instead of exhausting memory; a file that grows while it is
+/// read is cut at `max + 1` bytes and refused the same way.
+pub fn read_capped(path: &Path, max: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
     let cannot = |e: std::io::Error| Error::new(format!("{}: cannot read: {e}", path.display()));
-    let mut file = std::fs::File::open(path).map_err(cannot)?;
-    let bytes = file.metadata().map_err(cannot)?.len();
-    if bytes > max {
-        return Err(Error::new(format!(
+    let too_big = |bytes: u64| {
+        Error::new(format!(
             "{}: {bytes} bytes, more than the {max} this file may have",
             path.display()
-        )));
+        ))
+    };
+    let file = std::fs::File::open(path).map_err(cannot)?;
+    let bytes = file.metadata().map_err(cannot)?.len();
+    if bytes > max {
+        return Err(too_big(bytes));
     }
-    let mut text = String::new();
-    std::io::Read::read_to_string(&mut file, &mut text).map_err(cannot)?;
-    Ok(text)
+    let mut data = Vec::with_capacity(bytes as usize);
+    file.take(max + 1).read_to_end(&mut data).map_err(cannot)?;
+    if data.len() as u64 > max {
+        return Err(too_big(data.len() as u64));
+    }
+    Ok(data)
+}
+
+/// [`read_capped`] for UTF-8 text.
+pub fn read_text(path: &Path, max: u64) -> Result<String> {
+    String::from_utf8(read_capped(path, max)?)
+        .map_err(|e| Error::new(format!("{}: not UTF-8 text: {e}", path.display())))
 }
 
 /// Check an image size against [`MAX_IMAGE_SIDE`] and [`MAX_IMAGE_PIXELS`] before any
