@@ -230,12 +230,17 @@ fn a_tiny_experiment_writes_every_table() {
             "faces_in",
             "faces",
             "triangles",
-            "angle_mean_deg",
-            "angle_p95_deg",
-            "angle_max_deg",
-            "angle_pixels",
+            "normal_err_mean_deg",
+            "normal_err_p95_deg",
+            "normal_err_max_deg",
+            "position_err_mean",
+            "position_err_max",
+            "silhouette_err_pct",
+            "silhouette_px",
+            "normal_err_surface_deg",
             "rmse",
             "psnr_db",
+            "shared_px",
             "smoothness",
             "ref_smoothness",
             "prepare_ms",
@@ -286,7 +291,7 @@ fn a_tiny_experiment_writes_every_table() {
     let bo = col(&bh, "brute_force_over_bvh");
     assert!(br.iter().all(|r| r[bo].parse::<f64>().unwrap() > 0.0));
     // Against the true surface: flat facets err by degrees, phong by less on every mesh.
-    let am = col(&ah, "angle_mean_deg");
+    let am = col(&ah, "normal_err_mean_deg");
     let angle = |mesh: &str, method: &str| -> f64 {
         ar.iter()
             .find(|r| r[col(&ah, "mesh")] == mesh && r[col(&ah, "method")] == method)
@@ -297,7 +302,7 @@ fn a_tiny_experiment_writes_every_table() {
         let (flat, phong) = (angle(mesh, "flat"), angle(mesh, "phong"));
         assert!(flat > 2.0 && flat < 30.0, "{mesh} flat {flat}");
         assert!(
-            phong > 0.0 && phong < flat,
+            phong >= 0.0 && phong < flat,
             "{mesh} phong {phong} vs flat {flat}"
         );
     }
@@ -477,19 +482,19 @@ accuracy = true
 methods = ["flat", "phong", "phong:area"]
 outputs = ["accuracy"]
 [[meshes]]
-name = "ico1"
-source = "builtin:icosphere:1"
-family = "ico"
+name = "ell1"
+source = "builtin:ellipsoid:8x6"
+family = "ellipsoid"
 level = 1
 [[meshes]]
-name = "ico2"
-source = "builtin:icosphere:2"
-family = "ico"
+name = "ell2"
+source = "builtin:ellipsoid:16x12"
+family = "ellipsoid"
 level = 2
 [[meshes]]
-name = "ico3"
-source = "builtin:icosphere:3"
-family = "ico"
+name = "ell3"
+source = "builtin:ellipsoid:32x24"
+family = "ellipsoid"
 level = 3
 "#;
     let e = Experiment::parse(text, "acc", Path::new(".")).unwrap();
@@ -499,23 +504,25 @@ level = 3
     let err = |mesh: &str, method: &str| -> f64 {
         rows.iter()
             .find(|r| r[col(&h, "mesh")] == mesh && r[col(&h, "method")] == method)
-            .map(|r| r[col(&h, "angle_mean_deg")].parse().unwrap())
+            .map(|r| r[col(&h, "normal_err_mean_deg")].parse().unwrap())
             .unwrap_or_else(|| panic!("no row {mesh} {method}"))
     };
     assert!(
-        err("ico3", "phong") < err("ico3", "flat"),
+        err("ell3", "phong") < err("ell3", "flat"),
         "phong {} vs flat {}",
-        err("ico3", "phong"),
-        err("ico3", "flat")
+        err("ell3", "phong"),
+        err("ell3", "flat")
     );
-    for m in ["phong", "phong:area"] {
-        let e: Vec<f64> = ["ico1", "ico2", "ico3"].iter().map(|l| err(l, m)).collect();
+    // An ellipsoid's varying curvature keeps interpolated normals off the true ones, less
+    // so on finer levels (a sphere's mean face normals are exact, so it would not rank).
+    for m in ["flat", "phong", "phong:area"] {
+        let e: Vec<f64> = ["ell1", "ell2", "ell3"].iter().map(|l| err(l, m)).collect();
         assert!(e[0] > e[1] && e[1] > e[2], "{m}: {e:?}");
     }
     // Smooth shading is smoother than flat on the same mesh, by the smoothness number.
     let smooth = |method: &str| -> f64 {
         rows.iter()
-            .find(|r| r[col(&h, "mesh")] == "ico2" && r[col(&h, "method")] == method)
+            .find(|r| r[col(&h, "mesh")] == "ell2" && r[col(&h, "method")] == method)
             .map(|r| r[col(&h, "smoothness")].parse().unwrap())
             .unwrap()
     };
@@ -724,15 +731,16 @@ fn resume_remeasures_exactly_the_changed_jobs() {
     let tri = |z: f32| format!("v 0 0 0\nv 1 0 0\nv 0 1 {z}\nv 1 1 0\nf 1 2 4 3\n");
     std::fs::write(dir.join("a.obj"), tri(0.0)).unwrap();
     std::fs::write(dir.join("b.obj"), tri(0.0)).unwrap();
-    let text = |light: f64| {
+    let with = |light: f64, extra: &str| {
         format!(
-            "width = 12\nheight = 12\nthreads = 1\nwarmup = 0\nrepeats = 2\n\
+            "{extra}width = 12\nheight = 12\nthreads = 1\nwarmup = 0\nrepeats = 2\n\
              methods = [\"flat\", \"phong\"]\noutputs = [\"time\"]\n\
              [scene]\nlights = [{{ position = [{light}, 3.0, 3.0] }}]\n\
              [[meshes]]\nname = \"a\"\nsource = \"a.obj\"\n\
              [[meshes]]\nname = \"b\"\nsource = \"b.obj\"\n"
         )
     };
+    let text = |light: f64| with(light, "");
     let out = dir.join("out");
     let go = |t: &str| run(&Experiment::parse(t, "id", &dir).unwrap(), &out, None);
     assert_eq!(go(&text(1.0)).ran, 4);
@@ -751,6 +759,14 @@ fn resume_remeasures_exactly_the_changed_jobs() {
     let s = go(&text(-1.0));
     assert_eq!((s.ran, s.already_done), (4, 0));
     assert_eq!(run_keys(&out).len(), 8);
+    // Anti-aliasing and the smooth angle change every image: every job runs again, and
+    // the tables take only the rows of the current settings.
+    for extra in ["spp = 4\n", "spp = 4\nsmooth_angle = 30\n"] {
+        let s = go(&with(-1.0, extra));
+        assert_eq!((s.ran, s.already_done), (4, 0), "{extra}");
+        assert_eq!(run_keys(&out).len(), 8, "{extra}");
+        assert_eq!(go(&with(-1.0, extra)).already_done, 4, "{extra}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -1033,4 +1049,82 @@ fn the_paper_scene_casts_reflection_rays() {
         assert!(out.record.rays_reflection > 0, "{method}: {:?}", out.record);
         assert!(out.record.rays_shadow > 0, "{method}");
     }
+}
+
+#[test]
+fn the_report_states_smoothness_from_runs_csv_alone() {
+    // No run is measured: a results folder holding only the experiment file and a
+    // runs.csv written by hand, regenerated by `merge`, gives the smoothness table and
+    // says where the Lagrange curve is not smoother than flat.
+    let dir = scratch("report-from-rows");
+    let text = "name = \"rows\"\nwidth = 8\nheight = 8\nrepeats = 1\n\
+                methods = [\"flat\", \"phong\", \"lagrange-curve:16\"]\n\
+                outputs = [\"report\"]\n\
+                [[meshes]]\nname = \"m1\"\nsource = \"builtin:uv-sphere:16x12\"\npaper = 1\n\
+                [[meshes]]\nname = \"m2\"\nsource = \"builtin:cylinder:60\"\npaper = 2\n";
+    let src = dir.join("in");
+    std::fs::create_dir_all(&src).unwrap();
+    std::fs::write(src.join(runner::EXPERIMENT_COPY), text).unwrap();
+    let smoothness = [
+        ("m1", "flat", 0.0200),
+        ("m1", "phong", 0.0010),
+        ("m1", "lagrange-curve:16", 0.0250),
+        ("m2", "flat", 0.0300),
+        ("m2", "phong", 0.0030),
+        ("m2", "lagrange-curve:16", 0.0100),
+    ];
+    let rows: Vec<runner::Row> = smoothness
+        .iter()
+        .enumerate()
+        .map(|(i, &(mesh, method, s))| runner::Row {
+            experiment: "rows".into(),
+            set: "main".into(),
+            seq: i as u64 + 1,
+            mesh: mesh.into(),
+            method: method.into(),
+            accel: "bvh".into(),
+            spp: 1,
+            repeat: 1,
+            repeats: 1,
+            width: 8,
+            height: 8,
+            faces_in: 10,
+            faces: 10,
+            triangles: 20,
+            total_ms: 1.0,
+            smoothness: Some(s),
+            ..Default::default()
+        })
+        .collect();
+    runner::write_rows(&src.join(runner::RUNS_CSV), &rows).unwrap();
+    let out = dir.join("out");
+    experiment::merge(std::slice::from_ref(&src), &out).unwrap();
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let table = report
+        .split("## Smoothness (Table 1's claim)")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no smoothness section:\n{report}"));
+    assert!(
+        table.contains("| m1 | 0.02000 | 0.00100 | 0.02500 |"),
+        "{table}"
+    );
+    assert!(
+        table.contains("| m2 | 0.03000 | 0.00300 | 0.01000 |"),
+        "{table}"
+    );
+    assert!(
+        table.contains(
+            "`lagrange-curve:16` is **not smoother** than `flat` on 1 of 2 meshes: m1 \
+             (0.02500 vs 0.02000)"
+        ),
+        "{table}"
+    );
+    assert!(table.contains("contradicts the paper's claim"), "{table}");
+    assert!(
+        table.contains(
+            "`phong` is smoother than `flat` on all 2 meshes: flat's number is 10.00x to 20.00x"
+        ),
+        "{table}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -52,8 +52,4 @@ impl Intersect for BruteForce {
         }
         false
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.tris.capacity() * std::mem::size_of::<(u32, TriSoa)>()
-    }
 }

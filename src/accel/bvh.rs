@@ -574,12 +574,6 @@ impl Intersect for Bvh {
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool {
         self.traverse::<true>(ray, t_max, counters).is_some()
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>()
-            + self.tris.capacity() * std::mem::size_of::<Tri4>()
-            + self.ids.capacity() * std::mem::size_of::<[u32; PACKET]>()
-    }
 }
 
 /// The bounds of `refs` and of their (doubled) centroids.

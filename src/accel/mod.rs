@@ -47,6 +47,4 @@ pub trait Intersect: Sync {
     fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>;
     /// True when anything is hit with `0 < t < t_max`.
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool;
-    /// Heap bytes the structure retains.
-    fn heap_bytes(&self) -> usize;
 }

@@ -595,11 +595,6 @@ impl PatchBvh {
             top += 2;
         }
     }
-
-    /// Heap bytes held.
-    pub fn heap_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.ids.capacity() * 4
-    }
 }
 
 #[cfg(test)]

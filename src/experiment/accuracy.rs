@@ -3,12 +3,14 @@
 
 use glam::{DVec3, Vec3};
 
+use super::surface_error::{self, SurfaceError};
 use crate::accel::{Counters, Ray};
 use crate::error::{Error, Result};
-use crate::measure::metrics::{self, AngularError};
+use crate::flow::Session;
+use crate::measure::metrics;
 use crate::mesh::{Analytic, PolyMesh};
 use crate::render::surface::SurfaceHit;
-use crate::render::{self, Frame, Pass, RenderOptions, SceneFile, Surface};
+use crate::render::{self, Frame, Pass, RenderOptions, Scene, SceneFile, Surface};
 
 /// An analytic surface as something the renderer traces: the exact hit (in f64) and the
 /// true normal as both geometric and shading normal.
@@ -101,22 +103,55 @@ pub fn reference(
     })
 }
 
-/// The errors of a method's frames against the reference.
+/// Surface samples of the camera-independent normal error.
+pub const SURFACE_SAMPLES: usize = 20_000;
+
+/// The errors of a method against the true surface: the three errors measured apart (see
+/// [`surface_error`]) and the image error over the pixels both masks share.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Accuracy {
-    pub angle: Option<AngularError>,
+    pub pixels: SurfaceError,
+    /// Mean closest-point normal error over area-uniform surface samples, degrees.
+    pub normal_surface_deg: f64,
+    /// RMSE and PSNR of display values over the pixels where both the mesh and the true
+    /// surface are hit (`shared_px` of them): silhouette shifts are the silhouette error's.
     pub rmse: Option<f64>,
     pub psnr_db: Option<f64>,
+    pub shared_px: usize,
 }
 
-/// Compare a method's shaded frame and normal frame with the reference.
-pub fn compare(shaded: &Frame, normals: &Frame, r: &Reference) -> Accuracy {
-    let rmse = metrics::rmse(shaded, &r.shaded);
-    Accuracy {
-        angle: metrics::angular_error(normals, &r.normals),
-        psnr_db: rmse.map(metrics::psnr),
-        rmse,
-    }
+/// Measure `session`'s errors against `reference`, the true surface `analytic` rendered
+/// with the same resolved `scene`: one G-buffer pass of the session (one ray per pixel,
+/// whatever the shaded image's samples) gives the shaded image, normals and depth.
+pub fn compare(
+    session: &Session,
+    scene: &Scene,
+    reference: &Reference,
+    analytic: &Analytic,
+) -> Result<Accuracy> {
+    let (g, _) = session.gbuffer(scene, None, None)?;
+    let rays = scene.camera.rays(scene.width, scene.height);
+    let shaded = g.frame(Pass::Shaded);
+    let pixels = surface_error::pixel_errors(
+        &rays,
+        &g.frame(Pass::Normal),
+        &g.frame(Pass::Depth),
+        &reference.normals,
+        analytic,
+        surface_error::bounding_radius(analytic),
+    );
+    let shared = metrics::rmse_shared(&shaded, &reference.shaded);
+    Ok(Accuracy {
+        pixels,
+        normal_surface_deg: surface_error::surface_normal_error(
+            session.prepared(),
+            analytic,
+            SURFACE_SAMPLES,
+        ),
+        rmse: shared.map(|s| s.0),
+        psnr_db: shared.map(|s| metrics::psnr(s.0)),
+        shared_px: shared.map_or(0, |s| s.1),
+    })
 }
 
 #[cfg(test)]
@@ -161,15 +196,17 @@ mod tests {
             )
             .unwrap();
             let resolved = session.scene(&scene, Some((32, 32))).unwrap();
-            let (g, _) = session.gbuffer(&resolved, None, None).unwrap();
-            compare(&g.frame(Pass::Shaded), &g.frame(Pass::Normal), &r)
+            compare(&session, &resolved, &r, &m.analytic.unwrap()).unwrap()
         };
         let (flat, phong) = (err("flat"), err("phong"));
-        let (fa, pa) = (flat.angle.unwrap(), phong.angle.unwrap());
+        let (fa, pa) = (flat.pixels.normal.unwrap(), phong.pixels.normal.unwrap());
         assert!(fa.mean_deg > 2.0 && fa.mean_deg < 15.0, "{fa:?}");
         assert!(pa.mean_deg < fa.mean_deg / 2.0, "{pa:?} vs {fa:?}");
         assert!(flat.rmse.unwrap() > phong.rmse.unwrap() && phong.rmse.unwrap() > 0.0);
         assert!(fa.pixels > 200 && fa.p95_deg >= fa.mean_deg && fa.max_deg >= fa.p95_deg);
+        // The shared pixels are at most the mesh's hits, and the surface samples agree.
+        assert!(flat.shared_px > 200 && flat.shared_px <= fa.pixels);
+        assert!(flat.normal_surface_deg > 2.0 * phong.normal_surface_deg);
     }
 
     #[test]

@@ -1,7 +1,8 @@
-//! Figures: the contact sheet of images (the paper's Table 1), error against render time
-//! with the Pareto front, and time and memory against face count (log-log). Drawn with
-//! plotters into a memory buffer, written as PNG by the `image` crate through a temporary
-//! file.
+//! Figures: the contact sheet of images (the paper's Table 1), each error against total
+//! time with the Pareto front, and time and memory against face count (log-log). Drawn
+//! with plotters into a memory buffer, written as PNG by the `image` crate through a
+//! temporary file. Every legend has a strip of its own beside its panel, so none covers
+//! a point.
 
 use std::path::Path;
 use std::sync::Once;
@@ -12,7 +13,7 @@ use plotters::style::FontStyle;
 
 use super::runner::{self, Set};
 use super::spec::Experiment;
-use super::tables::Stats;
+use super::tables::{has_accuracy, pareto_front, Stats, ERROR_KINDS};
 use crate::error::{Error, Result};
 use crate::flow::AccelKind;
 use crate::measure::record;
@@ -56,19 +57,6 @@ fn log_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo / grow, hi * grow))
 }
 
-/// The points not dominated by any other (less time and less error), by time.
-pub fn pareto_front(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let mut p: Vec<(f64, f64)> = points.to_vec();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let mut front: Vec<(f64, f64)> = Vec::new();
-    for q in p {
-        if front.last().is_none_or(|l| q.1 < l.1) {
-            front.push(q);
-        }
-    }
-    front
-}
-
 fn colour(i: usize) -> RGBColor {
     const C: [RGBColor; 10] = [
         RGBColor(31, 119, 180),
@@ -93,7 +81,11 @@ struct Line {
     points: Vec<(f64, f64)>,
 }
 
-/// Draw a log-log panel; `front` points are ringed in black.
+/// Width of the legend strip right of every panel's plotting area.
+const LEGEND_W: u32 = 200;
+
+/// Draw a log-log panel; `front` points are ringed in black. The legend has a strip of
+/// its own right of the plotting area, so it never covers a point.
 fn panel(
     area: &DrawingArea<BitMapBackend, Shift>,
     title: &str,
@@ -104,6 +96,8 @@ fn panel(
     path: &Path,
 ) -> Result<()> {
     let err = perr(path);
+    let (plot_area, legend_area) =
+        area.split_horizontally(area.dim_in_pixel().0.saturating_sub(LEGEND_W));
     let pts = || lines.iter().flat_map(|l| l.points.iter().copied());
     let (Some(xr), Some(yr)) = (log_range(pts().map(|p| p.0)), log_range(pts().map(|p| p.1)))
     else {
@@ -115,7 +109,7 @@ fn panel(
         .map_err(|e| err(&e))?;
         return Ok(());
     };
-    let mut chart = ChartBuilder::on(area)
+    let mut chart = ChartBuilder::on(&plot_area)
         .caption(title, (FAMILY, 18))
         .margin(12)
         .x_label_area_size(42)
@@ -143,16 +137,10 @@ fn panel(
         if pts.is_empty() {
             continue;
         }
-        let style = if l.dashed {
-            c.stroke_width(1)
-        } else {
-            c.stroke_width(2)
-        };
+        let width = if l.dashed { 1 } else { 2 };
         chart
-            .draw_series(LineSeries::new(pts.clone(), style))
-            .map_err(|e| err(&e))?
-            .label(&l.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(width)))
+            .map_err(|e| err(&e))?;
         if l.dashed {
             chart
                 .draw_series(pts.iter().map(|&p| Cross::new(p, 4, c.stroke_width(1))))
@@ -169,9 +157,7 @@ fn panel(
                 front.to_vec(),
                 BLACK.mix(0.5).stroke_width(1),
             ))
-            .map_err(|e| err(&e))?
-            .label("Pareto front")
-            .legend(|(x, y)| Circle::new((x + 9, y), 6, BLACK.stroke_width(2)));
+            .map_err(|e| err(&e))?;
         chart
             .draw_series(
                 front
@@ -180,14 +166,37 @@ fn panel(
             )
             .map_err(|e| err(&e))?;
     }
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 12))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
+    legend(&legend_area, lines, !front.is_empty(), path)
+}
+
+/// The legend of a panel in its own strip: one entry per line, then the front's ring.
+fn legend(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    lines: &[Line],
+    front: bool,
+    path: &Path,
+) -> Result<()> {
+    let err = perr(path);
+    let font = (FAMILY, 12).into_font();
+    let (x, mut y) = (6i32, 48i32);
+    for l in lines {
+        let c = l.colour;
+        let w = if l.dashed { 1 } else { 2 };
+        area.draw(&PathElement::new(
+            vec![(x, y), (x + 20, y)],
+            c.stroke_width(w),
+        ))
         .map_err(|e| err(&e))?;
+        area.draw(&Text::new(l.label.clone(), (x + 26, y - 7), font.clone()))
+            .map_err(|e| err(&e))?;
+        y += 18;
+    }
+    if front {
+        area.draw(&Circle::new((x + 10, y), 6, BLACK.stroke_width(2)))
+            .map_err(|e| err(&e))?;
+        area.draw(&Text::new("Pareto front", (x + 26, y - 7), font))
+            .map_err(|e| err(&e))?;
+    }
     Ok(())
 }
 
@@ -313,68 +322,65 @@ pub fn contact_sheet(e: &Experiment, all: &[Stats], out: &Path, path: &Path) -> 
     Ok(true)
 }
 
-/// Mean angular error against render time, one panel per family, one line per method
-/// across levels, the Pareto front of each panel ringed. False when there is no data.
+/// Each error against total time (prepare + BVH + render): a row of three panels (normal,
+/// position, silhouette error) per family, one line per method across levels, the Pareto
+/// front of each panel ringed. Zero errors have no place on a log axis and are left out.
+/// False when there is no data.
 pub fn accuracy_vs_time(all: &[Stats], path: &Path) -> Result<bool> {
     register_font();
-    let acc = |s: &Stats| s.job.set == Set::Main && s.row.angle_mean_deg.is_some();
-    let fams = families(all, acc);
+    let fams = families(all, has_accuracy);
     if fams.is_empty() {
         return Ok(false);
     }
-    let cols = if fams.len() == 1 { 1 } else { 2 };
-    let rows = fams.len().div_ceil(cols);
-    let (w, h) = (720 * cols as u32, 540 * rows as u32);
+    let cols = ERROR_KINDS.len();
+    let (w, h) = (640 * cols as u32, 480 * fams.len() as u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        let areas = root.split_evenly((rows, cols));
-        for (fam, area) in fams.iter().zip(&areas) {
+        let areas = root.split_evenly((fams.len(), cols));
+        for (fi, fam) in fams.iter().enumerate() {
+            let of_fam = |s: &&Stats| has_accuracy(s) && &s.row.family == fam;
             let mut methods: Vec<String> = Vec::new();
-            for s in all.iter().filter(|s| acc(s) && &s.row.family == fam) {
+            for s in all.iter().filter(of_fam) {
                 if !methods.contains(&s.row.method) {
                     methods.push(s.row.method.clone());
                 }
             }
-            let lines: Vec<Line> = methods
-                .iter()
-                .enumerate()
-                .map(|(i, m)| {
-                    let mut pts: Vec<(u32, f64, f64)> = all
-                        .iter()
-                        .filter(|s| acc(s) && &s.row.family == fam && &s.row.method == m)
-                        .map(|s| {
-                            (
-                                s.row.level,
-                                s.render_ms,
-                                s.row.angle_mean_deg.unwrap_or(0.0),
-                            )
-                        })
-                        .collect();
-                    pts.sort_by_key(|p| p.0);
-                    Line {
-                        label: m.clone(),
-                        colour: colour(i),
-                        dashed: false,
-                        points: pts.into_iter().map(|p| (p.1, p.2)).collect(),
-                    }
-                })
-                .collect();
-            let all_pts: Vec<(f64, f64)> = lines
-                .iter()
-                .flat_map(|l| l.points.iter().copied())
-                .filter(|p| p.0 > 0.0 && p.1 > 0.0)
-                .collect();
-            let front = pareto_front(&all_pts);
-            panel(
-                area,
-                &format!("{fam}: accuracy vs time"),
-                "render time (ms, median)",
-                "mean angular error (degrees)",
-                &lines,
-                &front,
-                path,
-            )?;
+            for (ki, kind) in ERROR_KINDS.iter().enumerate() {
+                let lines: Vec<Line> = methods
+                    .iter()
+                    .enumerate()
+                    .map(|(i, m)| {
+                        let mut pts: Vec<(u32, f64, f64)> = all
+                            .iter()
+                            .filter(of_fam)
+                            .filter(|s| &s.row.method == m)
+                            .filter_map(|s| Some((s.row.level, s.total_ms, (kind.value)(s)?)))
+                            .collect();
+                        pts.sort_by_key(|p| p.0);
+                        Line {
+                            label: m.clone(),
+                            colour: colour(i),
+                            dashed: false,
+                            points: pts.into_iter().map(|p| (p.1, p.2)).collect(),
+                        }
+                    })
+                    .collect();
+                let all_pts: Vec<(f64, f64)> = lines
+                    .iter()
+                    .flat_map(|l| l.points.iter().copied())
+                    .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+                    .collect();
+                panel(
+                    &areas[fi * cols + ki],
+                    &format!("{fam}: {} error vs total time", kind.name),
+                    "total time: prepare + BVH + render (ms, median)",
+                    kind.axis,
+                    &lines,
+                    &pareto_front(&all_pts),
+                    path,
+                )?;
+            }
         }
         root.present().map_err(|e| perr(path)(&e))?;
     }
@@ -477,12 +483,6 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_front_keeps_undominated_points() {
-        let f = pareto_front(&[(1.0, 5.0), (2.0, 3.0), (3.0, 4.0), (4.0, 1.0), (0.5, 9.0)]);
-        assert_eq!(f, vec![(0.5, 9.0), (1.0, 5.0), (2.0, 3.0), (4.0, 1.0)]);
-    }
 
     #[test]
     fn short_labels() {

@@ -12,7 +12,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use super::accuracy;
-use super::runner::{load_mesh, plan, Set};
+use super::runner::{load_mesh, measures_accuracy, plan};
 use super::spec::Experiment;
 use crate::error::{Error, Result};
 use crate::flow::{self, RunConfig, RunRecord};
@@ -36,16 +36,49 @@ pub struct MeasureJob {
 }
 
 /// Image measures of a job: deterministic, so measured once and copied to every run.
+/// The error columns are those of [`accuracy::Accuracy`], named as `runs.csv` and
+/// `accuracy.csv` name them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct ImageMeasures {
     pub smoothness: Option<f64>,
     pub ref_smoothness: Option<f64>,
-    pub angle_mean_deg: Option<f64>,
-    pub angle_p95_deg: Option<f64>,
-    pub angle_max_deg: Option<f64>,
-    pub angle_pixels: Option<usize>,
+    pub normal_err_mean_deg: Option<f64>,
+    pub normal_err_p95_deg: Option<f64>,
+    pub normal_err_max_deg: Option<f64>,
+    pub position_err_mean: Option<f64>,
+    pub position_err_max: Option<f64>,
+    pub silhouette_err_pct: Option<f64>,
+    pub silhouette_px: Option<u64>,
+    pub normal_err_surface_deg: Option<f64>,
     pub rmse: Option<f64>,
     pub psnr_db: Option<f64>,
+    pub shared_px: Option<usize>,
+}
+
+impl ImageMeasures {
+    /// The smoothness of a method's image with its errors against the true surface.
+    pub fn with_accuracy(
+        smoothness: Option<f64>,
+        r: &accuracy::Reference,
+        a: &accuracy::Accuracy,
+    ) -> Self {
+        let n = a.pixels.normal;
+        ImageMeasures {
+            smoothness,
+            ref_smoothness: r.smoothness,
+            normal_err_mean_deg: n.map(|x| x.mean_deg),
+            normal_err_p95_deg: n.map(|x| x.p95_deg),
+            normal_err_max_deg: n.map(|x| x.max_deg),
+            position_err_mean: a.pixels.position_mean,
+            position_err_max: a.pixels.position_max,
+            silhouette_err_pct: a.pixels.silhouette_pct,
+            silhouette_px: Some(a.pixels.silhouette_px),
+            normal_err_surface_deg: Some(a.normal_surface_deg),
+            rmse: a.rmse,
+            psnr_db: a.psnr_db,
+            shared_px: Some(a.shared_px),
+        }
+    }
 }
 
 /// What `lagrt measure` prints: the run's record and, if asked, the image measures.
@@ -70,7 +103,7 @@ pub fn measure(job: &MeasureJob) -> Result<Measurement> {
     let mesh = load_mesh(&e, spec)?;
     let cfg = RunConfig {
         method: Some(j.method),
-        scene: e.scene.clone(),
+        scene: e.scene_of(j.set).clone(),
         size: Some((j.width, j.height)),
         threads: e.threads,
         pass: Pass::Shaded,
@@ -81,24 +114,20 @@ pub fn measure(job: &MeasureJob) -> Result<Measurement> {
     let out = flow::run(&mesh, &cfg, None, None)?;
     let mut images = None;
     if job.images {
-        let mut m = ImageMeasures {
-            smoothness: metrics::smoothness(&out.frame),
-            ..Default::default()
+        let smoothness = metrics::smoothness(&out.frame);
+        let m = match mesh.analytic.filter(|_| measures_accuracy(&e, j, &mesh)) {
+            Some(analytic) => {
+                let r = accuracy::reference(&mesh, &cfg.scene, (j.width, j.height), e.threads)?;
+                // The frames of the same session: no second preparation.
+                let scene = out.session.scene(&cfg.scene, cfg.size)?;
+                let a = accuracy::compare(&out.session, &scene, &r, &analytic)?;
+                ImageMeasures::with_accuracy(smoothness, &r, &a)
+            }
+            None => ImageMeasures {
+                smoothness,
+                ..Default::default()
+            },
         };
-        if e.accuracy && j.set == Set::Main && mesh.analytic.is_some() {
-            let r = accuracy::reference(&mesh, &e.scene, (j.width, j.height), e.threads)?;
-            // The normals of the same session: no second preparation.
-            let scene = out.session.scene(&cfg.scene, cfg.size)?;
-            let (normals, _) = out.session.render(&scene, Pass::Normal, None, None)?;
-            let a = accuracy::compare(&out.frame, &normals, &r);
-            m.ref_smoothness = r.smoothness;
-            m.angle_mean_deg = a.angle.map(|x| x.mean_deg);
-            m.angle_p95_deg = a.angle.map(|x| x.p95_deg);
-            m.angle_max_deg = a.angle.map(|x| x.max_deg);
-            m.angle_pixels = a.angle.map(|x| x.pixels);
-            m.rmse = a.rmse;
-            m.psnr_db = a.psnr_db;
-        }
         images = Some(m);
     }
     if let Some(path) = &job.image {

@@ -387,51 +387,11 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
     }
 
     if e.writes(Output::Accuracy) {
-        o.push_str(
-            "## Accuracy against the analytic surface\n\nMean angular error of the \
-                    shading normal (degrees) at each tessellation level; `accuracy.csv` has the \
-                    95th percentile, RMSE, PSNR, the smoothness number and the costs, \
-                    `accuracy_vs_time.png` the error against render time.\n\n",
-        );
-        let mut fams: Vec<&str> = Vec::new();
-        for s in &main {
-            if s.row.angle_mean_deg.is_some() && !fams.contains(&s.row.family.as_str()) {
-                fams.push(&s.row.family);
-            }
-        }
-        for fam in fams {
-            let meshes: Vec<&Stats> = {
-                let mut v: Vec<&Stats> = Vec::new();
-                for s in main.iter().filter(|s| s.row.family == fam) {
-                    if !v.iter().any(|x| x.mesh() == s.mesh()) {
-                        v.push(s);
-                    }
-                }
-                v
-            };
-            let _ = writeln!(o, "### {fam}\n");
-            let mut h = vec!["method".to_string()];
-            h.extend(
-                meshes
-                    .iter()
-                    .map(|s| format!("L{} ({} faces)", s.row.level, s.row.faces_in)),
-            );
-            let rows: Vec<Vec<String>> = e
-                .methods
-                .iter()
-                .map(|&m| {
-                    let mut r = vec![m.to_string()];
-                    r.extend(meshes.iter().map(|ms| {
-                        find(ms.mesh(), m)
-                            .and_then(|s| s.row.angle_mean_deg)
-                            .map(|v| format!("{v:.3}"))
-                            .unwrap_or_else(|| "–".into())
-                    }));
-                    r
-                })
-                .collect();
-            md_table(&mut o, &h, &rows);
-        }
+        accuracy_section(&mut o, e, all);
+    }
+    smoothness_section(&mut o, e, all, &mesh_names);
+    for i in 0..e.sets.len() {
+        set_section(&mut o, e, all, i);
     }
     if e.writes(Output::Scaling) {
         o.push_str(
@@ -476,6 +436,467 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         );
     }
     o
+}
+
+/// `n` bytes in KiB, one decimal.
+fn kib(n: f64) -> String {
+    format!("{:.1}", n / 1024.0)
+}
+
+/// Levels as a short list: `L1-L3, L5`.
+fn level_list(mut levels: Vec<u32>) -> String {
+    levels.sort_unstable();
+    levels.dedup();
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < levels.len() {
+        let mut j = i;
+        while j + 1 < levels.len() && levels[j + 1] == levels[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("L{}-L{}", levels[i], levels[j])
+        } else {
+            format!("L{}", levels[i])
+        });
+        i = j + 1;
+    }
+    parts.join(", ")
+}
+
+/// Per surface and level: the three errors, total time and retained heap side by side,
+/// and which methods the Pareto front of each error against total time holds.
+fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
+    o.push_str(
+        "## Accuracy against the analytic surface\n\nThree errors, measured apart \
+         (`accuracy.csv` has every column): the *normal error* is the angle between the \
+         shading normal at the mesh hit and the true normal at the closest point of the true \
+         surface to that hit (mean over the pixels where the mesh is hit; `normal_err_p95_deg`, \
+         `normal_err_max_deg` in the CSV); the *position error* the distance of the mesh hit \
+         from the true surface in units of its bounding radius; the *silhouette error* the \
+         pixels where exactly one of the mesh and the true surface is hit, as a percentage \
+         of the true surface's pixels. `normal_err_surface_deg` samples the mesh by area, \
+         without a camera. RMSE and PSNR are computed over the pixels both masks share \
+         (`shared_px`), so a shifted outline does not count twice. Total time is prepare + \
+         BVH + render (median); `accuracy_vs_time.png` plots each error against it.\n\n",
+    );
+    let acc: Vec<&Stats> = all.iter().filter(|s| tables::has_accuracy(s)).collect();
+    let mut fams: Vec<&str> = Vec::new();
+    for s in &acc {
+        if !fams.contains(&s.row.family.as_str()) {
+            fams.push(&s.row.family);
+        }
+    }
+    let num = |v: Option<f64>, d: usize| v.map_or("–".into(), |x| format!("{x:.d$}"));
+    for fam in fams {
+        let _ = writeln!(o, "### {fam}\n");
+        let of_fam: Vec<&Stats> = acc
+            .iter()
+            .copied()
+            .filter(|s| s.row.family == fam)
+            .collect();
+        let h: Vec<String> = [
+            "level (faces)",
+            "method",
+            "normal error (°)",
+            "position error (radii)",
+            "silhouette error (%)",
+            "total ms",
+            "retained KiB",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let mut levels: Vec<(u32, &str, usize)> = Vec::new();
+        for s in &of_fam {
+            if !levels.iter().any(|l| l.1 == s.mesh()) {
+                levels.push((s.row.level, s.mesh(), s.row.faces_in));
+            }
+        }
+        let mut rows = Vec::new();
+        for &(level, mesh, faces) in &levels {
+            for &m in &e.methods {
+                let Some(s) = of_fam
+                    .iter()
+                    .find(|s| s.mesh() == mesh && s.job.method == m)
+                else {
+                    continue;
+                };
+                rows.push(vec![
+                    format!("L{level} ({faces})"),
+                    format!("`{m}`"),
+                    num(s.row.normal_err_mean_deg, 3),
+                    num(s.row.position_err_mean, 5),
+                    num(s.row.silhouette_err_pct, 2),
+                    format!("{:.2}", s.total_ms),
+                    kib(s.heap_retained_bytes),
+                ]);
+            }
+        }
+        md_table(o, &h, &rows);
+        for kind in &tables::ERROR_KINDS {
+            let pts: Vec<(&Stats, (f64, f64))> = of_fam
+                .iter()
+                .filter_map(|s| Some((*s, (s.total_ms, (kind.value)(s)?))))
+                .filter(|(_, p)| p.0 > 0.0)
+                .collect();
+            let xy: Vec<(f64, f64)> = pts.iter().map(|p| p.1).collect();
+            let front = tables::pareto_indices(&xy);
+            let mut by_method: Vec<(String, Vec<u32>)> = Vec::new();
+            for i in front {
+                let s = pts[i].0;
+                match by_method.iter_mut().find(|(m, _)| *m == s.row.method) {
+                    Some((_, l)) => l.push(s.row.level),
+                    None => by_method.push((s.row.method.clone(), vec![s.row.level])),
+                }
+            }
+            let list: Vec<String> = by_method
+                .into_iter()
+                .map(|(m, l)| format!("`{m}` ({})", level_list(l)))
+                .collect();
+            let _ = writeln!(
+                o,
+                "- {fam}, {} error against total time: the Pareto front holds {}.",
+                kind.name,
+                if list.is_empty() {
+                    "no point".to_string()
+                } else {
+                    list.join(", ")
+                }
+            );
+        }
+        o.push('\n');
+    }
+}
+
+/// A further set's table: per mesh, size and method its errors (when measured), total
+/// time and the increase over the set's `flat`, retained heap in all and per triangle;
+/// with a scene of its own, what the main set's scene costs over it.
+fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
+    let set = &e.sets[i];
+    let of: Vec<&Stats> = all.iter().filter(|s| s.job.set == Set::Extra(i)).collect();
+    if of.is_empty() {
+        return;
+    }
+    let _ = writeln!(o, "## Set `{}`\n", set.name);
+    if !set.description.is_empty() {
+        let _ = writeln!(o, "{}\n", set.description.trim());
+    }
+    let _ = writeln!(
+        o,
+        "Median of {} runs after {} warm-up run(s) per job, round-robin over the set's \
+         methods.\n",
+        set.repeats, set.warmup
+    );
+    let errors = of.iter().any(|s| s.row.silhouette_px.is_some());
+    let main_of = |s: &Stats| {
+        all.iter().find(|m| {
+            m.job.set == Set::Main
+                && m.job.mesh == s.job.mesh
+                && m.job.method == s.job.method
+                && (m.job.width, m.job.height) == (s.job.width, s.job.height)
+        })
+    };
+    let scene = set.scene.is_some() && of.iter().any(|s| main_of(s).is_some());
+    let mut h: Vec<String> = ["mesh", "size", "method", "triangles"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    if errors {
+        h.extend(
+            [
+                "normal error (°)",
+                "position error (radii)",
+                "silhouette error (%)",
+            ]
+            .map(String::from),
+        );
+    }
+    h.extend(
+        [
+            "total ms",
+            "over flat",
+            "retained KiB",
+            "retained bytes / triangle",
+        ]
+        .map(String::from),
+    );
+    if scene {
+        h.push("main set's total over this set's".into());
+    }
+    let num = |v: Option<f64>, d: usize| v.map_or("–".into(), |x| format!("{x:.d$}"));
+    let mut rows = Vec::new();
+    for s in &of {
+        let mut r = vec![
+            s.mesh().to_string(),
+            format!("{}x{}", s.job.width, s.job.height),
+            format!("`{}`", s.job.method),
+            s.row.triangles.to_string(),
+        ];
+        if errors {
+            r.push(num(s.row.normal_err_mean_deg, 3));
+            r.push(num(s.row.position_err_mean, 5));
+            r.push(num(s.row.silhouette_err_pct, 2));
+        }
+        r.push(format!("{:.2}", s.total_ms));
+        r.push(pct(increase(all, s, total)));
+        r.push(kib(s.heap_retained_bytes));
+        r.push(format!(
+            "{:.1}",
+            s.heap_retained_bytes / s.row.triangles.max(1) as f64
+        ));
+        if scene {
+            r.push(pct(
+                main_of(s).and_then(|m| increase_pct(m.total_ms, s.total_ms))
+            ));
+        }
+        rows.push(r);
+    }
+    md_table(o, &h, &rows);
+    if scene {
+        let per_method: Vec<String> = set
+            .methods
+            .iter()
+            .filter_map(|&m| {
+                let v: Vec<f64> = of
+                    .iter()
+                    .filter(|s| s.job.method == m)
+                    .filter_map(|s| increase_pct(main_of(s)?.total_ms, s.total_ms))
+                    .collect();
+                Some(format!("`{m}` {} ({} meshes)", pct(mean(&v)), v.len()))
+                    .filter(|_| !v.is_empty())
+            })
+            .collect();
+        let _ = writeln!(
+            o,
+            "The main set's scene costs, over this set's, on average: {}.\n",
+            per_method.join(", ")
+        );
+    }
+}
+
+/// The smoothness number per mesh and method (Table 1's claim), and where a method is not
+/// smoother than `flat`, stated plainly.
+fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names: &[&str]) {
+    let find = |mesh: &str, m: Method| {
+        all.iter()
+            .find(|s| s.job.set == Set::Main && s.mesh() == mesh && s.job.method == m)
+    };
+    let smooth = |mesh: &str, m: Method| find(mesh, m).and_then(|s| s.row.smoothness);
+    if !mesh_names
+        .iter()
+        .any(|n| e.methods.iter().any(|&m| smooth(n, m).is_some()))
+    {
+        return;
+    }
+    let has_ref = mesh_names
+        .iter()
+        .any(|n| find(n, e.methods[0]).is_some_and(|s| s.row.ref_smoothness.is_some()));
+    o.push_str(
+        "## Smoothness (Table 1's claim)\n\nThe smoothness number of each shaded image: \
+         the mean magnitude of the Laplacian of display luminance over the object's interior \
+         pixels (silhouettes excluded). Lower is smoother; numbers compare within a mesh, \
+         whose scene every method shares.\n\n",
+    );
+    let mut h = vec!["mesh".to_string()];
+    h.extend(e.methods.iter().map(|m| m.to_string()));
+    if has_ref {
+        h.push("true surface".into());
+    }
+    let rows: Vec<Vec<String>> = mesh_names
+        .iter()
+        .map(|&n| {
+            let mut r = vec![n.to_string()];
+            r.extend(
+                e.methods
+                    .iter()
+                    .map(|&m| smooth(n, m).map_or("–".into(), |v| format!("{v:.5}"))),
+            );
+            if has_ref {
+                let v = find(n, e.methods[0]).and_then(|s| s.row.ref_smoothness);
+                r.push(v.map_or("–".into(), |v| format!("{v:.5}")));
+            }
+            r
+        })
+        .collect();
+    md_table(o, &h, &rows);
+    for &m in e.methods.iter().filter(|&&m| m != Method::Flat) {
+        let (mut not, mut ratios) = (Vec::new(), Vec::new());
+        for &n in mesh_names {
+            let (Some(v), Some(f)) = (smooth(n, m), smooth(n, Method::Flat)) else {
+                continue;
+            };
+            if v >= f {
+                not.push(format!("{n} ({v:.5} vs {f:.5})"));
+            }
+            if v > 0.0 {
+                ratios.push(f / v);
+            }
+        }
+        if ratios.is_empty() {
+            continue;
+        }
+        let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = ratios.iter().copied().fold(0.0, f64::max);
+        let claim = if matches!(m, Method::LagrangeCurve { .. }) && !not.is_empty() {
+            " This contradicts the paper's claim (Table 1) that Lagrange curves give a \
+             smoother colour gradation than flat shading."
+        } else {
+            ""
+        };
+        if not.is_empty() {
+            let _ = writeln!(
+                o,
+                "- `{m}` is **not smoother** than `flat` on {} of {} meshes: {}.{claim} \
+                 Flat's number over this method's ranges from {lo:.2}x to {hi:.2}x.",
+                not.len(),
+                ratios.len(),
+                not.join(", ")
+            );
+        } else {
+            let _ = writeln!(
+                o,
+                "- `{m}` is smoother than `flat` on all {} meshes: flat's number is {lo:.2}x \
+                 to {hi:.2}x this method's.",
+                ratios.len()
+            );
+        }
+    }
+    o.push('\n');
+}
+
+/// The paper mesh (0-based) a mesh of the experiment stands in for.
+fn paper_index(e: &Experiment, mesh: &str) -> Option<usize> {
+    e.meshes
+        .iter()
+        .find(|m| m.name == mesh)
+        .and_then(|m| m.paper)
+        .map(|p| p as usize - 1)
+}
+
+/// Why subdivided face counts differ from the paper's: ours per mesh in faces and in
+/// triangles beside the paper's ratio, and which of ours the paper's count equals.
+fn face_counts(o: &mut String, e: &Experiment, all: &[Stats], mesh_names: &[&str]) {
+    let subdivisions: Vec<Method> = e
+        .methods
+        .iter()
+        .copied()
+        .filter(|&m| paper_column(m) == Some(PaperColumn::Subdivision))
+        .collect();
+    if subdivisions.is_empty() {
+        return;
+    }
+    o.push_str(
+        "\n### Subdivided face counts\n\nCatmull-Clark turns an n-sided face into n quads: \
+         a quad into 4 quads, a triangle into 3 quads, which are traced as 6 triangles; \
+         `simple:1` splits every face into 4. A paper count of 6x its original is therefore \
+         what a triangle mesh gives under Catmull-Clark counted in triangles. Ours in faces \
+         (polygons) and triangles, as ratios to the input:\n\n",
+    );
+    let mut h = vec!["mesh".to_string(), "paper".into()];
+    for m in &subdivisions {
+        h.push(format!("`{m}` faces"));
+        h.push(format!("`{m}` triangles"));
+    }
+    h.push("the paper's count equals".into());
+    let mut rows = Vec::new();
+    for &n in mesh_names {
+        let Some(i) = paper_index(e, n) else { continue };
+        let (po, ps) = PAPER_FACES[i];
+        let mut r = vec![
+            n.to_string(),
+            format!("{po} -> {ps} ({:.2}x)", ps as f64 / po as f64),
+        ];
+        let mut equal = Vec::new();
+        for &m in &subdivisions {
+            let Some(s) = all
+                .iter()
+                .find(|s| s.job.set == Set::Main && s.mesh() == n && s.job.method == m)
+            else {
+                r.extend(["–".into(), "–".into()]);
+                continue;
+            };
+            let fi = s.row.faces_in.max(1) as f64;
+            r.push(format!("{} ({:.2}x)", s.row.faces, s.row.faces as f64 / fi));
+            r.push(format!(
+                "{} ({:.2}x)",
+                s.row.triangles,
+                s.row.triangles as f64 / fi
+            ));
+            if s.row.faces == ps {
+                equal.push(format!("`{m}` faces"));
+            }
+            if s.row.triangles == ps {
+                equal.push(format!("`{m}` triangles"));
+            }
+        }
+        r.push(if equal.is_empty() {
+            "none of ours".into()
+        } else {
+            equal.join(", ")
+        });
+        rows.push(r);
+    }
+    md_table(o, &h, &rows);
+}
+
+/// The brute-force runs (the paper's renderer) beside the paper's time increases, with
+/// the ratio of triangles to flat's that drives a brute-force time.
+fn brute_force_beside_paper(
+    o: &mut String,
+    e: &Experiment,
+    all: &[Stats],
+    mesh_names: &[&str],
+    bf_methods: &[Method],
+) {
+    let shown: Vec<Method> = bf_methods
+        .iter()
+        .copied()
+        .filter(|&m| paper_column(m).is_some())
+        .collect();
+    let bf = |n: &str, m: Method| {
+        all.iter().find(|s| {
+            s.job.set == Set::Baseline
+                && s.job.accel == AccelKind::BruteForce
+                && s.mesh() == n
+                && s.job.method == m
+        })
+    };
+    if shown.is_empty() || !mesh_names.iter().any(|n| bf(n, Method::Flat).is_some()) {
+        return;
+    }
+    o.push_str(
+        "\n### Brute force beside the paper\n\nA brute-force frame tests every ray against \
+         every triangle, so its time grows with the triangle count: the increase over `flat` \
+         under brute force, the triangles' ratio to flat's, and the paper's increase.\n\n",
+    );
+    let mut h = vec!["mesh".to_string()];
+    for m in &shown {
+        h.push(format!("`{m}`: brute force / triangle ratio / paper"));
+    }
+    let mut rows = Vec::new();
+    for &n in mesh_names {
+        let Some(i) = paper_index(e, n) else { continue };
+        let mut r = vec![n.to_string()];
+        for &m in &shown {
+            let paper = match paper_column(m) {
+                Some(PaperColumn::Subdivision) => PAPER_TIME_PCT[i].0,
+                _ => PAPER_TIME_PCT[i].1,
+            };
+            let cell = match (bf(n, m), bf(n, Method::Flat)) {
+                (Some(s), Some(f)) => format!(
+                    "{} / {:.2}x / {}",
+                    pct(increase_pct(s.total_ms, f.total_ms)),
+                    s.row.triangles as f64 / f.row.triangles.max(1) as f64,
+                    pct(Some(paper))
+                ),
+                _ => format!("– / – / {}", pct(Some(paper))),
+            };
+            r.push(cell);
+        }
+        rows.push(r);
+    }
+    md_table(o, &h, &rows);
 }
 
 /// The computed comparison with the paper: numbers only.
@@ -526,6 +947,8 @@ fn comparison(
             pct(Some(pm))
         );
     }
+    face_counts(o, e, all, mesh_names);
+    brute_force_beside_paper(o, e, all, mesh_names, bf_methods);
     let mut lines = Vec::new();
     for &n in mesh_names {
         let Some(i) = e

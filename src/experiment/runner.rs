@@ -28,13 +28,17 @@ pub enum Set {
     Main,
     /// The brute-force comparison: a BVH and a brute-force run at its own size.
     Baseline,
+    /// A further set of the file (`[[sets]]`): index into [`Experiment::sets`].
+    Extra(usize),
 }
 
 impl Set {
-    pub fn as_str(self) -> &'static str {
+    /// The name in `runs.csv`'s `set` column.
+    pub fn name(self, e: &Experiment) -> &str {
         match self {
             Set::Main => "main",
             Set::Baseline => "baseline",
+            Set::Extra(i) => &e.sets[i].name,
         }
     }
 }
@@ -57,13 +61,18 @@ impl Job {
     /// A short label for progress lines.
     pub fn label(&self, e: &Experiment) -> String {
         let mut s = format!("{} {}", e.meshes[self.mesh].name, self.method);
-        if self.set == Set::Baseline {
-            s.push_str(&format!(
+        match self.set {
+            Set::Main => {}
+            Set::Baseline => s.push_str(&format!(
                 " [{} {}x{}]",
                 self.accel.name(),
                 self.width,
                 self.height
-            ));
+            )),
+            Set::Extra(i) => s.push_str(&format!(
+                " [{} {}x{}]",
+                e.sets[i].name, self.width, self.height
+            )),
         }
         s
     }
@@ -71,7 +80,7 @@ impl Job {
     /// True when `row` is a run of this job (by set, mesh, method, accelerator and size;
     /// the runner also checks the identity, [`job_id`]).
     pub fn same_job(&self, e: &Experiment, row: &Row) -> bool {
-        row.set == self.set.as_str()
+        row.set == self.set.name(e)
             && row.mesh == e.meshes[self.mesh].name
             && row.method == self.method.to_string()
             && row.accel == self.accel.name()
@@ -79,15 +88,20 @@ impl Job {
             && row.height == self.height
     }
 
-    /// True when `row` is one of this job's measured runs (a repeat it asks for).
+    /// True when `row` is one of this job's measured runs (a repeat it asks for, with the
+    /// experiment's samples per pixel and smooth angle, which change every image).
     pub fn matches(&self, e: &Experiment, row: &Row) -> bool {
-        self.same_job(e, row) && (1..=self.repeats).contains(&row.repeat)
+        self.same_job(e, row)
+            && (1..=self.repeats).contains(&row.repeat)
+            && row.spp == e.spp.get()
+            && row.smooth_angle == e.smooth_angle.get()
     }
 }
 
 /// Every job of an experiment, in table order: per mesh, the methods, then the
-/// brute-force comparison (BVH and brute force at its size). The plan depends on the
-/// file only, so shards of the same file agree on it.
+/// brute-force comparison (BVH and brute force at its size), then the further sets that
+/// run on the mesh (per size, the set's methods). The plan depends on the file only, so
+/// shards of the same file agree on it.
 pub fn plan(e: &Experiment) -> Vec<Job> {
     let mut jobs = Vec::new();
     for mesh in 0..e.meshes.len() {
@@ -119,8 +133,33 @@ pub fn plan(e: &Experiment) -> Vec<Job> {
                 }
             }
         }
+        for (i, set) in e.sets.iter().enumerate() {
+            if !set.meshes.contains(&mesh) {
+                continue;
+            }
+            for &(width, height) in &set.sizes {
+                for &method in &set.methods {
+                    jobs.push(Job {
+                        set: Set::Extra(i),
+                        mesh,
+                        method,
+                        accel: AccelKind::Bvh,
+                        width,
+                        height,
+                        warmup: set.warmup,
+                        repeats: set.repeats,
+                    });
+                }
+            }
+        }
     }
     jobs
+}
+
+/// True when `job`'s runs measure errors against the true surface: an accuracy
+/// experiment, a mesh with one, and not the brute-force comparison.
+pub fn measures_accuracy(e: &Experiment, job: &Job, mesh: &PolyMesh) -> bool {
+    e.accuracy && job.set != Set::Baseline && mesh.analytic.is_some()
 }
 
 /// One measured run: a row of `runs.csv`. The job's context (experiment, set, mesh
@@ -201,14 +240,40 @@ pub struct Row {
     pub smoothness: Option<f64>,
     /// Smoothness number of the analytic surface's image of the same scene.
     pub ref_smoothness: Option<f64>,
-    /// Angular error of the shading normals against the analytic normals, degrees.
-    pub angle_mean_deg: Option<f64>,
-    pub angle_p95_deg: Option<f64>,
-    pub angle_max_deg: Option<f64>,
-    pub angle_pixels: Option<usize>,
-    /// Image error against the analytic render (display values in [0, 1]).
+    /// The error columns below are absent in files written before they were measured
+    /// apart; those rows' identity differs, so a rerun measures them again.
+    ///
+    /// Closest-point normal error over the pixels where the mesh is hit: the angle between
+    /// the shading normal at the mesh hit and the true normal at the closest point of the
+    /// true surface, degrees (see `experiment::surface_error`).
+    #[serde(default)]
+    pub normal_err_mean_deg: Option<f64>,
+    #[serde(default)]
+    pub normal_err_p95_deg: Option<f64>,
+    #[serde(default)]
+    pub normal_err_max_deg: Option<f64>,
+    /// Distance of the mesh hit points from the true surface, in units of its bounding
+    /// radius.
+    #[serde(default)]
+    pub position_err_mean: Option<f64>,
+    #[serde(default)]
+    pub position_err_max: Option<f64>,
+    /// Pixels where exactly one of the mesh and the true surface is hit, as a percentage
+    /// of the true surface's pixels, and their count.
+    #[serde(default)]
+    pub silhouette_err_pct: Option<f64>,
+    #[serde(default)]
+    pub silhouette_px: Option<u64>,
+    /// Closest-point normal error over area-uniform samples of the mesh, degrees: no
+    /// camera involved.
+    #[serde(default)]
+    pub normal_err_surface_deg: Option<f64>,
+    /// Image error against the analytic render (display values in [0, 1]) over the
+    /// `shared_px` pixels where both the mesh and the true surface are hit.
     pub rmse: Option<f64>,
     pub psnr_db: Option<f64>,
+    #[serde(default)]
+    pub shared_px: Option<usize>,
 }
 
 /// Where a row's run sits: its job, identity, repeat and order.
@@ -228,7 +293,7 @@ impl Row {
         let spec = &c.e.meshes[c.job.mesh];
         Row {
             experiment: c.e.stem.clone(),
-            set: c.job.set.as_str().into(),
+            set: c.job.set.name(c.e).into(),
             job_id: c.job_id.into(),
             mesh_hash: c.mesh_hash.into(),
             seq: c.seq,
@@ -276,12 +341,17 @@ impl Row {
             cores: r.cores,
             smoothness: img.smoothness,
             ref_smoothness: img.ref_smoothness,
-            angle_mean_deg: img.angle_mean_deg,
-            angle_p95_deg: img.angle_p95_deg,
-            angle_max_deg: img.angle_max_deg,
-            angle_pixels: img.angle_pixels,
+            normal_err_mean_deg: img.normal_err_mean_deg,
+            normal_err_p95_deg: img.normal_err_p95_deg,
+            normal_err_max_deg: img.normal_err_max_deg,
+            position_err_mean: img.position_err_mean,
+            position_err_max: img.position_err_max,
+            silhouette_err_pct: img.silhouette_err_pct,
+            silhouette_px: img.silhouette_px,
+            normal_err_surface_deg: img.normal_err_surface_deg,
             rmse: img.rmse,
             psnr_db: img.psnr_db,
+            shared_px: img.shared_px,
         }
     }
 
@@ -290,12 +360,17 @@ impl Row {
         ImageMeasures {
             smoothness: self.smoothness,
             ref_smoothness: self.ref_smoothness,
-            angle_mean_deg: self.angle_mean_deg,
-            angle_p95_deg: self.angle_p95_deg,
-            angle_max_deg: self.angle_max_deg,
-            angle_pixels: self.angle_pixels,
+            normal_err_mean_deg: self.normal_err_mean_deg,
+            normal_err_p95_deg: self.normal_err_p95_deg,
+            normal_err_max_deg: self.normal_err_max_deg,
+            position_err_mean: self.position_err_mean,
+            position_err_max: self.position_err_max,
+            silhouette_err_pct: self.silhouette_err_pct,
+            silhouette_px: self.silhouette_px,
+            normal_err_surface_deg: self.normal_err_surface_deg,
             rmse: self.rmse,
             psnr_db: self.psnr_db,
+            shared_px: self.shared_px,
         }
     }
 }
@@ -348,26 +423,29 @@ pub fn mesh_hash(m: &PolyMesh) -> String {
 
 /// The identity of `job` on a mesh of content hash `mesh_hash`: everything that changes
 /// its result, that is the mesh (name and content), method, the scene as resolved against
-/// the mesh, image size, threads, accelerator, set and the passes measured.
+/// the mesh, image size, samples per pixel, smooth angle, threads, accelerator, set and
+/// the passes measured.
 pub fn job_id(e: &Experiment, job: &Job, mesh: &PolyMesh, mesh_hash: &str) -> Result<String> {
-    let mut scene = e
-        .scene
-        .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)?;
+    let mut scene =
+        e.scene_of(job.set)
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)?;
     (scene.width, scene.height) = (job.width, job.height);
-    let passes = if e.accuracy && job.set == Set::Main && mesh.analytic.is_some() {
-        "shaded+normal+reference"
+    let passes = if measures_accuracy(e, job, mesh) {
+        "shaded+gbuffer+reference+surface-samples"
     } else {
         "shaded"
     };
     let key = format!(
-        "{}|{mesh_hash}|{}|{scene:?}|{}x{}|{}|{}|{}|{passes}",
+        "{}|{mesh_hash}|{}|{scene:?}|{}x{}|spp {}|smooth {}|{}|{}|{}|{passes}",
         e.meshes[job.mesh].name,
         job.method,
         job.width,
         job.height,
+        e.spp.get(),
+        e.smooth_angle.get(),
         e.threads,
         job.accel.name(),
-        job.set.as_str()
+        job.set.name(e)
     );
     Ok(format!("{:016x}", fnv1a(FNV_START, key.as_bytes())))
 }
@@ -685,7 +763,10 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
             });
         }
         drop(mesh);
-        for set in [Set::Main, Set::Baseline] {
+        let sets = [Set::Main, Set::Baseline]
+            .into_iter()
+            .chain((0..e.sets.len()).map(Set::Extra));
+        for set in sets {
             let mut group: Vec<&mut Pending> = todo
                 .iter_mut()
                 .filter(|p| all[p.index].set == set)
@@ -974,6 +1055,34 @@ mod tests {
         assert!("0/2".parse::<Shard>().is_err());
         assert!("3/2".parse::<Shard>().is_err());
         assert!("x".parse::<Shard>().is_err());
+    }
+
+    #[test]
+    fn a_pre_subdivided_analytic_mesh_keeps_its_surface_and_is_measured() {
+        // `pre` rebuilds the mesh from the subdivided triangles; the rebuilt mesh must keep
+        // the analytic surface, or the accuracy measures of its jobs are silently skipped.
+        let text = "width = 16\nheight = 16\nthreads = 1\nwarmup = 0\nrepeats = 1\n\
+                    accuracy = true\nmethods = [\"flat\"]\noutputs = [\"accuracy\"]\n\
+                    [[meshes]]\nname = \"ico\"\nsource = \"builtin:icosphere:1\"\n\
+                    pre = \"loop:1\"\n";
+        let e = Experiment::parse(text, "pre", Path::new(".")).unwrap();
+        let mesh = load_mesh(&e, &e.meshes[0]).unwrap();
+        assert_eq!(mesh.face_count(), 320);
+        assert!(mesh.analytic.is_some());
+        let m = process::measure(&MeasureJob {
+            experiment: text.into(),
+            stem: "pre".into(),
+            base_dir: ".".into(),
+            job: 0,
+            images: true,
+            image: None,
+        })
+        .unwrap();
+        let img = m.images.unwrap();
+        assert!(
+            img.silhouette_px.is_some() && img.normal_err_mean_deg.is_some(),
+            "{img:?}"
+        );
     }
 
     #[test]

@@ -32,7 +32,8 @@ pub enum Output {
     Table1,
     /// `accuracy.csv`: error against the analytic surface per mesh, level and method.
     Accuracy,
-    /// `accuracy_vs_time.png`: error against render time, Pareto front marked.
+    /// `accuracy_vs_time.png`: each error (normal, position, silhouette) against total
+    /// time, Pareto front marked.
     AccuracyPlot,
     /// `scaling.csv`: time and memory per method as faces grow.
     Scaling,
@@ -86,6 +87,29 @@ pub struct MeshFile {
     pub note: Option<String>,
 }
 
+/// A further set of jobs (`[[sets]]`): other methods, image sizes or scene on some of
+/// the meshes, measured like the main set and reported in a table of its own, for sweeps
+/// (a parameter over its range, the image size) and variants (the scene without
+/// reflections) that need not run on every mesh.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SetFile {
+    /// Label in `runs.csv` (`set`) and the report; not "main" or "baseline".
+    pub name: String,
+    pub description: Option<String>,
+    /// Method strings, in table order. Default: the experiment's.
+    pub methods: Option<Vec<String>>,
+    /// Names of the experiment's meshes to run on. Default: all.
+    pub meshes: Option<Vec<String>>,
+    /// Square image sizes, one job per size and method. Default: the experiment's size.
+    pub sizes: Option<Vec<u32>>,
+    /// Warm-up and measured runs per job. Default: the experiment's.
+    pub warmup: Option<u32>,
+    pub repeats: Option<u32>,
+    /// An inline scene replacing the experiment's (the keys of a scene file).
+    pub scene: Option<toml::Table>,
+}
+
 /// An experiment file.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -136,6 +160,8 @@ pub struct ExperimentFile {
     /// Smooth angle in degrees, 0..=180: edges sharper than it are creases for every
     /// method. Default 0, off (the paper's rule).
     pub smooth_angle: Option<f32>,
+    /// Further sets of jobs: sweeps and variants.
+    pub sets: Option<Vec<SetFile>>,
 }
 
 /// A mesh of a checked experiment.
@@ -162,6 +188,21 @@ pub struct BruteForceSpec {
     pub max_faces: Option<usize>,
 }
 
+/// A further set of a checked experiment (see [`SetFile`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetSpec {
+    pub name: String,
+    pub description: String,
+    pub methods: Vec<Method>,
+    /// Indices into the experiment's meshes.
+    pub meshes: Vec<usize>,
+    pub sizes: Vec<(u32, u32)>,
+    pub warmup: u32,
+    pub repeats: u32,
+    /// The set's own scene, if it has one.
+    pub scene: Option<SceneFile>,
+}
+
 /// A checked experiment, every default applied.
 #[derive(Debug, Clone)]
 pub struct Experiment {
@@ -183,6 +224,7 @@ pub struct Experiment {
     pub brute_force: Option<BruteForceSpec>,
     pub spp: Spp,
     pub smooth_angle: SmoothAngle,
+    pub sets: Vec<SetSpec>,
     /// The folder relative mesh paths are tried against (besides the working directory).
     pub base_dir: PathBuf,
     /// The file's text, copied next to the results so `merge` can regenerate them.
@@ -191,6 +233,32 @@ pub struct Experiment {
 
 fn key_err(key: &str, why: impl std::fmt::Display) -> Error {
     Error::new(format!("{key}: {why}"))
+}
+
+/// An inline scene table as a scene file.
+fn inline_scene(key: &str, t: &toml::Table) -> Result<SceneFile> {
+    let text = toml::to_string(t).map_err(|e| key_err(key, e))?;
+    SceneFile::parse(&text).map_err(|e| key_err(key, e))
+}
+
+fn method_list(key: &str, list: &[String]) -> Result<Vec<Method>> {
+    let methods = list
+        .iter()
+        .enumerate()
+        .map(|(i, s)| method(&format!("{key}[{i}]"), s))
+        .collect::<Result<Vec<_>>>()?;
+    if methods.is_empty() {
+        return Err(key_err(key, "names no method"));
+    }
+    for (i, m) in methods.iter().enumerate() {
+        if methods[..i].contains(m) {
+            return Err(key_err(
+                &format!("{key}[{i}]"),
+                format!("'{m}' is listed twice"),
+            ));
+        }
+    }
+    Ok(methods)
 }
 
 fn method(key: &str, s: &str) -> Result<Method> {
@@ -245,23 +313,7 @@ impl Experiment {
             .map_err(|e| key_err("width x height", e))?;
         let warmup = count("warmup", f.warmup, 1, 0)?;
         let repeats = count("repeats", f.repeats, 5, 1)?;
-        if f.methods.is_empty() {
-            return Err(key_err("methods", "names no method"));
-        }
-        let methods = f
-            .methods
-            .iter()
-            .enumerate()
-            .map(|(i, s)| method(&format!("methods[{i}]"), s))
-            .collect::<Result<Vec<_>>>()?;
-        for (i, m) in methods.iter().enumerate() {
-            if methods[..i].contains(m) {
-                return Err(key_err(
-                    &format!("methods[{i}]"),
-                    format!("'{m}' is listed twice"),
-                ));
-            }
-        }
+        let methods = method_list("methods", &f.methods)?;
         if f.meshes.is_empty() {
             return Err(key_err("meshes", "names no mesh"));
         }
@@ -311,10 +363,7 @@ impl Experiment {
             });
         }
         let scene = match (&f.scene, &f.scene_file) {
-            (Some(t), _) => {
-                let text = toml::to_string(t).map_err(|e| key_err("scene", e))?;
-                SceneFile::parse(&text).map_err(|e| key_err("scene", e))?
-            }
+            (Some(t), _) => inline_scene("scene", t)?,
             (None, Some(p)) if load_scene => {
                 SceneFile::load(&dir.join(p)).map_err(|e| key_err("scene_file", e))?
             }
@@ -357,6 +406,68 @@ impl Experiment {
         let spp = Spp::new(f.spp.unwrap_or(1)).map_err(|e| key_err("spp", e))?;
         let smooth_angle = SmoothAngle::degrees(f.smooth_angle.unwrap_or(0.0))
             .map_err(|e| key_err("smooth_angle", e))?;
+        let mut sets: Vec<SetSpec> = Vec::new();
+        for (i, sf) in f.sets.iter().flatten().enumerate() {
+            let key = |k: &str| format!("sets[{i}].{k}");
+            let name = sf.name.trim().to_string();
+            if name.is_empty() || name.contains(['\n', '\r', ',']) {
+                return Err(key_err(
+                    &key("name"),
+                    "must be a non-empty single line without commas",
+                ));
+            }
+            if name == "main" || name == "baseline" || sets.iter().any(|o| o.name == name) {
+                return Err(key_err(&key("name"), format!("'{name}' is already a set")));
+            }
+            let mesh_idx = match &sf.meshes {
+                Some(names) => names
+                    .iter()
+                    .enumerate()
+                    .map(|(j, n)| {
+                        meshes.iter().position(|m| &m.name == n).ok_or_else(|| {
+                            key_err(
+                                &format!("sets[{i}].meshes[{j}]"),
+                                format!("no mesh is named '{n}'"),
+                            )
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?,
+                None => (0..meshes.len()).collect(),
+            };
+            let sizes = match &sf.sizes {
+                Some(list) if list.is_empty() => {
+                    return Err(key_err(&key("sizes"), "names no size"))
+                }
+                Some(list) => list
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &n)| {
+                        let k = format!("sets[{i}].sizes[{j}]");
+                        let n = size(&k, Some(n), n)?;
+                        crate::render::scene::check_image_size(n, n).map_err(|e| key_err(&k, e))?;
+                        Ok((n, n))
+                    })
+                    .collect::<Result<Vec<_>>>()?,
+                None => vec![(width, height)],
+            };
+            sets.push(SetSpec {
+                name,
+                description: sf.description.clone().unwrap_or_default(),
+                methods: match &sf.methods {
+                    Some(list) => method_list(&key("methods"), list)?,
+                    None => methods.clone(),
+                },
+                meshes: mesh_idx,
+                sizes,
+                warmup: count(&key("warmup"), sf.warmup, warmup, 0)?,
+                repeats: count(&key("repeats"), sf.repeats, repeats, 1)?,
+                scene: sf
+                    .scene
+                    .as_ref()
+                    .map(|t| inline_scene(&key("scene"), t))
+                    .transpose()?,
+            });
+        }
         let outputs = match f.outputs {
             Some(o) => {
                 if o.contains(&Output::Baseline) && brute_force.is_none() {
@@ -402,9 +513,20 @@ impl Experiment {
             brute_force,
             spp,
             smooth_angle,
+            sets,
             base_dir: dir.to_path_buf(),
             text: text.to_string(),
         })
+    }
+
+    /// The scene the jobs of `set` see: the set's own, or the experiment's.
+    pub fn scene_of(&self, set: crate::experiment::runner::Set) -> &SceneFile {
+        match set {
+            crate::experiment::runner::Set::Extra(i) => {
+                self.sets[i].scene.as_ref().unwrap_or(&self.scene)
+            }
+            _ => &self.scene,
+        }
     }
 
     /// True when the experiment writes `o`.
@@ -470,6 +592,18 @@ mod tests {
             ("spp = 0\n", "spp"),
             ("spp = 65\n", "spp"),
             ("smooth_angle = 200\n", "smooth_angle"),
+            ("[[sets]]\nname = \"main\"\n", "sets[0].name"),
+            (
+                "[[sets]]\nname = \"s\"\nmeshes = [\"x\"]\n",
+                "sets[0].meshes[0]",
+            ),
+            ("[[sets]]\nname = \"s\"\nsizes = [0]\n", "sets[0].sizes[0]"),
+            (
+                "[[sets]]\nname = \"s\"\nmethods = [\"gouraud\"]\n",
+                "sets[0].methods[0]",
+            ),
+            ("[[sets]]\nname = \"s\"\nrepeats = 0\n", "sets[0].repeats"),
+            ("[[sets]]\nname = \"s\"\nwidht = 3\n", "widht"),
         ];
         for (extra, key) in cases {
             let text = if extra.starts_with("methods") {

@@ -18,14 +18,24 @@
 //! Beside them, [`surface_normal_error`] samples the mesh uniformly by area, independent of
 //! any camera.
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 
 use crate::accel::bench::SplitMix64;
-use crate::measure::metrics::{self, AngularError};
+use crate::measure::metrics::{self, angle_deg, AngularError};
 use crate::mesh::Analytic;
 use crate::render::camera::RayGen;
 use crate::render::Frame;
-use crate::smoothing::{FieldVisitor, Prepared, ShadingField, SurfacePoint};
+use crate::smoothing::{Field, FieldVisitor, Prepared, ShadingField, SurfacePoint};
+
+/// The radius of the smallest sphere about the surface's centre that holds it: the unit
+/// of the position error, so errors of different sizes of one shape compare.
+pub fn bounding_radius(a: &Analytic) -> f64 {
+    match *a {
+        Analytic::Sphere { radius, .. } => radius,
+        Analytic::Torus { major, minor, .. } => major + minor,
+        Analytic::Ellipsoid { radii, .. } => radii.max_element(),
+    }
+}
 
 /// The pixel errors of one method's frames (see the module comment).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,7 +109,9 @@ pub fn pixel_errors(
 
 /// The mean angle in degrees between `prepared`'s shading normal and the true normal at
 /// the closest point of `analytic`, over `samples` points uniform by area on the traced
-/// triangles (fixed seed): the normal error of the method without a camera.
+/// triangles (fixed seed): the normal error of the method without a camera. For curved
+/// patches (`lagrange-surface`) the closest point is that of the patch's point at the
+/// sample's barycentrics, where the patch normal belongs.
 pub fn surface_normal_error(prepared: &Prepared, analytic: &Analytic, samples: usize) -> f64 {
     let mesh = &prepared.mesh;
     let mut cdf = Vec::with_capacity(mesh.tris.len());
@@ -130,10 +142,19 @@ pub fn surface_normal_error(prepared: &Prepared, analytic: &Analytic, samples: u
             }
         })
         .collect();
+    // Where each sample lies on the traced surface: the patch point for curved patches.
+    let on_surface: Vec<Vec3> = points
+        .iter()
+        .map(|h| match &prepared.field {
+            Field::LagrangeSurface(f) => f.point(h.tri, h.b),
+            _ => h.p,
+        })
+        .collect();
     struct Mean<'a> {
         prepared: &'a Prepared,
         analytic: &'a Analytic,
         points: &'a [SurfacePoint],
+        on_surface: &'a [Vec3],
     }
     impl FieldVisitor for Mean<'_> {
         type Output = f64;
@@ -141,9 +162,10 @@ pub fn surface_normal_error(prepared: &Prepared, analytic: &Analytic, samples: u
             let sum: f64 = self
                 .points
                 .iter()
-                .map(|h| {
+                .zip(self.on_surface)
+                .map(|(h, p)| {
                     let n = f.shading_normal(&self.prepared.mesh, h).as_dvec3();
-                    let (_, truth) = self.analytic.closest_point(h.p.as_dvec3());
+                    let (_, truth) = self.analytic.closest_point(p.as_dvec3());
                     angle_deg(n, truth)
                 })
                 .sum();
@@ -154,13 +176,8 @@ pub fn surface_normal_error(prepared: &Prepared, analytic: &Analytic, samples: u
         prepared,
         analytic,
         points: &points,
+        on_surface: &on_surface,
     })
-}
-
-/// The angle in degrees between `n` and `truth`, in f64 by atan2 (acos of an f32 dot
-/// product cannot resolve angles below about 0.02 degrees).
-fn angle_deg(n: DVec3, truth: DVec3) -> f64 {
-    n.cross(truth).length().atan2(n.dot(truth)).to_degrees()
 }
 
 #[cfg(test)]

@@ -274,6 +274,7 @@ fn averages(
             .as_ref()
             .map(|b| b.methods.clone())
             .unwrap_or_default(),
+        Set::Extra(i) => e.sets[i].methods.clone(),
     };
     methods
         .into_iter()
@@ -572,7 +573,10 @@ pub fn baseline(e: &Experiment, all: &[Stats]) -> Table {
     t
 }
 
-/// Error against the analytic surface per mesh, level and method, with what it cost.
+/// Error against the analytic surface per mesh, level and method, with what it cost: the
+/// three errors measured apart (normal at the closest point, position in bounding radii,
+/// silhouette), the camera-free surface normal error, and RMSE / PSNR over the pixels
+/// both masks share (`shared_px`).
 pub fn accuracy(all: &[Stats]) -> Table {
     let mut t = Table::new(&[
         "family",
@@ -582,12 +586,17 @@ pub fn accuracy(all: &[Stats]) -> Table {
         "faces_in",
         "faces",
         "triangles",
-        "angle_mean_deg",
-        "angle_p95_deg",
-        "angle_max_deg",
-        "angle_pixels",
+        "normal_err_mean_deg",
+        "normal_err_p95_deg",
+        "normal_err_max_deg",
+        "position_err_mean",
+        "position_err_max",
+        "silhouette_err_pct",
+        "silhouette_px",
+        "normal_err_surface_deg",
         "rmse",
         "psnr_db",
+        "shared_px",
         "smoothness",
         "ref_smoothness",
         "prepare_ms",
@@ -599,7 +608,7 @@ pub fn accuracy(all: &[Stats]) -> Table {
     ]);
     for s in all
         .iter()
-        .filter(|s| s.job.set == Set::Main && s.row.angle_mean_deg.is_some())
+        .filter(|s| s.job.set == Set::Main && s.row.silhouette_px.is_some())
     {
         let r = s.row;
         let mut row = vec![
@@ -610,12 +619,17 @@ pub fn accuracy(all: &[Stats]) -> Table {
             r.faces_in.to_string(),
             r.faces.to_string(),
             r.triangles.to_string(),
-            num(r.angle_mean_deg, 4),
-            num(r.angle_p95_deg, 4),
-            num(r.angle_max_deg, 4),
-            opt(r.angle_pixels),
+            num(r.normal_err_mean_deg, 4),
+            num(r.normal_err_p95_deg, 4),
+            num(r.normal_err_max_deg, 4),
+            num(r.position_err_mean, 6),
+            num(r.position_err_max, 6),
+            num(r.silhouette_err_pct, 3),
+            opt(r.silhouette_px),
+            num(r.normal_err_surface_deg, 4),
             num(r.rmse, 6),
             num(r.psnr_db, 3),
+            opt(r.shared_px),
             num(r.smoothness, 6),
             num(r.ref_smoothness, 6),
             num(Some(s.prepare_ms), 3),
@@ -631,8 +645,65 @@ pub fn accuracy(all: &[Stats]) -> Table {
     t
 }
 
+/// One of the errors of the accuracy experiment, as the plot and the report show it.
+pub struct ErrorKind {
+    pub name: &'static str,
+    /// Axis label with the unit.
+    pub axis: &'static str,
+    pub value: fn(&Stats) -> Option<f64>,
+}
+
+/// The three errors measured apart.
+pub const ERROR_KINDS: [ErrorKind; 3] = [
+    ErrorKind {
+        name: "normal",
+        axis: "mean normal error (degrees)",
+        value: |s| s.row.normal_err_mean_deg,
+    },
+    ErrorKind {
+        name: "position",
+        axis: "mean position error (bounding radii)",
+        value: |s| s.row.position_err_mean,
+    },
+    ErrorKind {
+        name: "silhouette",
+        axis: "silhouette error (% of true pixels)",
+        value: |s| s.row.silhouette_err_pct,
+    },
+];
+
+/// The jobs measured against a true surface (main set, mesh with an analytic surface).
+pub fn has_accuracy(s: &Stats) -> bool {
+    s.job.set == Set::Main && s.row.silhouette_px.is_some()
+}
+
+/// The indices of the points `(time, error)` no other point dominates (no more time and
+/// less error, or less time and no more error), by time.
+pub fn pareto_indices(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (p, q) = (points[a], points[b]);
+        p.0.total_cmp(&q.0).then(p.1.total_cmp(&q.1))
+    });
+    let mut front: Vec<usize> = Vec::new();
+    for i in order {
+        if front.last().is_none_or(|&l| points[i].1 < points[l].1) {
+            front.push(i);
+        }
+    }
+    front
+}
+
+/// The front's points themselves, by time.
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    pareto_indices(points)
+        .into_iter()
+        .map(|i| points[i])
+        .collect()
+}
+
 /// Time and memory per method as faces grow, with and without a BVH.
-pub fn scaling(all: &[Stats]) -> Table {
+pub fn scaling(e: &Experiment, all: &[Stats]) -> Table {
     let mut t = Table::new(&[
         "family",
         "level",
@@ -658,7 +729,7 @@ pub fn scaling(all: &[Stats]) -> Table {
             r.level.to_string(),
             r.mesh.clone(),
             r.method.clone(),
-            s.job.set.as_str().into(),
+            s.job.set.name(e).into(),
             s.job.accel.name().into(),
             r.faces_in.to_string(),
             r.faces.to_string(),
@@ -694,7 +765,7 @@ pub fn write_all(e: &Experiment, rows: &[Row], out: &Path) -> Result<Vec<PathBuf
     table(Output::Memory, memory(e, &all))?;
     table(Output::Baseline, baseline(e, &all))?;
     table(Output::Accuracy, accuracy(&all))?;
-    table(Output::Scaling, scaling(&all))?;
+    table(Output::Scaling, scaling(e, &all))?;
     #[cfg(feature = "plot")]
     if e.writes(Output::Table1) {
         let p = out.join(Output::Table1.file());
@@ -765,6 +836,16 @@ mod tests {
             increase_interval(&[clear])
         );
         assert_eq!(increase_interval(&[vec![(1.0, 1.0)]]), None);
+    }
+
+    #[test]
+    fn the_front_keeps_undominated_points() {
+        let p = [(1.0, 5.0), (2.0, 3.0), (3.0, 4.0), (4.0, 1.0), (0.5, 9.0)];
+        assert_eq!(
+            pareto_front(&p),
+            vec![(0.5, 9.0), (1.0, 5.0), (2.0, 3.0), (4.0, 1.0)]
+        );
+        assert_eq!(pareto_indices(&p), [4, 0, 1, 3]);
     }
 
     #[test]

@@ -1,11 +1,11 @@
 //! Image metrics of the accuracy experiments: RMSE and PSNR against a reference image, the
-//! smoothness number, and the angular error between two normal images.
+//! smoothness number, and the statistics of angular errors.
 //!
 //! Colour metrics work on display values: each linear channel through the sRGB curve,
 //! clamped to [0, 1], as the PNG files show them. An object pixel is one whose ray hit the
 //! mesh (not the background, not the ground plane).
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use crate::render::image_io::linear_to_srgb;
 use crate::render::{Frame, GROUND_FACE, NO_FACE};
@@ -40,6 +40,28 @@ pub fn rmse(a: &Frame, b: &Frame) -> Option<f64> {
         })
         .sum();
     Some((sum / (a.rgb.len() as f64 * 3.0)).sqrt())
+}
+
+/// Root-mean-square difference of display values over the pixels where both frames hit
+/// the object, and how many there are; `None` when the sizes differ or no pixel is shared.
+///
+/// The accuracy experiment compares images this way: over all pixels a shifted silhouette
+/// dominates the number (the silhouette error measures that apart), so a method whose
+/// outline shrinks would score below `flat` for its outline alone.
+pub fn rmse_shared(a: &Frame, b: &Frame) -> Option<(f64, usize)> {
+    if a.width != b.width || a.height != b.height {
+        return None;
+    }
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for i in 0..a.rgb.len() {
+        if is_object(a.face[i]) && is_object(b.face[i]) {
+            sum += (display(a.rgb[i]) - display(b.rgb[i]))
+                .as_dvec3()
+                .length_squared();
+            n += 1;
+        }
+    }
+    (n > 0).then(|| ((sum / (n as f64 * 3.0)).sqrt(), n))
 }
 
 /// Peak signal-to-noise ratio in dB for an RMSE of display values (peak 1): infinite for
@@ -93,8 +115,7 @@ pub fn smoothness(frame: &Frame) -> Option<f64> {
     (n > 0).then(|| sum / n as f64)
 }
 
-/// Angular error between two normal images (the `Pass::Normal` frames of a method and
-/// of the reference), over the pixels where both hit the object.
+/// Statistics of angular errors in degrees over a set of pixels or samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AngularError {
     /// Mean angle in degrees.
@@ -103,37 +124,18 @@ pub struct AngularError {
     pub p95_deg: f64,
     /// Largest angle in degrees.
     pub max_deg: f64,
-    /// Pixels compared.
+    /// Angles measured.
     pub pixels: usize,
 }
 
-/// The angle in degrees between two vectors (not necessarily unit).
-pub fn angle_deg(a: Vec3, b: Vec3) -> f64 {
-    let (a, b) = (a.as_dvec3(), b.as_dvec3());
-    let la = a.length();
-    let lb = b.length();
-    if la == 0.0 || lb == 0.0 {
+/// The angle in degrees between two vectors (not necessarily unit; 180 when one is zero),
+/// in f64 by atan2: acos of a dot product cannot resolve angles below about 0.02 degrees
+/// in f32.
+pub fn angle_deg(a: DVec3, b: DVec3) -> f64 {
+    if a.length_squared() == 0.0 || b.length_squared() == 0.0 {
         return 180.0;
     }
-    // atan2 of |a x b| and a.b is accurate for small angles, unlike acos.
     a.cross(b).length().atan2(a.dot(b)).to_degrees()
-}
-
-/// Angular error of `normals` against `reference`; `None` when the sizes differ or no
-/// pixel hits the object in both.
-pub fn angular_error(normals: &Frame, reference: &Frame) -> Option<AngularError> {
-    if normals.width != reference.width || normals.height != reference.height {
-        return None;
-    }
-    let angles: Vec<f64> = normals
-        .rgb
-        .iter()
-        .zip(&normals.face)
-        .zip(reference.rgb.iter().zip(&reference.face))
-        .filter(|((_, &fa), (_, &fb))| is_object(fa) && is_object(fb))
-        .map(|((a, _), (b, _))| angle_deg(*a, *b))
-        .collect();
-    AngularError::from_angles(angles)
 }
 
 impl AngularError {
@@ -205,14 +207,24 @@ mod tests {
     }
 
     #[test]
-    fn angular_error_over_common_hits() {
-        let a = frame(2, 1, |x, _| (Vec3::Z, if x == 0 { 0 } else { NO_FACE }));
-        let b = frame(2, 1, |_, _| (Vec3::new(0.0, 1.0, 1.0), 0));
-        let e = angular_error(&a, &b).unwrap();
-        assert_eq!(e.pixels, 1);
-        assert!((e.mean_deg - 45.0).abs() < 1e-4, "{e:?}");
-        assert!((e.p95_deg - 45.0).abs() < 1e-4);
-        assert!((angle_deg(Vec3::X, Vec3::X)).abs() < 1e-12);
-        assert!((angle_deg(Vec3::X, -Vec3::X) - 180.0).abs() < 1e-9);
+    fn shared_rmse_and_angle_statistics() {
+        // Two pixels: the first is shared, the second is object in one frame only.
+        let a = frame(2, 1, |x, _| (Vec3::ZERO, if x == 0 { 0 } else { NO_FACE }));
+        let b = frame(2, 1, |_, _| (Vec3::ONE, 0));
+        let (r, n) = rmse_shared(&a, &b).unwrap();
+        assert_eq!(n, 1);
+        assert!((r - 1.0).abs() < 1e-6, "{r}");
+        assert_eq!(rmse_shared(&a, &a).map(|x| x.1), Some(1));
+        assert!(rmse_shared(&frame(1, 1, |_, _| (Vec3::ZERO, NO_FACE)), &b).is_none());
+        let e = AngularError::from_angles(vec![45.0, 0.0, 90.0]).unwrap();
+        assert_eq!(
+            (e.mean_deg, e.p95_deg, e.max_deg, e.pixels),
+            (45.0, 90.0, 90.0, 3)
+        );
+        assert!(AngularError::from_angles(Vec::new()).is_none());
+        assert!((angle_deg(DVec3::Z, DVec3::new(0.0, 1.0, 1.0)) - 45.0).abs() < 1e-9);
+        assert!(angle_deg(DVec3::X, DVec3::X).abs() < 1e-12);
+        assert!((angle_deg(DVec3::X, -DVec3::X) - 180.0).abs() < 1e-9);
+        assert_eq!(angle_deg(DVec3::ZERO, DVec3::X), 180.0);
     }
 }

@@ -182,15 +182,6 @@ impl PolyMesh {
         }
         Ok(())
     }
-
-    /// Approximate heap bytes this mesh holds (for memory tables).
-    pub fn heap_bytes(&self) -> usize {
-        self.positions.capacity() * std::mem::size_of::<Vec3>()
-            + (self.face_starts.capacity()
-                + self.indices.capacity()
-                + self.face_materials.capacity())
-                * 4
-    }
 }
 
 /// Load a mesh by name: `builtin:NAME[:PARAMS]` or a path to an OBJ file.

@@ -14,8 +14,4 @@ impl ShadingField for FlatField {
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
         mesh.face_normal(hit.tri)
     }
-
-    fn heap_bytes(&self) -> usize {
-        0
-    }
 }

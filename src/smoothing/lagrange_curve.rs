@@ -193,12 +193,6 @@ impl ShadingField for LagrangeCurveField {
         // The curved surface the vertex normals imply is phong's.
         self.phong.shadow_point(mesh, hit, back_facing)
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.phong.heap_bytes()
-            + (self.points.capacity() + self.normals.capacity()) * std::mem::size_of::<Vec3>()
-            + (self.search_starts.capacity() + self.search_tris.capacity()) * 4
-    }
 }
 
 #[cfg(test)]

@@ -189,11 +189,6 @@ impl ShadingField for LagrangeQuadraticField {
         // The curved surface the vertex normals imply is phong's.
         self.phong.shadow_point(mesh, hit, back_facing)
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.phong.heap_bytes()
-            + self.mid_edge_normals.capacity() * std::mem::size_of::<[QNormal; 3]>()
-    }
 }
 
 #[cfg(test)]

@@ -144,11 +144,6 @@ impl ShadingField for LagrangeSurfaceField {
     fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         self.point(hit.tri, hit.b)
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.patches.capacity() * std::mem::size_of::<Net>()
-            + self.quadratic.as_ref().map_or(0, |q| q.heap_bytes())
-    }
 }
 
 /// The patches tessellated `levels` times (each level halves every edge, as a subdivision

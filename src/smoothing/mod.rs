@@ -106,15 +106,6 @@ impl TriMesh {
         };
         EdgeMap::new(&triangles)
     }
-
-    /// Heap bytes held.
-    pub fn heap_bytes(&self) -> usize {
-        self.positions.capacity() * 12
-            + self.tris.capacity() * 12
-            + self.tri_face.capacity() * 4
-            + self.face_normals.capacity() * 12
-            + self.face_materials.capacity() * 4
-    }
 }
 
 /// A hit on a triangle as a shading field sees it.
@@ -143,9 +134,6 @@ pub trait ShadingField: Sync {
     fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         hit.p
     }
-
-    /// Heap bytes the field retains beyond the triangle mesh.
-    fn heap_bytes(&self) -> usize;
 }
 
 /// The shading field a method prepared, one variant per field type.
@@ -177,18 +165,6 @@ impl Field {
             Field::LagrangeSurface(f) => v.visit(f),
         }
     }
-
-    /// Heap bytes the field retains.
-    pub fn heap_bytes(&self) -> usize {
-        struct Bytes;
-        impl FieldVisitor for Bytes {
-            type Output = usize;
-            fn visit<F: ShadingField>(self, f: &F) -> usize {
-                f.heap_bytes()
-            }
-        }
-        self.visit(Bytes)
-    }
 }
 
 /// What a method made: the triangles to trace, the field to shade them with, and what it
@@ -212,11 +188,6 @@ impl Prepared {
     /// Triangles traced.
     pub fn triangles(&self) -> usize {
         self.mesh.tris.len()
-    }
-
-    /// Heap bytes retained by the prepared data (triangles plus field).
-    pub fn heap_bytes(&self) -> usize {
-        self.mesh.heap_bytes() + self.field.heap_bytes()
     }
 }
 

@@ -89,8 +89,4 @@ impl ShadingField for PhongField {
             hit.p,
         )
     }
-
-    fn heap_bytes(&self) -> usize {
-        self.vertex_normals.capacity() * std::mem::size_of::<Vec3>()
-    }
 }
