@@ -82,7 +82,9 @@ struct Line {
 }
 
 /// Width of the legend strip right of every panel's plotting area.
-const LEGEND_W: u32 = 200;
+const LEGEND_W: u32 = 230;
+/// Characters of a legend line that fit the strip at the legend's font size.
+const LEGEND_CHARS: usize = 30;
 
 /// Draw a log-log panel; `front` points are ringed in black. The legend has a strip of
 /// its own right of the plotting area, so it never covers a point.
@@ -187,8 +189,18 @@ fn legend(
             c.stroke_width(w),
         ))
         .map_err(|e| err(&e))?;
-        area.draw(&Text::new(l.label.clone(), (x + 26, y - 7), font.clone()))
+        // A long label breaks before its bracket, onto a second line.
+        let (first, rest) = match l.label.find(" (") {
+            Some(i) if l.label.len() > LEGEND_CHARS => (&l.label[..i], Some(&l.label[i + 1..])),
+            _ => (l.label.as_str(), None),
+        };
+        area.draw(&Text::new(first.to_string(), (x + 26, y - 7), font.clone()))
             .map_err(|e| err(&e))?;
+        if let Some(rest) = rest {
+            y += 15;
+            area.draw(&Text::new(rest.to_string(), (x + 26, y - 7), font.clone()))
+                .map_err(|e| err(&e))?;
+        }
         y += 18;
     }
     if front {

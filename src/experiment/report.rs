@@ -744,7 +744,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
         } else {
             ""
         };
-        if not.is_empty() {
+        if !not.is_empty() {
             let _ = writeln!(
                 o,
                 "- `{m}` is **not smoother** than `flat` on {} of {} meshes: {}.{claim} \
