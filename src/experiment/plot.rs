@@ -58,7 +58,7 @@ fn log_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
 }
 
 fn colour(i: usize) -> RGBColor {
-    const C: [RGBColor; 10] = [
+    const C: [RGBColor; 12] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
@@ -69,6 +69,8 @@ fn colour(i: usize) -> RGBColor {
         RGBColor(127, 127, 127),
         RGBColor(188, 189, 34),
         RGBColor(23, 190, 207),
+        RGBColor(0, 0, 128),
+        RGBColor(128, 128, 0),
     ];
     C[i % C.len()]
 }
@@ -124,6 +126,8 @@ fn panel(
         .y_desc(y_desc)
         .label_style((FAMILY, 12))
         .axis_desc_style((FAMILY, 14))
+        .x_labels(6)
+        .y_labels(8)
         .x_label_formatter(&|v| short(*v))
         .y_label_formatter(&|v| short(*v))
         .draw()

@@ -615,8 +615,9 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
     h.extend(
         [
             "total ms",
-            "over flat",
+            "time over flat",
             "retained KiB",
+            "retained over flat",
             "retained bytes / triangle",
         ]
         .map(String::from),
@@ -641,6 +642,7 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
         r.push(format!("{:.2}", s.total_ms));
         r.push(pct(increase(all, s, total)));
         r.push(kib(s.heap_retained_bytes));
+        r.push(pct(increase(all, s, retained)));
         r.push(format!(
             "{:.1}",
             s.heap_retained_bytes / s.row.triangles.max(1) as f64
