@@ -1034,21 +1034,37 @@ level = 2
 /// every method cast reflection rays (checked on the first mesh, small).
 #[test]
 fn the_paper_scene_casts_reflection_rays() {
+    // Every set that renders the paper's scene casts reflection and shadow rays with each
+    // of its methods' kinds (a flat, a Lagrange and, in its set, a curved-patch frame);
+    // the variant without reflections casts none, so their difference is the reflections.
     let e = lagrt::experiment::Experiment::load(std::path::Path::new("experiments/paper.toml"))
         .expect("paper.toml loads");
     let mesh = lagrt::mesh::load(&e.meshes[0].source).unwrap();
-    for method in ["flat", "lagrange-curve:16"] {
-        let cfg = lagrt::flow::RunConfig {
-            method: Some(method.parse().unwrap()),
-            scene: e.scene.clone(),
-            size: Some((24, 24)),
-            threads: 1,
-            ..Default::default()
+    let sets = std::iter::once(runner::Set::Main).chain((0..e.sets.len()).map(runner::Set::Extra));
+    let mut seen_without = false;
+    for set in sets {
+        let methods: Vec<String> = match set {
+            runner::Set::Extra(i) => e.sets[i].methods.iter().map(|m| m.to_string()).collect(),
+            _ => vec!["flat".into(), "lagrange-curve:16".into()],
         };
-        let out = lagrt::flow::run(&mesh, &cfg, None, None).unwrap();
-        assert!(out.record.rays_reflection > 0, "{method}: {:?}", out.record);
-        assert!(out.record.rays_shadow > 0, "{method}");
+        let reflective =
+            !matches!(set, runner::Set::Extra(i) if e.sets[i].name == "no-reflections");
+        seen_without |= !reflective;
+        for method in [methods.first().unwrap(), methods.last().unwrap()] {
+            let cfg = lagrt::flow::RunConfig {
+                method: Some(method.parse().unwrap()),
+                scene: e.scene_of(set).clone(),
+                size: Some((24, 24)),
+                threads: 1,
+                ..Default::default()
+            };
+            let out = lagrt::flow::run(&mesh, &cfg, None, None).unwrap();
+            let r = &out.record;
+            assert_eq!(r.rays_reflection > 0, reflective, "{set:?} {method}: {r:?}");
+            assert!(r.rays_shadow > 0, "{set:?} {method}");
+        }
     }
+    assert!(seen_without, "paper.toml keeps a set without reflections");
 }
 
 #[test]
