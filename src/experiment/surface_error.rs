@@ -88,12 +88,9 @@ pub fn pixel_errors(
         if !hit {
             continue;
         }
-        let (x, y) = ((i as u32 % w) as f32 + 0.5, (i as u32 / w) as f32 + 0.5);
-        let ray = rays.ray(x, y);
-        let p = ray.o.as_dvec3() + ray.d.as_dvec3() * depth.rgb[i].x as f64;
-        let (q, n_true) = analytic.closest_point(p);
-        angles.push(angle_deg(normals.rgb[i].as_dvec3(), n_true));
-        let d = (p - q).length() / radius;
+        let (angle, distance) = hit_error(rays, w, i, normals.rgb[i], depth.rgb[i].x, analytic);
+        angles.push(angle);
+        let d = distance / radius;
         pos_sum += d;
         pos_max = pos_max.max(d);
     }
@@ -105,6 +102,28 @@ pub fn pixel_errors(
         silhouette_px,
         silhouette_pct: (truth_px > 0).then(|| 100.0 * silhouette_px as f64 / truth_px as f64),
     }
+}
+
+/// The normal error (degrees) and position error (distance) of the mesh hit seen by pixel
+/// `i` of an image `width` wide, whose primary ray came from `rays`, with shading normal
+/// `normal` at distance `depth` along that ray: against the true surface's normal at, and
+/// the distance to, the closest point of `analytic` to the hit (see the module comment).
+pub fn hit_error(
+    rays: &RayGen,
+    width: u32,
+    i: usize,
+    normal: Vec3,
+    depth: f32,
+    analytic: &Analytic,
+) -> (f64, f64) {
+    let (x, y) = (
+        (i as u32 % width) as f32 + 0.5,
+        (i as u32 / width) as f32 + 0.5,
+    );
+    let ray = rays.ray(x, y);
+    let p = ray.o.as_dvec3() + ray.d.as_dvec3() * depth as f64;
+    let (q, n_true) = analytic.closest_point(p);
+    (angle_deg(normal.as_dvec3(), n_true), (p - q).length())
 }
 
 /// The mean angle in degrees between `prepared`'s shading normal and the true normal at

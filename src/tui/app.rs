@@ -474,7 +474,7 @@ impl App {
             W::Finished {
                 frame,
                 record,
-                angular_error_deg,
+                normal_err_mean_deg,
                 prepared,
                 elapsed,
                 ..
@@ -482,7 +482,7 @@ impl App {
                 self.preview.current = Some(self.shot(frame, false));
                 self.render = None;
                 self.compare.view = Default::default();
-                let r = row(self, record, angular_error_deg);
+                let r = row(self, record, normal_err_mean_deg);
                 let r = self.table.push(r).clone();
                 let rec = &r.record;
                 // What this key press waited for, and what the method costs in all.

@@ -15,10 +15,12 @@ use super::camera::Orbit;
 use super::meshes::LazyMesh;
 use super::method_panel::Effects;
 use super::scene::scene;
+use crate::experiment::surface_error::hit_error;
 use crate::flow::{AccelKind, RunRecord, Session};
+use crate::measure::metrics::{is_object, AngularError};
 use crate::mesh::{Analytic, PolyMesh};
 use crate::method::Method;
-use crate::render::{self, Frame, GBuffer, Pass, Spp, GROUND_FACE, NO_FACE};
+use crate::render::{self, Frame, GBuffer, Pass, Spp};
 use crate::smoothing::SmoothAngle;
 use crate::Result;
 
@@ -107,14 +109,14 @@ pub enum Event {
     },
     /// The flat render of the same settings finished.
     Baseline { id: u64, record: RunRecord },
-    /// The full render finished; `angular_error_deg` is set where the mesh has an analytic
+    /// The full render finished; `normal_err_mean_deg` is set where the mesh has an analytic
     /// surface; `prepared` is false when a kept session had the mesh prepared already (the
     /// record's preparation and build times are then those of that earlier request).
     Finished {
         id: u64,
         frame: Frame,
         record: RunRecord,
-        angular_error_deg: Option<f64>,
+        normal_err_mean_deg: Option<f64>,
         prepared: bool,
         /// From the job's start to its end: what the user waited.
         elapsed: Duration,
@@ -387,13 +389,13 @@ pub fn run_job(
             return Ok(None);
         }
         progress(Stage::Error, 0, 1, 0.0);
-        let angular_error_deg = match mesh.analytic {
+        let normal_err_mean_deg = match mesh.analytic {
             Some(analytic) => {
                 let (g, stats) = session.gbuffer(&full, None, Some(cancel))?;
                 if stopped() || stats.cancelled {
                     return Ok(None);
                 }
-                angular_error(&g, &full, &analytic)
+                normal_error(&g, &full, &analytic)
             }
             None => None,
         };
@@ -401,7 +403,7 @@ pub fn run_job(
             id,
             frame,
             record,
-            angular_error_deg,
+            normal_err_mean_deg,
             prepared,
             elapsed: start.elapsed(),
         }))
@@ -441,30 +443,15 @@ fn render(
 }
 
 /// The mean angle, in degrees, between the shading normal at each pixel's hit and the
-/// analytic surface's normal at the closest point to that hit, over the pixels that see
-/// the mesh. `None` when no pixel does.
-fn angular_error(g: &GBuffer, scene: &render::Scene, analytic: &Analytic) -> Option<f64> {
+/// true surface's normal at the closest point to that hit, over the pixels that see the
+/// mesh: the accuracy experiment's `normal_err_mean_deg`. `None` when no pixel does.
+fn normal_error(g: &GBuffer, scene: &render::Scene, analytic: &Analytic) -> Option<f64> {
     let rays = scene.camera.rays(g.width, g.height);
-    let (mut sum, mut n) = (0.0f64, 0usize);
-    for (i, &face) in g.face.iter().enumerate() {
-        if face == NO_FACE || face == GROUND_FACE {
-            continue;
-        }
-        let (x, y) = (i as u32 % g.width, i as u32 / g.width);
-        let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-        let d = ray.d.as_dvec3();
-        let p = ray.o.as_dvec3() + d * g.depth[i] as f64;
-        let (_, mut truth) = analytic.closest_point(p);
-        if truth.dot(-d) < 0.0 {
-            truth = -truth;
-        }
-        let Some(ns) = g.normal[i].as_dvec3().try_normalize() else {
-            continue;
-        };
-        sum += ns.dot(truth).clamp(-1.0, 1.0).acos().to_degrees();
-        n += 1;
-    }
-    (n > 0).then(|| sum / n as f64)
+    let angles: Vec<f64> = (0..g.face.len())
+        .filter(|&i| is_object(g.face[i]))
+        .map(|i| hit_error(&rays, g.width, i, g.normal[i], g.depth[i], analytic).0)
+        .collect();
+    AngularError::from_angles(angles).map(|e| e.mean_deg)
 }
 
 #[cfg(test)]
@@ -551,7 +538,7 @@ mod tests {
         let Some(Event::Finished {
             frame,
             record,
-            angular_error_deg,
+            normal_err_mean_deg,
             ..
         }) = events.last()
         else {
@@ -561,10 +548,10 @@ mod tests {
         assert_eq!(record.method, "phong");
         // Phong normals of the 80-triangle icosphere are off by a few degrees between
         // vertices; flat normals of the same mesh by more.
-        let err = angular_error_deg.expect("the icosphere has an analytic sphere");
+        let err = normal_err_mean_deg.expect("the icosphere has an analytic sphere");
         let flat = run(&request(8, "flat", (32, 24)));
         let Some(Event::Finished {
-            angular_error_deg: Some(flat_err),
+            normal_err_mean_deg: Some(flat_err),
             ..
         }) = flat.last()
         else {
@@ -579,10 +566,10 @@ mod tests {
             Some(Event::Finished {
                 frame,
                 record,
-                angular_error_deg,
+                normal_err_mean_deg,
                 prepared,
                 ..
-            }) => (frame, record, *angular_error_deg, *prepared),
+            }) => (frame, record, *normal_err_mean_deg, *prepared),
             _ => panic!("no finished render: {events:?}"),
         }
     }
