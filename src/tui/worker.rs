@@ -546,8 +546,9 @@ mod tests {
         };
         assert_eq!((frame.width, frame.height), (32, 24));
         assert_eq!(record.method, "phong");
-        // Phong normals of the 80-triangle icosphere are off by a few degrees between
-        // vertices; flat normals of the same mesh by more.
+        // The 80-triangle icosphere's vertex normals are radial, so phong's normal at a hit
+        // is the true normal at the closest point of the sphere: no error but rounding.
+        // Flat normals of the same mesh are off by degrees.
         let err = normal_err_mean_deg.expect("the icosphere has an analytic sphere");
         let flat = run(&request(8, "flat", (32, 24)));
         let Some(Event::Finished {
@@ -557,8 +558,8 @@ mod tests {
         else {
             panic!("no finished flat render: {flat:?}");
         };
-        assert!(err > 0.5 && err < 5.0, "{err}");
-        assert!(err < 0.8 * flat_err, "phong {err} vs flat {flat_err}");
+        assert!(err < 0.01, "{err}");
+        assert!((1.0..20.0).contains(flat_err), "{flat_err}");
     }
 
     fn finished(events: &[Event]) -> (&Frame, &RunRecord, Option<f64>, bool) {
