@@ -312,6 +312,28 @@ mod tests {
     }
 
     #[test]
+    fn a_write_that_fails_names_the_file_and_leaves_the_old_one_intact() {
+        let dir = std::env::temp_dir().join(format!("lagrt-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("time.csv");
+        write_atomic(&p, b"old table\n").unwrap();
+        // The temporary file cannot be made (here: a folder is in its way; on a full disk
+        // or a read-only folder the same step fails), so the write fails before `p` is
+        // touched.
+        std::fs::create_dir(tmp_path(&p)).unwrap();
+        let e = write_atomic(&p, b"new table\n").unwrap_err();
+        assert!(
+            e.0.starts_with(&format!("{}: cannot write", p.display())),
+            "{e}"
+        );
+        assert_eq!(std::fs::read(&p).unwrap(), b"old table\n");
+        let e = write_atomic(&dir.join("missing/x.csv"), b"").unwrap_err();
+        assert!(e.0.contains("missing/x.csv: cannot write"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn appended_rows_survive_a_torn_last_line() {
         let dir = std::env::temp_dir().join(format!("lagrt-record-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
