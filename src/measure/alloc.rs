@@ -75,15 +75,8 @@ pub fn reset_peak() {
     PEAK.store(CURRENT.load(Ordering::Relaxed), Ordering::Relaxed);
 }
 
-/// Start a new peak-RSS measurement from the current resident set (Linux: writing 5 to
-/// `/proc/self/clear_refs` resets `VmHWM`); without it the peak would be the process's
-/// all-time high, the same for every run of an experiment.
-pub fn reset_peak_rss() {
-    let _ = std::fs::write("/proc/self/clear_refs", "5");
-}
-
-/// Peak resident set size of the process in bytes (Linux `VmHWM`) since the last
-/// [`reset_peak_rss`], if known.
+/// Peak resident set size of the process in bytes (Linux `VmHWM`), if known: of one job
+/// when the job has the process to itself (`lagrt measure`).
 pub fn peak_rss() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
