@@ -389,19 +389,15 @@ impl Bvh {
             return None;
         }
         // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
-        // gives the same answer without it.
-        let safe = |d: f32| {
-            if d == 0.0 {
-                f32::MIN_POSITIVE.copysign(d)
-            } else {
-                d
-            }
-        };
-        let inv = Vec3A::new(
-            1.0 / safe(ray.d.x),
-            1.0 / safe(ray.d.y),
-            1.0 / safe(ray.d.z),
+        // gives the same answer without it. One vector division, not three scalar ones
+        // (each lane rounds as the scalar division would).
+        let d = Vec3A::from(ray.d);
+        let d = Vec3A::select(
+            d.cmpeq(Vec3A::ZERO),
+            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
+            d,
         );
+        let inv = Vec3A::ONE / d;
         let o = Vec3A::from(ray.o);
         // pbrt's conservative slab test: widen the exit distance by its rounding error.
         let widen = WIDEN;
@@ -440,12 +436,14 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
                 tri_tests += count as u64;
-                for i in packets {
-                    if let Some((lane, t, b)) = triangle::intersect4(&pre, &self.tris[i], t_max) {
+                // Sliced once per leaf: one bounds check, not one per packet.
+                let (tris, ids) = (&self.tris[packets.clone()], &self.ids[packets]);
+                for (tri4, id) in tris.iter().zip(ids) {
+                    if let Some((lane, t, b)) = triangle::intersect4(&pre, tri4, t_max) {
                         t_max = t;
                         hit = Some(Hit {
                             t,
-                            tri: self.ids[i][lane],
+                            tri: id[lane],
                             b,
                         });
                         if ANY {
