@@ -9,9 +9,11 @@ use lagrt::accel::bench::{self, BenchConfig, RayKind, RaySource};
 use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
+use lagrt::mesh::topology::EdgeMap;
 use lagrt::method::Method;
 use lagrt::render::{image_io, Pass, SceneFile, Spp};
-use lagrt::smoothing::SmoothAngle;
+use lagrt::smoothing::crease::Creases;
+use lagrt::smoothing::{subdivision, SmoothAngle};
 use lagrt::{mesh, Error, Result};
 
 #[global_allocator]
@@ -104,6 +106,10 @@ enum Command {
         /// Output OBJ file.
         #[arg(long, short)]
         out: PathBuf,
+        /// Smooth by angle, degrees (0..=180; 0 = off): edges sharper than this stay
+        /// sharp creases through every level (and split the patches' vertex normals).
+        #[arg(long, default_value = "0")]
+        smooth_angle: SmoothAngle,
     },
     /// Measure closest-hit ray throughput of the BVH (no shading) and its build time.
     Bench {
@@ -128,11 +134,13 @@ enum Command {
         stats: Option<StatsFormat>,
     },
     /// Run experiments: `experiment FILE.toml`, `experiment all` (every file in
-    /// experiments/ into results/<stem>/), or `experiment merge DIR... --out DIR`.
+    /// experiments/ into results/<stem>/), `experiment merge DIR... --out DIR`, or
+    /// `experiment compare COMMITTED RERUN` (how well a rerun reproduces the time table).
     Experiment {
-        /// An experiment file (TOML), `all`, or `merge`.
+        /// An experiment file (TOML), `all`, `merge` or `compare`.
         target: String,
-        /// With `merge`: the result folders of the shards to join.
+        /// With `merge`: the result folders of the shards to join; with `compare`: the
+        /// committed folder and the rerun's.
         dirs: Vec<PathBuf>,
         /// Output folder (default results/<file stem>; required for merge).
         #[arg(long)]
@@ -165,19 +173,18 @@ enum Command {
     },
 }
 
+/// `WxH` for `--size`, under the same caps as a scene file's `width` and `height`.
 fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("size '{s}' must be WxH, for example 512x512"))?;
-    let p = |v: &str| -> std::result::Result<u32, String> {
-        match v.parse::<u32>() {
-            Ok(n) if (1..=16384).contains(&n) => Ok(n),
-            _ => Err(format!(
-                "size '{s}': '{v}' is not a whole number in 1..=16384"
-            )),
-        }
+    let p = |v: &str| {
+        v.parse::<u32>()
+            .map_err(|_| format!("size '{s}': '{v}' is not a whole number"))
     };
-    Ok((p(w)?, p(h)?))
+    let (w, h) = (p(w)?, p(h)?);
+    lagrt::render::scene::check_image_size(w, h).map_err(|e| format!("size {e}"))?;
+    Ok((w, h))
 }
 
 fn main() -> ExitCode {
@@ -274,9 +281,14 @@ fn run(command: Command) -> Result<()> {
             );
             Ok(())
         }
-        Command::Subdivide { mesh, method, out } => {
+        Command::Subdivide {
+            mesh,
+            method,
+            out,
+            smooth_angle,
+        } => {
             if let Some(params) = method.strip_prefix("lagrange-surface:") {
-                return tessellate_patches(&mesh, params, &out);
+                return tessellate_patches(&mesh, params, smooth_angle, &out);
             }
             let method: Method = method.parse()?;
             let Method::Subdivide {
@@ -292,10 +304,16 @@ fn run(command: Command) -> Result<()> {
                 )));
             };
             let mesh = mesh::load(&mesh)?;
-            let sub = lagrt::smoothing::subdivision::subdivide(&mesh, scheme, levels)?;
+            let creases = Creases::by_angle(&mesh, &EdgeMap::new(&mesh), smooth_angle);
+            let (sub, _) = subdivision::subdivide_creased(&mesh, scheme, levels, creases)?;
             mesh::obj::write(&sub, &out)?;
+            let creased = if smooth_angle.is_off() {
+                String::new()
+            } else {
+                format!(", edges over {smooth_angle} degrees kept sharp")
+            };
             eprintln!(
-                "wrote {}: {} {method}, {} vertices, {} faces",
+                "wrote {}: {} {method}{creased}, {} vertices, {} faces",
                 out.display(),
                 mesh.name,
                 sub.positions.len(),
@@ -430,9 +448,20 @@ fn run_experiments(
         );
         return Ok(());
     }
+    if target == "compare" {
+        let [committed, rerun] = dirs else {
+            return Err(Error::new(
+                "experiment compare: name two result folders: COMMITTED RERUN",
+            ));
+        };
+        let s = experiment::stability::compare(committed, rerun)?;
+        println!("{s}");
+        return Ok(());
+    }
     if !dirs.is_empty() {
         return Err(Error::new(format!(
-            "experiment {target}: unexpected extra arguments (only merge takes folders)"
+            "experiment {target}: unexpected extra arguments (only merge and compare take \
+             folders)"
         )));
     }
     let files: Vec<PathBuf> = if target == "all" {
@@ -572,7 +601,12 @@ impl Printer {
 
 /// `lagrt subdivide --method lagrange-surface:N[:ALPHA]`: the `lagrange-surface` patches of
 /// `mesh` tessellated `N` times, written as OBJ.
-fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result<()> {
+fn tessellate_patches(
+    mesh: &str,
+    params: &str,
+    smooth_angle: SmoothAngle,
+    out: &std::path::Path,
+) -> Result<()> {
     let bad = |why: String| {
         Error::new(format!(
             "subdivide: method 'lagrange-surface:{params}': {why} (expected \
@@ -591,7 +625,7 @@ fn tessellate_patches(mesh: &str, params: &str, out: &std::path::Path) -> Result
         format!("lagrange-surface:{alpha}").parse()?
     };
     let mesh = mesh::load(mesh)?;
-    let prepared = lagrt::smoothing::prepare(&mesh, method)?;
+    let prepared = lagrt::smoothing::prepare_with(&mesh, method, smooth_angle)?;
     let lagrt::smoothing::Field::LagrangeSurface(field) = &prepared.field else {
         return Err(bad("not a patch method".into()));
     };
