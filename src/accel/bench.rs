@@ -200,6 +200,18 @@ pub fn rays(kind: RayKind, bounds: &Bounds, width: u32, height: u32) -> Vec<Ray>
     }
 }
 
+/// File rays, written in the OBJ's own coordinates as any other tracer reads them, moved to
+/// the mesh's recentred frame (`world = origin + local`), the subtraction in f64 as the
+/// loader's.
+fn to_local(mut rays: Vec<Ray>, mesh: &PolyMesh) -> Vec<Ray> {
+    if mesh.origin != glam::DVec3::ZERO {
+        for r in &mut rays {
+            r.o = (r.o.as_dvec3() - mesh.origin).as_vec3();
+        }
+    }
+    rays
+}
+
 /// Bytes per ray in a ray file: origin xyz then direction xyz, little-endian f32.
 pub const RAY_BYTES: usize = 24;
 
@@ -335,7 +347,11 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             Some((cfg.width, cfg.height)),
             None,
         ),
-        RaySource::File(path) => (read_rays(path)?, None, Some(path.display().to_string())),
+        RaySource::File(path) => (
+            to_local(read_rays(path)?, mesh),
+            None,
+            Some(path.display().to_string()),
+        ),
     };
     let tris = corners(mesh);
     if tris.is_empty() {
@@ -525,6 +541,28 @@ mod tests {
         assert_eq!(from_file.rays, 256);
         assert_eq!(from_file.hits, generated.hits);
         assert_eq!(from_file.ray_set, "file");
+        // A file is in the OBJ's coordinates: rays of a mesh recentred about a far origin
+        // are written there and hit as in the recentred frame. Origins on a 2^-10 grid, so
+        // both frames hold them exactly.
+        let mut far = mesh.clone();
+        far.origin = glam::DVec3::new(64.0, -32.0, 16.0);
+        let write = |offset: glam::DVec3| {
+            let flat: Vec<f32> = set
+                .iter()
+                .flat_map(|r| {
+                    let o = (r.o * 1024.0).round() / 1024.0;
+                    let o = (o.as_dvec3() + offset).as_vec3();
+                    o.to_array().into_iter().chain(r.d.to_array())
+                })
+                .collect();
+            std::fs::write(&path, ray_bytes(&flat)).unwrap();
+        };
+        write(glam::DVec3::ZERO);
+        let local = run(&mesh, &cfg(RaySource::File(path.clone()))).unwrap();
+        write(far.origin);
+        let shifted = run(&far, &cfg(RaySource::File(path.clone()))).unwrap();
+        assert!(local.hits > 0);
+        assert_eq!(shifted.hits, local.hits);
         std::fs::write(&path, [0u8; 30]).unwrap();
         let e = run(&mesh, &cfg(RaySource::File(path.clone())))
             .unwrap_err()
