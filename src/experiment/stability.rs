@@ -90,7 +90,8 @@ fn cells(dir: &Path) -> Result<BTreeMap<(String, String), Cell>> {
     }
     Ok(rows
         .into_iter()
-        .filter(|c| c.accel == "bvh" && c.method != "flat")
+        // The table's own average rows are not cells: averages are compared apart.
+        .filter(|c| c.accel == "bvh" && c.method != "flat" && c.mesh != "average")
         .map(|c| ((c.mesh.clone(), c.method.clone()), c))
         .collect())
 }
@@ -214,6 +215,7 @@ mod tests {
                 "m2,phong,bvh,6.0,5.0,7.0",
                 "bunny,phong,bvh,2.0,1.0,3.0",
                 "m1,phong,brute-force,300,290,310",
+                "average,phong,bvh,4.0,3.5,4.5",
             ],
         );
         let rerun = folder(
@@ -224,10 +226,12 @@ mod tests {
                 "m2,phong,bvh,9.0,8.0,10.0",
                 "bunny,phong,bvh,2.5,2.0,3.0",
                 "m1,phong,brute-force,1,0,2",
+                "average,phong,bvh,6.75,6.0,7.0",
             ],
         );
         let s = compare(&committed, &rerun).unwrap();
-        // Flat and the brute-force set are not cells; the bunny is, but not averaged.
+        // Flat, the brute-force set and the table's average rows are not cells; the bunny
+        // is, but not averaged.
         assert_eq!(s.cells, 3);
         assert_eq!(s.outside.len(), 1);
         assert_eq!(
