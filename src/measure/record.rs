@@ -139,13 +139,17 @@ impl Provenance {
     }
 }
 
-/// The current time in UTC as ISO 8601 (`2026-12-14T19:30:00Z`), from the system clock.
-pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
+/// Seconds since 1970-01-01T00:00:00Z from the system clock (0 if the clock is before it).
+pub fn unix_now() -> u64 {
+    std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
-        .unwrap_or(0);
-    utc_iso8601(secs)
+        .unwrap_or(0)
+}
+
+/// The current time in UTC as ISO 8601 (`2026-12-14T19:30:00Z`), from the system clock.
+pub fn utc_now() -> String {
+    utc_iso8601(unix_now())
 }
 
 /// Seconds since 1970-01-01T00:00:00Z as ISO 8601 (Howard Hinnant's civil-from-days).

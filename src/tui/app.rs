@@ -21,6 +21,7 @@ use super::preview::Preview;
 use super::status::{Activity, ExperimentProgress, ProgressView, Status};
 use super::table::{self, Row, Setting, Table};
 use super::worker::{self, Request};
+use crate::measure::record::unix_now;
 use crate::method::Method;
 
 /// The experiment `E` runs, relative to the current directory.
@@ -47,14 +48,6 @@ impl Default for Settings {
             experiment_file: PathBuf::from(PAPER_EXPERIMENT),
         }
     }
-}
-
-/// Seconds since 1970, UTC (0 if the clock is before it).
-fn unix_now() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0)
 }
 
 /// The workbench's state.
