@@ -30,7 +30,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Vec2, Vec3, Vec3A};
+use glam::{Mat3A, Vec2, Vec3, Vec3A};
 
 use super::{Counters, Ray};
 use crate::geometry::{gamma, Aabb};
@@ -138,11 +138,13 @@ pub struct PatchHit {
 /// A ray's frame: `x` and `y` across the ray, `z` its parameter.
 #[derive(Debug, Clone, Copy)]
 pub struct RayFrame {
-    o: Vec3,
-    ex: Vec3,
-    ey: Vec3,
-    /// `d / |d|^2`, so that `(p - o) . ez` is the ray parameter.
-    ez: Vec3,
+    /// Rows `ex`, `ey` (unit, across the ray) and `ez = d / |d|^2`, so that the third
+    /// coordinate of `to_frame (p - o)` is the ray parameter.
+    to_frame: Mat3A,
+    /// `|ez|`, the ray parameter per unit of distance along the ray.
+    ez_length: f32,
+    /// The origin's largest coordinate magnitude.
+    o_max: f32,
     inv_d: Vec3A,
     o_a: Vec3A,
 }
@@ -151,11 +153,11 @@ impl RayFrame {
     pub fn new(ray: &Ray) -> RayFrame {
         let len2 = ray.d.length_squared();
         let (ex, ey) = (ray.d / len2.sqrt()).any_orthonormal_pair();
+        let ez = ray.d / len2;
         RayFrame {
-            o: ray.o,
-            ex,
-            ey,
-            ez: ray.d / len2,
+            to_frame: Mat3A::from_cols(ex.into(), ey.into(), ez.into()).transpose(),
+            ez_length: ez.length(),
+            o_max: ray.o.abs().max_element(),
             inv_d: Vec3A::from(ray.d).recip(),
             o_a: Vec3A::from(ray.o),
         }
@@ -166,13 +168,14 @@ impl RayFrame {
     #[inline]
     fn transform(&self, n: &Net) -> (Net, f32) {
         let mut out = [Vec3::ZERO; 6];
-        let mut r = self.o.abs().max_element();
+        let mut r = Vec3A::splat(self.o_max);
         for (o, p) in out.iter_mut().zip(n) {
-            let q = *p - self.o;
-            r = r.max(q.abs().max_element()).max(p.abs().max_element());
-            *o = Vec3::new(q.dot(self.ex), q.dot(self.ey), q.dot(self.ez));
+            let p = Vec3A::from(*p);
+            let q = p - self.o_a;
+            r = r.max(q.abs()).max(p.abs());
+            *o = (self.to_frame * q).into();
         }
-        (out, r)
+        (out, r.max_element())
     }
 
     /// The entry distance of the ray into the box `lo..hi` if it enters before `t_max`.
@@ -211,21 +214,23 @@ struct PatchSearch {
     net: Net,
     tol: f32,
     t_min: f32,
-    /// How far outside the patch, in barycentrics, a root is accepted.
-    margin: f32,
+    /// Cull cells by the separating axes of their corner triangle as well as by their box
+    /// (false only for the exhaustive reference the tests hold the culled search to).
+    edge_cull: bool,
 }
 
 impl PatchSearch {
     /// The closest root with `t_min < t < t_max` (or, with `any`, the first found).
     fn run(&self, mut t_max: f32, any: bool, c: &mut Counters) -> Option<(f32, Vec3)> {
-        // Uninitialised, as it is per patch test: each split pops one cell and pushes four,
-        // so no more than 3 MAX_DEPTH + 1 are ever held.
+        let t_near = self.visible(&self.net, t_max, c)?;
+        // Uninitialised, as it is per patch test: each split pops one cell and pushes at
+        // most four, so no more than 3 MAX_DEPTH + 1 are ever held.
         let mut stack = [const { MaybeUninit::<Cell>::uninit() }; 3 * MAX_DEPTH as usize + 2];
         stack[0].write(Cell {
             net: self.net,
             domain: [Vec2::ZERO, Vec2::X, Vec2::Y],
             depth: 0,
-            t_near: f32::NEG_INFINITY,
+            t_near,
         });
         let mut top = 1;
         let mut best = None;
@@ -236,7 +241,7 @@ impl PatchSearch {
             if cell.t_near >= t_max {
                 continue;
             }
-            match self.cell(&cell, t_max, c) {
+            match self.cell(&cell, t_max) {
                 CellResult::Empty => {}
                 CellResult::Root(b, t) => {
                     t_max = t;
@@ -248,16 +253,27 @@ impl PatchSearch {
                 CellResult::Split => {
                     let nets = split4(&cell.net);
                     let domains = split4_domain(&cell.domain);
-                    let mut kids: [Cell; 4] = std::array::from_fn(|k| Cell {
-                        net: nets[k],
-                        domain: domains[k],
-                        depth: cell.depth + 1,
-                        t_near: nets[k].iter().map(|p| p.z).fold(f32::INFINITY, f32::min),
-                    });
+                    let mut kids = [MaybeUninit::<Cell>::uninit(); 4];
+                    let mut count = 0;
+                    for (net, domain) in nets.into_iter().zip(domains) {
+                        if let Some(t_near) = self.visible(&net, t_max, c) {
+                            kids[count].write(Cell {
+                                net,
+                                domain,
+                                depth: cell.depth + 1,
+                                t_near,
+                            });
+                            count += 1;
+                        }
+                    }
+                    // SAFETY: the first `count` kids were written.
+                    let kids = unsafe {
+                        std::slice::from_raw_parts_mut(kids.as_mut_ptr().cast::<Cell>(), count)
+                    };
                     // Farthest pushed first, so the nearest is searched first.
                     kids.sort_unstable_by(|a, b| b.t_near.total_cmp(&a.t_near));
-                    for k in kids {
-                        stack[top].write(k);
+                    for k in kids.iter() {
+                        stack[top].write(*k);
                         top += 1;
                     }
                 }
@@ -266,10 +282,18 @@ impl PatchSearch {
         best
     }
 
-    /// Cull, solve or split one cell.
-    fn cell(&self, cell: &Cell, t_max: f32, c: &mut Counters) -> CellResult {
+    /// The cull: `None` when the net, in the ray's frame, provably holds no root with
+    /// `t_min < t < t_max`, else its smallest `t`. Separating axes between the ray (the
+    /// frame's `z` axis) and the patch: the net's box, then the outward normals of the
+    /// corner triangle, pushed out by the most the quadratic part can bulge past them.
+    /// With `w_a w_b <= 1/4` and `w_0 w_1 + w_1 w_2 + w_2 w_0 <= 1/3`, the patch is the
+    /// corner triangle's affine map plus `sum_{a<b} w_a w_b d_ab` with
+    /// `d_ab = 2 c_ab - c_a - c_b`, so along an inward normal `m` it reaches no further
+    /// out than `max(sum min(0, m . d) / 4, min(0, min m . d) / 3)`. Both tests are padded
+    /// by the solver's tolerance, since a root is accepted with a residual up to it.
+    #[inline]
+    fn visible(&self, n: &Net, t_max: f32, c: &mut Counters) -> Option<f32> {
         c.box_tests += 1;
-        let n = &cell.net;
         let (mut lo, mut hi) = (n[0], n[0]);
         for p in &n[1..] {
             lo = lo.min(*p);
@@ -277,28 +301,37 @@ impl PatchSearch {
         }
         let pad = self.tol;
         if lo.x > pad || hi.x < -pad || lo.y > pad || hi.y < -pad {
-            return CellResult::Empty;
+            return None;
         }
         if hi.z <= self.t_min || lo.z >= t_max {
-            return CellResult::Empty;
+            return None;
         }
-        let centroid = (cell.domain[0] + cell.domain[1] + cell.domain[2]) / 3.0;
+        if self.edge_cull && beyond_an_edge(n, 2.0 * pad) {
+            return None;
+        }
+        Some(lo.z)
+    }
+
+    /// Solve or split one cell that passed the cull.
+    fn cell(&self, cell: &Cell, t_max: f32) -> CellResult {
+        let n = &cell.net;
+        let start = self.start(cell);
         if cell.depth >= MAX_DEPTH {
-            // Too small to split further: the cell's box holds the ray, so the patch
-            // passes within the box's size of it. Newton's root if it finds one, else the
-            // centroid.
-            // The centroid is only taken where the whole cell lies ahead of the origin: near
+            // Too small to split further: the cell holds the ray, so the patch passes
+            // within the cell's size of it. Newton's root if it finds one, else the start
+            // (the point of the cell nearest the ray by its corner triangle).
+            // The start is only taken where the whole cell lies ahead of the origin: near
             // it, the cell may be the surface a secondary ray leaves.
-            return match self.newton(centroid) {
+            return match self.newton(start) {
                 Some(uv) => self.accept(uv, t_max),
-                None if lo.z > self.t_min => self.accept(centroid, t_max),
+                None if cell.t_near > self.t_min => self.accept(start, t_max),
                 None => CellResult::Empty,
             };
         }
         if !nearly_affine(n) {
             return CellResult::Split;
         }
-        match self.newton(centroid) {
+        match self.newton(start) {
             Some(uv) => {
                 if inside(&cell.domain, uv, 0.01) {
                     self.accept(uv, t_max)
@@ -311,10 +344,35 @@ impl PatchSearch {
         }
     }
 
+    /// Where Newton starts in a cell: the ray's barycentrics in the cell's corner triangle
+    /// (the affine part's root), clamped into the cell, as `(u, v)` of the patch; the
+    /// centroid in the exhaustive reference or where the triangle is degenerate.
+    #[inline]
+    fn start(&self, cell: &Cell) -> Vec2 {
+        let d = &cell.domain;
+        let centroid = (d[0] + d[1] + d[2]) / 3.0;
+        if !self.edge_cull {
+            return centroid;
+        }
+        let p = cell.net.map(|p| Vec2::new(p.x, p.y));
+        let l = Vec3::new(
+            p[1].perp_dot(p[2]),
+            p[2].perp_dot(p[0]),
+            p[0].perp_dot(p[1]),
+        );
+        let sum = l.x + l.y + l.z;
+        let l = (l / sum).max(Vec3::ZERO);
+        let total = l.x + l.y + l.z;
+        if !(total > 0.0 && total.is_finite()) {
+            return centroid;
+        }
+        (d[0] * l.x + d[1] * l.y + d[2] * l.z) / total
+    }
+
     /// A root at `uv` if it is on the patch (within the margin) and in range.
     fn accept(&self, uv: Vec2, t_max: f32) -> CellResult {
         let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
-        if w.min_element() < -self.margin {
+        if w.min_element() < -self.margin() {
             return CellResult::Empty;
         }
         let w = w.max(Vec3::ZERO);
@@ -325,6 +383,17 @@ impl PatchSearch {
         } else {
             CellResult::Empty
         }
+    }
+
+    /// How far outside the patch, in barycentrics, a root is accepted: [`DOMAIN_MARGIN`]
+    /// tolerances over the net's size across the ray.
+    fn margin(&self) -> f32 {
+        let n = &self.net;
+        let size = n[1..]
+            .iter()
+            .map(|p| (*p - n[0]).truncate().abs().max_element())
+            .fold(0.0, f32::max);
+        (DOMAIN_MARGIN * self.tol / size).min(1e-3)
     }
 
     /// Newton's method on `(x, y)(u, v) = 0` from `uv`: the root, if the residual falls
@@ -352,6 +421,27 @@ impl PatchSearch {
         let converged = p.x.abs() <= self.tol && p.y.abs() <= self.tol;
         converged.then_some(uv)
     }
+}
+
+/// True when the ray (the frame's origin in `(x, y)`) lies more than `pad` (in units of the
+/// normal's 1-norm) outside one edge of the corner triangle of `n`, beyond the most the
+/// patch bulges past that edge (see [`PatchSearch::visible`]).
+#[inline]
+fn beyond_an_edge(n: &Net, pad: f32) -> bool {
+    let p = n.map(|p| Vec2::new(p.x, p.y));
+    let area2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
+    let inward = if area2 < 0.0 { -1.0 } else { 1.0 };
+    let d = [
+        p[3] * 2.0 - p[0] - p[1],
+        p[4] * 2.0 - p[1] - p[2],
+        p[5] * 2.0 - p[2] - p[0],
+    ];
+    [(0, 1), (1, 2), (2, 0)].into_iter().any(|(a, b)| {
+        let m = (p[b] - p[a]).perp() * inward;
+        let k = d.map(|d| m.dot(d).min(0.0));
+        let bulge = ((k[0] + k[1] + k[2]) * 0.25).max(k[0].min(k[1]).min(k[2]) / 3.0);
+        -m.dot(p[a]) < bulge - pad * (m.x.abs() + m.y.abs())
+    })
 }
 
 /// True when the net, seen along the ray, is so close to its corner triangle that the map
@@ -393,22 +483,29 @@ pub fn intersect_patch(
     any: bool,
     c: &mut Counters,
 ) -> Option<(f32, Vec3)> {
+    search(ray, net, t_max, any, true, c)
+}
+
+/// [`intersect_patch`], with or without the edge cull and the affine Newton start.
+fn search(
+    ray: &RayFrame,
+    net: &Net,
+    t_max: f32,
+    any: bool,
+    edge_cull: bool,
+    c: &mut Counters,
+) -> Option<(f32, Vec3)> {
     c.triangle_tests += 1;
     let (net, r) = ray.transform(net);
     let tol = RELATIVE_TOLERANCE * r;
     // Roots closer than the solver can tell apart from the origin are the surface a
     // secondary ray leaves (its origin is offset by more than this, see `hit_error`).
-    let t_min = tol * ray.ez.length();
-    let size = net[1..]
-        .iter()
-        .map(|p| (*p - net[0]).truncate().abs().max_element())
-        .fold(0.0, f32::max);
-    let margin = (DOMAIN_MARGIN * tol / size).min(1e-3);
+    let t_min = tol * ray.ez_length;
     PatchSearch {
         net,
         tol,
         t_min,
-        margin,
+        edge_cull,
     }
     .run(t_max, any, c)
 }
@@ -749,6 +846,101 @@ mod tests {
         assert!(
             intersect_patch(&RayFrame::new(&above), &n, f32::INFINITY, false, &mut c).is_none()
         );
+    }
+
+    /// A random curved net: corners in the unit cube, edge points off the chord
+    /// midpoints by up to `bend` (from 8 numbers in -1..1 and 9 in 0..1).
+    fn random_net(c: &[f32], bend: f32) -> Net {
+        let v = |k: usize| Vec3::new(c[k], c[k + 1], c[k + 2]);
+        let [p0, p1, p2] = [v(0), v(3), v(6)];
+        [
+            p0,
+            p1,
+            p2,
+            (p0 + p1) * 0.5 + (v(9) - 0.5) * bend,
+            (p1 + p2) * 0.5 + (v(12) - 0.5) * bend,
+            (p2 + p0) * 0.5 + (v(15) - 0.5) * bend,
+        ]
+    }
+
+    /// A ray from `eye` (3 numbers in -1..1, pushed out to distance 3) through the point
+    /// of `net` at the barycentrics of 2 numbers in 0..1, off it by `miss`.
+    fn ray_at(net: &Net, eye: &[f32], b: &[f32], miss: f32) -> (Ray, Vec3) {
+        let (u, v) = if b[0] + b[1] > 1.0 {
+            (1.0 - b[0], 1.0 - b[1])
+        } else {
+            (b[0], b[1])
+        };
+        let w = Vec3::new(1.0 - u - v, u, v);
+        let eye = Vec3::new(eye[0], eye[1], eye[2]);
+        let o = eye.normalize_or(Vec3::Z) * 3.0;
+        let target = eval(net, w) + Vec3::new(miss, -miss, miss * 0.5);
+        (Ray { o, d: target - o }, w)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+
+        /// The edge cull never rejects a net the ray passes through.
+        #[test]
+        fn the_cull_keeps_every_net_a_ray_hits(
+            c in proptest::collection::vec(-1f32..1.0, 18),
+            eye in proptest::collection::vec(-1f32..1.0, 3),
+            b in proptest::collection::vec(0f32..1.0, 2),
+            bend in 0f32..2.0,
+        ) {
+            let net = random_net(&c, bend);
+            let (ray, w) = ray_at(&net, &eye, &b, 0.0);
+            let (local, r) = RayFrame::new(&ray).transform(&net);
+            let tol = RELATIVE_TOLERANCE * r;
+            proptest::prop_assert!(!beyond_an_edge(&local, 2.0 * tol));
+            // And so does each sub-net (a cell two levels down) holding the point.
+            let uv = Vec2::new(w.y, w.z);
+            let root = [Vec2::ZERO, Vec2::X, Vec2::Y];
+            for (sub, d) in split4(&local).iter().zip(split4_domain(&root)) {
+                for (subsub, dd) in split4(sub).iter().zip(split4_domain(&d)) {
+                    if inside(&dd, uv, 0.0) {
+                        proptest::prop_assert!(!beyond_an_edge(subsub, 2.0 * tol));
+                    }
+                }
+            }
+        }
+
+        /// The culled search finds the roots the exhaustive one (box cull only, Newton
+        /// from the centroid) finds, and any-hit agrees with closest-hit. A root is a
+        /// hit within the solver's tolerance of the ray; a grazing ray's hit at the depth
+        /// limit is a point of a cell near it, which the tighter cull may rightly drop.
+        #[test]
+        fn the_culled_search_finds_the_roots_of_the_exhaustive_one(
+            c in proptest::collection::vec(-1f32..1.0, 18),
+            eye in proptest::collection::vec(-1f32..1.0, 3),
+            b in proptest::collection::vec(0f32..1.0, 2),
+            bend in 0f32..2.0,
+            miss in -0.2f32..0.2,
+        ) {
+            let net = random_net(&c, bend);
+            let (ray, _) = ray_at(&net, &eye, &b, miss);
+            let frame = RayFrame::new(&ray);
+            let mut k = Counters::default();
+            let fast = search(&frame, &net, f32::INFINITY, false, true, &mut k);
+            let slow = search(&frame, &net, f32::INFINITY, false, false, &mut k);
+            let any = search(&frame, &net, f32::INFINITY, true, true, &mut k);
+            proptest::prop_assert_eq!(any.is_some(), fast.is_some());
+            let root = |h: Option<(f32, Vec3)>| {
+                h.filter(|&(_, b)| {
+                    let p = eval(&net, b) - ray.o;
+                    p.cross(ray.d).length() / ray.d.length() < 1e-5
+                })
+            };
+            if let Some((ts, _)) = root(slow) {
+                let (tf, _) = fast.expect("the culled search misses a root");
+                proptest::prop_assert!(tf <= ts + 1e-4, "{} behind {}", tf, ts);
+            }
+            if let Some((tf, _)) = root(fast) {
+                let (ts, _) = slow.expect("the exhaustive search misses a root");
+                proptest::prop_assert!(ts <= tf + 1e-4, "{} behind {}", ts, tf);
+            }
+        }
     }
 
     #[test]
