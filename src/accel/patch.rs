@@ -90,6 +90,49 @@ pub fn bounds(n: &Net) -> Aabb {
     Aabb::from_points(n)
 }
 
+/// The box of the patch itself, tighter than its net's: per axis the quadratic takes its
+/// extremes over the triangle at a corner, at an extreme of an edge curve, or at its
+/// interior critical point, so the box of those points (each a point of the patch) is the
+/// patch's box. Padded by their rounding and by the solver's tolerance at the patch's
+/// scale (as [`hit_error`]), so a root the search accepts is never outside it.
+pub fn patch_bounds(n: &Net) -> Aabb {
+    let mut b = Aabb::from_points(&n[..3]);
+    for k in 0..3 {
+        let a = n.map(|p| p[k]);
+        // The edges (corner i, edge point, corner j): the extreme of the quadratic Bezier.
+        for (i, j, e) in [(0, 1, 3), (1, 2, 4), (2, 0, 5)] {
+            let s = (a[i] - a[e]) / (a[i] - 2.0 * a[e] + a[j]);
+            if s > 0.0 && s < 1.0 {
+                let mut w = Vec3::ZERO;
+                w[i] = 1.0 - s;
+                w[j] = s;
+                b = b.grow_point(eval(n, w));
+            }
+        }
+        // Inside: the gradient in (u, v) vanishes, a 2x2 linear system.
+        let (h11, h22) = (a[1] - 2.0 * a[3] + a[0], a[2] - 2.0 * a[5] + a[0]);
+        let h12 = a[4] - a[3] - a[5] + a[0];
+        let (g1, g2) = (a[0] - a[3], a[0] - a[5]);
+        let det = h11 * h22 - h12 * h12;
+        let (u, v) = ((g1 * h22 - g2 * h12) / det, (h11 * g2 - h12 * g1) / det);
+        if u > 0.0 && v > 0.0 && u + v < 1.0 {
+            b = b.grow_point(eval(n, Vec3::new(1.0 - u - v, u, v)));
+        }
+    }
+    let net = bounds(n);
+    let scale = net
+        .min
+        .abs()
+        .max(net.max.abs())
+        .max(net.extent())
+        .max_element();
+    let pad = Vec3::splat(scale * (4.0 * RELATIVE_TOLERANCE + gamma(16)));
+    Aabb {
+        min: (b.min - pad).max(net.min),
+        max: (b.max + pad).min(net.max),
+    }
+}
+
 /// The nets of the four sub-triangles of the domain split at its edge midpoints: corner
 /// 0's, corner 1's, corner 2's and the middle one, each wound like the parent. Every
 /// point is a symmetric midpoint formula, so two patches sharing an edge get the same
@@ -530,11 +573,14 @@ struct Node {
 }
 
 /// A BVH over patches, split at the median centroid on the widest axis. It holds node
-/// boxes and patch ids; the nets stay with their owner and are passed to each query.
+/// boxes, patch ids and each patch's own box (in id-list order: a leaf tests them before
+/// moving a net into the ray's frame, which costs several box tests); the nets stay with
+/// their owner and are passed to each query.
 #[derive(Debug, Clone, Default)]
 pub struct PatchBvh {
     nodes: Vec<Node>,
     ids: Vec<u32>,
+    boxes: Vec<(Vec3A, Vec3A)>,
 }
 
 impl PatchBvh {
@@ -553,7 +599,7 @@ impl PatchBvh {
         let boxes: Vec<(Vec3A, Vec3A)> = nets
             .iter()
             .map(|n| {
-                let b = bounds(n);
+                let b = patch_bounds(n);
                 // Padded by the rounding of the box test.
                 let pad = Vec3A::from((b.min.abs().max(b.max.abs())) * gamma(4));
                 (Vec3A::from(b.min) - pad, Vec3A::from(b.max) + pad)
@@ -562,12 +608,14 @@ impl PatchBvh {
         let mut bvh = PatchBvh {
             nodes: Vec::with_capacity(2 * nets.len() / leaf.max(1) + 1),
             ids: (0..nets.len() as u32).collect(),
+            boxes: Vec::new(),
         };
         if !nets.is_empty() {
             let mut ids = std::mem::take(&mut bvh.ids);
             bvh.split(&boxes, &mut ids, 0, leaf);
             bvh.ids = ids;
         }
+        bvh.boxes = bvh.ids.iter().map(|&i| boxes[i as usize]).collect();
         bvh
     }
 
@@ -665,8 +713,12 @@ impl PatchBvh {
                 continue;
             }
             if node.count > 0 {
-                let first = node.index as usize;
-                for &id in &self.ids[first..first + node.count as usize] {
+                let leaf = node.index as usize..(node.index + node.count) as usize;
+                for (&id, &(lo, hi)) in self.ids[leaf.clone()].iter().zip(&self.boxes[leaf]) {
+                    c.box_tests += 1;
+                    if frame.slab(lo, hi, t_max).is_none() {
+                        continue;
+                    }
                     if let Some(t) = test(&frame, id, t_max, c) {
                         t_max = t;
                         if t_max <= 0.0 {
@@ -730,6 +782,37 @@ mod tests {
                 let parent = eval(&n, Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y));
                 assert!((eval(s, w) - parent).length() < 1e-6, "{w}");
             }
+        }
+    }
+
+    #[test]
+    fn the_patch_box_holds_the_patch_and_is_inside_the_net_box() {
+        let mut c = [0f32; 18];
+        for seed in 0..200u32 {
+            for (k, x) in c.iter_mut().enumerate() {
+                // A cheap hash to -1..1.
+                let h = (seed * 18 + k as u32).wrapping_mul(2_654_435_761) >> 8;
+                *x = h as f32 / (1 << 23) as f32 - 1.0;
+            }
+            let n = random_net(&c, 1.5);
+            let (tight, loose) = (patch_bounds(&n), bounds(&n));
+            let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+            for i in 0..=64 {
+                for j in 0..=64 - i {
+                    let (u, v) = (i as f32 / 64.0, j as f32 / 64.0);
+                    let p = eval(&n, Vec3::new(1.0 - u - v, u, v));
+                    assert!(
+                        p.cmpge(tight.min).all() && p.cmple(tight.max).all(),
+                        "{seed}"
+                    );
+                    (lo, hi) = (lo.min(p), hi.max(p));
+                }
+            }
+            assert!(tight.min.cmpge(loose.min).all() && tight.max.cmple(loose.max).all());
+            // Tight: within a grid cell's reach of the sampled extremes.
+            let slack = (loose.extent() * 0.01).max_element();
+            assert!((tight.min - lo).abs().max_element() < slack, "{seed}");
+            assert!((tight.max - hi).abs().max_element() < slack, "{seed}");
         }
     }
 
