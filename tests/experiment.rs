@@ -181,8 +181,12 @@ fn a_tiny_experiment_writes_every_table() {
             "total_increase_pct",
             "render_increase_ci_low_pct",
             "render_increase_ci_high_pct",
+            "render_increase_rerun_low_pct",
+            "render_increase_rerun_high_pct",
             "total_increase_ci_low_pct",
             "total_increase_ci_high_pct",
+            "total_increase_rerun_low_pct",
+            "total_increase_rerun_high_pct",
         ],
         6 + 3,
     );
@@ -200,8 +204,12 @@ fn a_tiny_experiment_writes_every_table() {
             "heap_retained_increase_pct",
             "heap_peak_increase_ci_low_pct",
             "heap_peak_increase_ci_high_pct",
+            "heap_peak_increase_rerun_low_pct",
+            "heap_peak_increase_rerun_high_pct",
             "heap_retained_increase_ci_low_pct",
             "heap_retained_increase_ci_high_pct",
+            "heap_retained_increase_rerun_low_pct",
+            "heap_retained_increase_rerun_high_pct",
         ],
         6 + 3,
     );
@@ -367,16 +375,21 @@ fn a_tiny_experiment_writes_every_table() {
     ] {
         col(&rh, c);
     }
-    // Every increase has an interval, and the interval holds the estimate.
+    // Every increase has both intervals, each holding the estimate.
     for r in tr.iter().filter(|r| r[col(&th, "method")] != "flat") {
         for m in ["render", "total"] {
             let v = |c: &str| r[col(&th, c)].parse::<f64>().unwrap();
-            let (lo, est, hi) = (
-                v(&format!("{m}_increase_ci_low_pct")),
-                v(&format!("{m}_increase_pct")),
-                v(&format!("{m}_increase_ci_high_pct")),
-            );
-            assert!(lo <= est && est <= hi, "{m}: {lo} {est} {hi} in {r:?}");
+            let est = v(&format!("{m}_increase_pct"));
+            for kind in ["ci", "rerun"] {
+                let (lo, hi) = (
+                    v(&format!("{m}_increase_{kind}_low_pct")),
+                    v(&format!("{m}_increase_{kind}_high_pct")),
+                );
+                assert!(
+                    lo <= est && est <= hi,
+                    "{m} {kind}: {lo} {est} {hi} in {r:?}"
+                );
+            }
         }
     }
     let date = &rr[0][col(&rh, "date")];

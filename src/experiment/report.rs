@@ -6,7 +6,7 @@ use std::fmt::Write;
 use super::runner::Row;
 use super::runner::Set;
 use super::spec::{Experiment, Output};
-use super::tables::{self, flat_of, increase_pct, Stats};
+use super::tables::{self, increase_pct, Stats, HEAP_PEAK, HEAP_RETAINED, TOTAL};
 use crate::flow::AccelKind;
 use crate::method::{Method, Scheme};
 
@@ -91,11 +91,11 @@ fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
-/// The measure of a stats entry and the increase over flat of the same mesh and set.
-type Measure = fn(&Stats) -> f64;
+/// A measure of a run, whose increase over flat the report gives.
+type Measure = fn(&Row) -> f64;
 
 fn increase(all: &[Stats], s: &Stats, f: Measure) -> Option<f64> {
-    flat_of(all, s).and_then(|b| increase_pct(f(s), f(b)))
+    tables::increase_over_flat(all, s, f)
 }
 
 /// The mean increase of `method` over the meshes that count in averages.
@@ -114,16 +114,6 @@ fn avg_increase(
         .filter_map(|s| increase(all, s, f))
         .collect();
     (mean(&v), v.len())
-}
-
-fn total(s: &Stats) -> f64 {
-    s.total_ms
-}
-fn retained(s: &Stats) -> f64 {
-    s.heap_retained_bytes
-}
-fn peak(s: &Stats) -> f64 {
-    s.heap_peak_bytes
 }
 
 /// The report of an experiment from its summarised jobs.
@@ -232,8 +222,8 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
     }
 
     // A cell whose 95 % interval holds 0 cannot be told from flat: marked "(n.s.)".
-    let marked = |v: Option<f64>, of: &[&Stats], rf: fn(&Row) -> f64| {
-        let ci = tables::interval_of(all, of, rf);
+    let marked = |v: Option<f64>, of: &[&Stats], f: Measure| {
+        let ci = tables::intervals_of(all, of, f).map(|i| i.ci);
         match (pct(v), ci) {
             (cell, Some((lo, hi))) if lo <= 0.0 && hi >= 0.0 && v.is_some() => {
                 format!("{cell} (n.s.)")
@@ -241,64 +231,62 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             (cell, _) => cell,
         }
     };
-    let increase_table =
-        |o: &mut String, f: Measure, rf: fn(&Row) -> f64, paper: Option<PaperTable>| {
-            let mut h = vec!["mesh".to_string()];
-            h.extend(e.methods.iter().map(|m| m.to_string()));
-            if paper.is_some() && has_paper {
-                h.push("paper: subdivision".into());
-                h.push("paper: Lagrange".into());
-            }
-            let mut rows: Vec<Vec<String>> = mesh_names
-                .iter()
-                .map(|&n| {
-                    let mut r = vec![n.to_string()];
-                    r.extend(e.methods.iter().map(|&m| match find(n, m) {
-                        Some(s) => marked(increase(all, s, f), &[s], rf),
-                        None => pct(None),
-                    }));
-                    if let (Some((p, _)), true) = (paper, has_paper) {
-                        let i = paper_of(n);
-                        r.push(pct(i.map(|i| p[i].0)));
-                        r.push(pct(i.map(|i| p[i].1)));
-                    }
-                    r
-                })
-                .collect();
-            let n_avg = main
-                .iter()
-                .filter(|s| s.row.in_average && s.job.method == e.methods[0])
-                .count();
-            let mut avg = vec![format!("**average ({n_avg} meshes)**")];
-            avg.extend(e.methods.iter().map(|&m| {
-                marked(
-                    avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0,
-                    &tables::averaged(all, m),
-                    rf,
-                )
-            }));
-            if let (Some((_, (a, b))), true) = (paper, has_paper) {
-                avg.push(pct(Some(a)));
-                avg.push(pct(Some(b)));
-            }
-            rows.push(avg);
-            md_table(o, &h, &rows);
-        };
+    let increase_table = |o: &mut String, f: Measure, paper: Option<PaperTable>| {
+        let mut h = vec!["mesh".to_string()];
+        h.extend(e.methods.iter().map(|m| m.to_string()));
+        if paper.is_some() && has_paper {
+            h.push("paper: subdivision".into());
+            h.push("paper: Lagrange".into());
+        }
+        let mut rows: Vec<Vec<String>> = mesh_names
+            .iter()
+            .map(|&n| {
+                let mut r = vec![n.to_string()];
+                r.extend(e.methods.iter().map(|&m| match find(n, m) {
+                    Some(s) => marked(increase(all, s, f), &[s], f),
+                    None => pct(None),
+                }));
+                if let (Some((p, _)), true) = (paper, has_paper) {
+                    let i = paper_of(n);
+                    r.push(pct(i.map(|i| p[i].0)));
+                    r.push(pct(i.map(|i| p[i].1)));
+                }
+                r
+            })
+            .collect();
+        let n_avg = main
+            .iter()
+            .filter(|s| s.row.in_average && s.job.method == e.methods[0])
+            .count();
+        let mut avg = vec![format!("**average ({n_avg} meshes)**")];
+        avg.extend(e.methods.iter().map(|&m| {
+            marked(
+                avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0,
+                &tables::averaged(all, m),
+                f,
+            )
+        }));
+        if let (Some((_, (a, b))), true) = (paper, has_paper) {
+            avg.push(pct(Some(a)));
+            avg.push(pct(Some(b)));
+        }
+        rows.push(avg);
+        md_table(o, &h, &rows);
+    };
 
     if e.writes(Output::Time) {
         o.push_str(
-            "## Time (Table 3)\n\nIncrease of the median total time (prepare + BVH + \
-                    render) over `flat` of the same mesh, the paper's measure. Repeats run \
-                    round-robin over the methods of a mesh, each in its own process; \
-                    \"(n.s.)\" marks a cell whose 95 % bootstrap interval (time.csv) \
-                    contains 0: not distinguishable from `flat`.\n\n",
+            "## Time (Table 3)\n\nIncrease of the total time (prepare + BVH + render) \
+                    over `flat` of the same mesh, the paper's measure. Repeats run \
+                    round-robin over the methods of a mesh, each in its own process, and a \
+                    cell is the median over the rounds of the increase of the method's run \
+                    over flat's run of the same round, so outside load that slows a round \
+                    cancels. \"(n.s.)\" marks a cell whose 95 % bootstrap interval \
+                    (time.csv `*_ci_*`) contains 0: not distinguishable from `flat`; \
+                    `*_rerun_*` is where a rerun's cell lands with 95 % probability, the \
+                    interval `lagrt experiment compare` checks.\n\n",
         );
-        increase_table(
-            &mut o,
-            total,
-            tables::TOTAL,
-            Some((&PAPER_TIME_PCT, PAPER_AVG_TIME_PCT)),
-        );
+        increase_table(&mut o, TOTAL, Some((&PAPER_TIME_PCT, PAPER_AVG_TIME_PCT)));
         o.push_str("Median times in ms (prepare / BVH / render):\n\n");
         let mut h = vec!["mesh".to_string()];
         h.extend(e.methods.iter().map(|m| m.to_string()));
@@ -325,15 +313,14 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         );
         increase_table(
             &mut o,
-            retained,
-            tables::HEAP_RETAINED,
+            HEAP_RETAINED,
             Some((&PAPER_MEMORY_PCT, PAPER_AVG_MEMORY_PCT)),
         );
         o.push_str(
             "Increase of the peak heap during the run (prepare, build, render) over \
                     `flat`:\n\n",
         );
-        increase_table(&mut o, peak, tables::HEAP_PEAK, None);
+        increase_table(&mut o, HEAP_PEAK, None);
     }
     let baseline: Vec<&Stats> = all
         .iter()
@@ -366,9 +353,9 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             .map(|&n| {
                 let mut r = vec![n.to_string()];
                 r.extend(bf_methods.iter().map(|&m| {
-                    let a = bf_find(n, m, AccelKind::Bvh).and_then(|s| increase(all, s, total));
+                    let a = bf_find(n, m, AccelKind::Bvh).and_then(|s| increase(all, s, TOTAL));
                     let b =
-                        bf_find(n, m, AccelKind::BruteForce).and_then(|s| increase(all, s, total));
+                        bf_find(n, m, AccelKind::BruteForce).and_then(|s| increase(all, s, TOTAL));
                     format!("{} / {}", pct(a), pct(b))
                 }));
                 r
@@ -378,8 +365,8 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         avg.extend(bf_methods.iter().map(|&m| {
             format!(
                 "{} / {}",
-                pct(avg_increase(all, m, Set::Baseline, AccelKind::Bvh, total).0),
-                pct(avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, total).0)
+                pct(avg_increase(all, m, Set::Baseline, AccelKind::Bvh, TOTAL).0),
+                pct(avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, TOTAL).0)
             )
         }));
         rows.push(avg);
@@ -640,9 +627,9 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
             r.push(num(s.row.silhouette_err_pct, 2));
         }
         r.push(format!("{:.2}", s.total_ms));
-        r.push(pct(increase(all, s, total)));
+        r.push(pct(increase(all, s, TOTAL)));
         r.push(kib(s.heap_retained_bytes));
-        r.push(pct(increase(all, s, retained)));
+        r.push(pct(increase(all, s, HEAP_RETAINED)));
         r.push(format!(
             "{:.1}",
             s.heap_retained_bytes / s.row.triangles.max(1) as f64
@@ -888,7 +875,7 @@ fn brute_force_beside_paper(
             let cell = match (bf(n, m), bf(n, Method::Flat)) {
                 (Some(s), Some(f)) => format!(
                     "{} / {:.2}x / {}",
-                    pct(increase_pct(s.total_ms, f.total_ms)),
+                    pct(increase(all, s, TOTAL)),
                     s.row.triangles as f64 / f.row.triangles.max(1) as f64,
                     pct(Some(paper))
                 ),
@@ -922,9 +909,9 @@ fn comparison(
             PaperColumn::Subdivision => (PAPER_AVG_TIME_PCT.0, PAPER_AVG_MEMORY_PCT.0),
             PaperColumn::Lagrange => (PAPER_AVG_TIME_PCT.1, PAPER_AVG_MEMORY_PCT.1),
         };
-        let (t, n) = avg_increase(all, m, Set::Main, AccelKind::Bvh, total);
-        let (r, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, retained);
-        let (p, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, peak);
+        let (t, n) = avg_increase(all, m, Set::Main, AccelKind::Bvh, TOTAL);
+        let (r, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_RETAINED);
+        let (p, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_PEAK);
         let _ = writeln!(
             o,
             "- `{m}`, time: ours {} vs paper {} (over {n} meshes, with a BVH).",
@@ -932,7 +919,7 @@ fn comparison(
             pct(Some(pt))
         );
         if bf_methods.contains(&m) {
-            let (b, bn) = avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, total);
+            let (b, bn) = avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, TOTAL);
             let _ = writeln!(
                 o,
                 "- `{m}`, time with brute force (the paper's renderer): ours {} vs paper {} \
@@ -984,7 +971,7 @@ fn comparison(
             lines.push(format!(
                 "- {n} (paper mesh {}), `{m}`: {faces}time ours {} vs paper {}.",
                 i + 1,
-                pct(increase(all, s, total)),
+                pct(increase(all, s, TOTAL)),
                 pct(Some(pt))
             ));
         }
@@ -1001,8 +988,8 @@ fn comparison(
         .map(|&m| {
             format!(
                 "`{m}` {} time, {} retained heap",
-                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, total).0),
-                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, retained).0)
+                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, TOTAL).0),
+                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_RETAINED).0)
             )
         })
         .collect();

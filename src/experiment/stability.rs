@@ -1,7 +1,8 @@
 //! How well a rerun reproduces a committed experiment: the share of per-mesh cells of
-//! `time.csv` whose rerun increase over flat lies inside the committed run's 95 %
-//! interval, and how far each method's average over the meshes that count in averages
-//! moved. A reviewer reruns the paper suite on a machine like ours and runs
+//! `time.csv` whose rerun increase over flat lies inside the committed run's 95 % rerun
+//! interval (and, for comparison, inside its confidence interval, which a rerun with its
+//! own noise misses more often), and how far each method's average over the meshes that
+//! count in averages moved. A reviewer reruns the paper suite on a machine like ours and runs
 //! `lagrt experiment compare results/paper RERUN` to see whether the committed figures
 //! hold; the measurement issue's target is 90 % of the cells inside and every average
 //! within 3 points.
@@ -24,6 +25,8 @@ struct Cell {
     total_increase_pct: f64,
     total_increase_ci_low_pct: f64,
     total_increase_ci_high_pct: f64,
+    total_increase_rerun_low_pct: f64,
+    total_increase_rerun_high_pct: f64,
 }
 
 /// Which meshes count in averages, from `runs.csv`.
@@ -33,12 +36,13 @@ struct MeshRow {
     in_average: bool,
 }
 
-/// A cell of the rerun outside the committed interval.
+/// A cell of the rerun outside the committed rerun interval.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outside {
     pub mesh: String,
     pub method: String,
     pub committed: f64,
+    /// The committed rerun interval.
     pub low: f64,
     pub high: f64,
     pub rerun: f64,
@@ -57,17 +61,30 @@ pub struct Average {
 pub struct Stability {
     /// Cells (mesh, method other than flat) present in both runs.
     pub cells: usize,
+    /// Cells outside the committed rerun interval.
     pub outside: Vec<Outside>,
+    /// Cells inside the committed confidence interval.
+    pub inside_ci: usize,
     pub averages: Vec<Average>,
 }
 
 impl Stability {
-    /// Percentage of the cells whose rerun increase lies in the committed interval.
+    /// Percentage of the cells whose rerun increase lies in the committed rerun interval.
     pub fn inside_pct(&self) -> f64 {
+        self.share(self.cells - self.outside.len())
+    }
+
+    /// Percentage of the cells whose rerun increase lies in the committed confidence
+    /// interval.
+    pub fn inside_ci_pct(&self) -> f64 {
+        self.share(self.inside_ci)
+    }
+
+    fn share(&self, n: usize) -> f64 {
         if self.cells == 0 {
             return 0.0;
         }
-        100.0 * (self.cells - self.outside.len()) as f64 / self.cells as f64
+        100.0 * n as f64 / self.cells as f64
     }
 
     /// The largest move of a method's average, percentage points.
@@ -107,11 +124,16 @@ pub fn compare(committed: &Path, rerun: &Path) -> Result<Stability> {
         .collect();
     let mut outside = Vec::new();
     let mut sums: BTreeMap<&str, (f64, f64, usize)> = BTreeMap::new();
-    let mut n = 0;
+    let (mut n, mut inside_ci) = (0, 0);
     for (key, c) in &base {
         let Some(r) = again.get(key) else { continue };
         n += 1;
-        let (low, high) = (c.total_increase_ci_low_pct, c.total_increase_ci_high_pct);
+        let ci = c.total_increase_ci_low_pct..=c.total_increase_ci_high_pct;
+        inside_ci += usize::from(ci.contains(&r.total_increase_pct));
+        let (low, high) = (
+            c.total_increase_rerun_low_pct,
+            c.total_increase_rerun_high_pct,
+        );
         if !(low..=high).contains(&r.total_increase_pct) {
             outside.push(Outside {
                 mesh: c.mesh.clone(),
@@ -140,6 +162,7 @@ pub fn compare(committed: &Path, rerun: &Path) -> Result<Stability> {
     Ok(Stability {
         cells: n,
         outside,
+        inside_ci,
         averages,
     })
 }
@@ -148,10 +171,13 @@ impl fmt::Display for Stability {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} of {} cells ({:.0} %) inside the committed 95 % intervals of total time over flat",
+            "{} of {} cells ({:.0} %) inside the committed 95 % rerun intervals of total time \
+             over flat ({} inside the confidence intervals, {:.0} %)",
             self.cells - self.outside.len(),
             self.cells,
-            self.inside_pct()
+            self.inside_pct(),
+            self.inside_ci,
+            self.inside_ci_pct()
         )?;
         for o in &self.outside {
             writeln!(
@@ -184,7 +210,8 @@ mod tests {
     use super::*;
 
     const HEADER: &str = "mesh,method,accel,total_increase_pct,total_increase_ci_low_pct,\
-                          total_increase_ci_high_pct";
+                          total_increase_ci_high_pct,total_increase_rerun_low_pct,\
+                          total_increase_rerun_high_pct";
 
     fn folder(name: &str, time: &[&str]) -> std::path::PathBuf {
         let dir =
@@ -210,23 +237,23 @@ mod tests {
         let committed = folder(
             "a",
             &[
-                "m1,flat,bvh,0,0,0",
-                "m1,phong,bvh,4.0,3.0,5.0",
-                "m2,phong,bvh,6.0,5.0,7.0",
-                "bunny,phong,bvh,2.0,1.0,3.0",
-                "m1,phong,brute-force,300,290,310",
-                "average,phong,bvh,4.0,3.5,4.5",
+                "m1,flat,bvh,0,0,0,0,0",
+                "m1,phong,bvh,4.0,3.5,4.5,3.0,5.0",
+                "m2,phong,bvh,6.0,5.5,6.5,5.0,7.0",
+                "bunny,phong,bvh,2.0,1.5,2.5,1.0,3.0",
+                "m1,phong,brute-force,300,295,305,290,310",
+                "average,phong,bvh,4.0,3.8,4.2,3.5,4.5",
             ],
         );
         let rerun = folder(
             "b",
             &[
-                "m1,flat,bvh,0,0,0",
-                "m1,phong,bvh,4.5,4.0,5.0",
-                "m2,phong,bvh,9.0,8.0,10.0",
-                "bunny,phong,bvh,2.5,2.0,3.0",
-                "m1,phong,brute-force,1,0,2",
-                "average,phong,bvh,6.75,6.0,7.0",
+                "m1,flat,bvh,0,0,0,0,0",
+                "m1,phong,bvh,4.5,4.0,5.0,3.5,5.5",
+                "m2,phong,bvh,9.0,8.0,10.0,7.5,10.5",
+                "bunny,phong,bvh,2.7,2.0,3.0,1.5,3.5",
+                "m1,phong,brute-force,1,0,2,0,2",
+                "average,phong,bvh,6.75,6.0,7.0,5.5,8.0",
             ],
         );
         let s = compare(&committed, &rerun).unwrap();
@@ -239,6 +266,9 @@ mod tests {
             ("m2", 9.0)
         );
         assert!((s.inside_pct() - 200.0 / 3.0).abs() < 1e-9);
+        // m1 (4.5) is inside both of its committed intervals, the bunny (2.7) only inside
+        // the wider rerun interval.
+        assert_eq!(s.inside_ci, 1);
         assert_eq!(
             s.averages,
             [Average {
@@ -250,6 +280,10 @@ mod tests {
         assert_eq!(s.largest_average_move(), 1.75);
         let text = s.to_string();
         assert!(text.starts_with("2 of 3 cells (67 %) inside"), "{text}");
+        assert!(
+            text.contains("(1 inside the confidence intervals, 33 %)"),
+            "{text}"
+        );
         assert!(text.contains("outside: m2 phong"), "{text}");
         for d in [committed, rerun] {
             std::fs::remove_dir_all(d).unwrap();

@@ -53,35 +53,78 @@ impl SplitMix {
     }
 }
 
-/// The 95 % bootstrap interval (percentile method) of the mean over `groups` of the
-/// increase in percent of the median of a method's runs over the median of flat's.
-/// Each group is one mesh's pairs `(method, flat)` of runs measured in the same
-/// round-robin round; a resample draws pairs with replacement within every group.
-/// `None` without a group of at least two pairs or with a zero flat median.
-pub fn increase_interval(groups: &[Vec<(f64, f64)>]) -> Option<(f64, f64)> {
+/// The increase of a method over flat on one mesh: the median over the round-robin rounds
+/// of the increase of the method's run over flat's run of the same round, in percent.
+///
+/// Pairing by round is what the interleaved design is for: a burst of outside load that
+/// slows one round slows both runs of its pair, and their ratio cancels it, where the
+/// ratio of two separate medians does not. On three runs of the paper suite this halved the
+/// width of the 95 % intervals. `None` without a pair.
+pub fn paired_increase(pairs: &[(f64, f64)]) -> Option<f64> {
+    let mut v: Vec<f64> = pairs
+        .iter()
+        .map(|&(x, base)| increase_pct(x, base))
+        .collect::<Option<_>>()?;
+    median(&mut v)
+}
+
+/// The mean over `groups` (one per mesh, each its `(method, flat)` pairs of runs by
+/// round) of the paired increase: a cell's estimate for one group, a table's average row
+/// for several.
+pub fn mean_increase(groups: &[Vec<(f64, f64)>]) -> Option<f64> {
+    let v: Vec<f64> = groups
+        .iter()
+        .map(|g| paired_increase(g))
+        .collect::<Option<_>>()?;
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// The two 95 % intervals of an increase, in percent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intervals {
+    /// Where the increase itself lies: the percentile bootstrap interval.
+    pub ci: (f64, f64),
+    /// Where a rerun's estimate of it lands: the estimate plus the 2.5 % and 97.5 %
+    /// quantiles of the difference of two independent bootstrap replicates. A rerun
+    /// carries its own noise besides this run's, so it falls inside even an exact
+    /// confidence interval only about 83 % of the time (|Z| < 1.96 / sqrt 2); this
+    /// interval, about sqrt 2 wider, is the one `experiment compare` checks a rerun against.
+    pub rerun: (f64, f64),
+}
+
+/// The bootstrap intervals of [`mean_increase`]: a resample draws pairs with replacement
+/// within every group. `None` without a group of at least two pairs.
+pub fn increase_intervals(groups: &[Vec<(f64, f64)>]) -> Option<Intervals> {
     if groups.is_empty() || groups.iter().any(|g| g.len() < 2) {
         return None;
     }
+    let estimate = mean_increase(groups)?;
     let mut rng = SplitMix(0x5eed);
     let mut means = Vec::with_capacity(RESAMPLES);
-    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let mut resample = Vec::new();
     for _ in 0..RESAMPLES {
         let mut sum = 0.0;
         for g in groups {
-            a.clear();
-            b.clear();
-            for _ in 0..g.len() {
-                let (x, y) = g[rng.below(g.len())];
-                a.push(x);
-                b.push(y);
-            }
-            sum += increase_pct(median(&mut a)?, median(&mut b)?)?;
+            resample.clear();
+            resample.extend((0..g.len()).map(|_| g[rng.below(g.len())]));
+            sum += paired_increase(&resample)?;
         }
         means.push(sum / groups.len() as f64);
     }
-    means.sort_by(|x, y| x.total_cmp(y));
-    let at = |q: f64| means[((q * RESAMPLES as f64) as usize).min(RESAMPLES - 1)];
-    Some((at(0.025), at(0.975)))
+    // Replicates i and i + R/2 come from independent resamples.
+    let mut diffs: Vec<f64> = (0..RESAMPLES)
+        .map(|i| means[i] - means[(i + RESAMPLES / 2) % RESAMPLES])
+        .collect();
+    let quantiles = |v: &mut Vec<f64>| {
+        v.sort_by(|x, y| x.total_cmp(y));
+        let at = |q: f64| v[((q * RESAMPLES as f64) as usize).min(RESAMPLES - 1)];
+        (at(0.025), at(0.975))
+    };
+    let (lo, hi) = quantiles(&mut diffs);
+    Some(Intervals {
+        ci: quantiles(&mut means),
+        rerun: (estimate + lo, estimate + hi),
+    })
 }
 
 /// The pairs `(s, flat)` of a measure of runs with the same repeat number: the runs of
@@ -98,14 +141,23 @@ pub fn pairs(s: &Stats, flat: &Stats, f: fn(&Row) -> f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// The interval of `s`'s increase over flat of its mesh, and of the average over the
-/// meshes in `of` (each against its own flat).
-pub fn interval_of(all: &[Stats], of: &[&Stats], f: fn(&Row) -> f64) -> Option<(f64, f64)> {
-    let groups = of
-        .iter()
+/// The per-mesh pair groups of the jobs in `of`, each against the flat job of its mesh.
+fn groups(all: &[Stats], of: &[&Stats], f: fn(&Row) -> f64) -> Option<Vec<Vec<(f64, f64)>>> {
+    of.iter()
         .map(|s| flat_of(all, s).map(|flat| pairs(s, flat, f)))
-        .collect::<Option<Vec<_>>>()?;
-    increase_interval(&groups)
+        .collect()
+}
+
+/// The increase of `s` over the flat job of its mesh, set, accelerator and size (see
+/// [`paired_increase`]); 0 for flat itself.
+pub fn increase_over_flat(all: &[Stats], s: &Stats, f: fn(&Row) -> f64) -> Option<f64> {
+    mean_increase(&groups(all, &[s], f)?)
+}
+
+/// The intervals of `s`'s increase over flat of its mesh, or of the average over the
+/// meshes in `of` (each against its own flat).
+pub fn intervals_of(all: &[Stats], of: &[&Stats], f: fn(&Row) -> f64) -> Option<Intervals> {
+    increase_intervals(&groups(all, of, f)?)
 }
 
 /// The measured runs of one job, summarised.
@@ -349,14 +401,17 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
         "total_increase_pct",
         "render_increase_ci_low_pct",
         "render_increase_ci_high_pct",
+        "render_increase_rerun_low_pct",
+        "render_increase_rerun_high_pct",
         "total_increase_ci_low_pct",
         "total_increase_ci_high_pct",
+        "total_increase_rerun_low_pct",
+        "total_increase_rerun_high_pct",
     ]);
     let incr = |s: &Stats| {
-        let f = flat_of(all, s);
         (
-            f.and_then(|f| increase_pct(s.render_ms, f.render_ms)),
-            f.and_then(|f| increase_pct(s.total_ms, f.total_ms)),
+            increase_over_flat(all, s, RENDER),
+            increase_over_flat(all, s, TOTAL),
         )
     };
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
@@ -419,14 +474,17 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
         "heap_retained_increase_pct",
         "heap_peak_increase_ci_low_pct",
         "heap_peak_increase_ci_high_pct",
+        "heap_peak_increase_rerun_low_pct",
+        "heap_peak_increase_rerun_high_pct",
         "heap_retained_increase_ci_low_pct",
         "heap_retained_increase_ci_high_pct",
+        "heap_retained_increase_rerun_low_pct",
+        "heap_retained_increase_rerun_high_pct",
     ]);
     let incr = |s: &Stats| {
-        let f = flat_of(all, s);
         (
-            f.and_then(|f| increase_pct(s.heap_peak_bytes, f.heap_peak_bytes)),
-            f.and_then(|f| increase_pct(s.heap_retained_bytes, f.heap_retained_bytes)),
+            increase_over_flat(all, s, HEAP_PEAK),
+            increase_over_flat(all, s, HEAP_RETAINED),
         )
     };
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
@@ -490,13 +548,19 @@ pub fn averaged<'a, 'b>(all: &'b [Stats<'a>], method: Method) -> Vec<&'b Stats<'
         .collect()
 }
 
-/// Low and high interval columns per measure (blank where there is no interval).
+/// Per measure, the low and high columns of the confidence interval and of the rerun
+/// interval (blank where there are none).
 fn intervals(all: &[Stats], of: &[&Stats], measures: &[fn(&Row) -> f64]) -> Vec<String> {
     measures
         .iter()
         .flat_map(|&f| {
-            let ci = interval_of(all, of, f);
-            [num(ci.map(|c| c.0), 2), num(ci.map(|c| c.1), 2)]
+            let i = intervals_of(all, of, f);
+            [
+                num(i.map(|i| i.ci.0), 2),
+                num(i.map(|i| i.ci.1), 2),
+                num(i.map(|i| i.rerun.0), 2),
+                num(i.map(|i| i.rerun.1), 2),
+            ]
         })
         .collect()
 }
@@ -522,9 +586,8 @@ pub fn baseline(e: &Experiment, all: &[Stats]) -> Table {
                 && o.job.mesh == s.job.mesh
                 && o.job.method == s.job.method
         });
-        let bi = flat_of(all, s).and_then(|f| increase_pct(s.total_ms, f.total_ms));
-        let fi =
-            bf.and_then(|b| flat_of(all, b).and_then(|f| increase_pct(b.total_ms, f.total_ms)));
+        let bi = increase_over_flat(all, s, TOTAL);
+        let fi = bf.and_then(|b| increase_over_flat(all, b, TOTAL));
         (bf, bi, fi)
     };
     let bvh = |s: &&Stats| s.job.set == Set::Baseline && s.job.accel == AccelKind::Bvh;
@@ -811,14 +874,17 @@ mod tests {
 
     #[test]
     fn intervals_hold_the_estimate_and_see_noise() {
-        // A clear 10 % increase with little noise: the interval excludes 0.
+        // A clear 10 % increase with little noise: the interval excludes 0, and a rerun's
+        // interval is wider than the confidence interval.
         let clear: Vec<(f64, f64)> = (0..7)
             .map(|i| (110.0 + (i % 3) as f64, 100.0 + ((i + 1) % 3) as f64))
             .collect();
-        let (lo, hi) = increase_interval(std::slice::from_ref(&clear)).unwrap();
-        let (mut a, mut b): (Vec<f64>, Vec<f64>) = clear.iter().copied().unzip();
-        let est = increase_pct(median(&mut a).unwrap(), median(&mut b).unwrap()).unwrap();
+        let i = increase_intervals(std::slice::from_ref(&clear)).unwrap();
+        let est = mean_increase(std::slice::from_ref(&clear)).unwrap();
+        let (lo, hi) = i.ci;
         assert!(lo <= est && est <= hi && lo > 0.0, "{lo} {est} {hi}");
+        assert!(i.rerun.0 <= est && est <= i.rerun.1, "{i:?}");
+        assert!(i.rerun.1 - i.rerun.0 > hi - lo, "{i:?}");
         // Noise larger than the difference: the interval holds 0.
         let noisy: Vec<(f64, f64)> = (0..7)
             .map(|i| {
@@ -828,14 +894,34 @@ mod tests {
                 )
             })
             .collect();
-        let (lo, hi) = increase_interval(&[noisy]).unwrap();
+        let (lo, hi) = increase_intervals(&[noisy]).unwrap().ci;
         assert!(lo < 0.0 && hi > 0.0, "{lo} {hi}");
-        // The same rows give the same interval; one pair gives none.
+        // The same rows give the same intervals; one pair gives an estimate but none.
         assert_eq!(
-            increase_interval(std::slice::from_ref(&clear)),
-            increase_interval(&[clear])
+            increase_intervals(std::slice::from_ref(&clear)),
+            increase_intervals(&[clear])
         );
-        assert_eq!(increase_interval(&[vec![(1.0, 1.0)]]), None);
+        assert_eq!(increase_intervals(&[vec![(1.0, 1.0)]]), None);
+        assert_eq!(mean_increase(&[vec![(1.5, 1.0)]]), Some(50.0));
+        assert_eq!(mean_increase(&[]), None);
+    }
+
+    #[test]
+    fn a_slow_round_slows_both_runs_of_its_pair_and_cancels() {
+        // Outside load scales whole rounds by up to 1.4: each pair's increase is still
+        // 10 %, so the estimate and both intervals are 10 %.
+        let load = [1.0, 1.4, 1.0, 1.2, 1.0, 1.35, 1.05];
+        let rounds: Vec<(f64, f64)> = load.iter().map(|k| (110.0 * k, 100.0 * k)).collect();
+        let i = increase_intervals(std::slice::from_ref(&rounds)).unwrap();
+        let near = |v: f64| (v - 10.0).abs() < 1e-9;
+        assert!(near(paired_increase(&rounds).unwrap()));
+        assert!(
+            near(i.ci.0) && near(i.ci.1) && near(i.rerun.0) && near(i.rerun.1),
+            "{i:?}"
+        );
+        // Two meshes: the average row is the mean of their paired increases.
+        let other: Vec<(f64, f64)> = load.iter().map(|k| (130.0 * k, 100.0 * k)).collect();
+        assert!((mean_increase(&[rounds, other]).unwrap() - 20.0).abs() < 1e-9);
     }
 
     #[test]
