@@ -7,7 +7,9 @@
 
 use std::path::{Path, PathBuf};
 
+use lagrt::experiment::process::ImageMeasures;
 use lagrt::experiment::{self, runner, Experiment, RunOptions, Shard};
+use lagrt::measure::record::RunRecord;
 
 // The counting allocator, as the binary installs it, so the memory columns are real.
 #[global_allocator]
@@ -1106,23 +1108,31 @@ fn the_report_states_smoothness_from_runs_csv_alone() {
         .iter()
         .enumerate()
         .map(|(i, &(mesh, method, s))| runner::Row {
-            experiment: "rows".into(),
-            set: "main".into(),
-            seq: i as u64 + 1,
-            mesh: mesh.into(),
-            method: method.into(),
-            accel: "bvh".into(),
-            spp: 1,
-            repeat: 1,
-            repeats: 1,
-            width: 8,
-            height: 8,
-            faces_in: 10,
-            faces: 10,
-            triangles: 20,
-            total_ms: 1.0,
-            smoothness: Some(s),
-            ..Default::default()
+            context: runner::RunContext {
+                experiment: "rows".into(),
+                set: "main".into(),
+                seq: i as u64 + 1,
+                repeat: 1,
+                repeats: 1,
+                faces_in: 10,
+                ..Default::default()
+            },
+            record: RunRecord {
+                mesh: mesh.into(),
+                method: method.into(),
+                accel: "bvh".into(),
+                spp: 1,
+                width: 8,
+                height: 8,
+                faces: 10,
+                triangles: 20,
+                total_ms: 1.0,
+                ..Default::default()
+            },
+            image: ImageMeasures {
+                smoothness: Some(s),
+                ..Default::default()
+            },
         })
         .collect();
     runner::write_rows(&src.join(runner::RUNS_CSV), &rows).unwrap();

@@ -243,8 +243,8 @@ fn short(v: f64) -> String {
 fn families(all: &[Stats], keep: impl Fn(&Stats) -> bool) -> Vec<String> {
     let mut f: Vec<String> = Vec::new();
     for s in all.iter().filter(|s| keep(s)) {
-        if !f.contains(&s.row.family) {
-            f.push(s.row.family.clone());
+        if !f.contains(&s.row.context.family) {
+            f.push(s.row.context.family.clone());
         }
     }
     f
@@ -259,7 +259,7 @@ pub fn contact_sheet(e: &Experiment, all: &[Stats], out: &Path, path: &Path) -> 
         .iter()
         .filter_map(|m| {
             all.iter()
-                .find(|s| s.job.set == Set::Main && s.row.mesh == m.name)
+                .find(|s| s.job.set == Set::Main && s.row.record.mesh == m.name)
         })
         .collect();
     if meshes.is_empty() {
@@ -316,7 +316,7 @@ pub fn contact_sheet(e: &Experiment, all: &[Stats], out: &Path, path: &Path) -> 
                 font.clone(),
             ))
             .map_err(|e| err(&e))?;
-            let faces = format!("{} faces", s.row.faces_in);
+            let faces = format!("{} faces", s.row.context.faces_in);
             root.draw(&Text::new(
                 faces,
                 (6, y + cell as i32 / 2 + 2),
@@ -355,11 +355,11 @@ pub fn accuracy_vs_time(all: &[Stats], path: &Path) -> Result<bool> {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         let areas = root.split_evenly((fams.len(), cols));
         for (fi, fam) in fams.iter().enumerate() {
-            let of_fam = |s: &&Stats| has_accuracy(s) && &s.row.family == fam;
+            let of_fam = |s: &&Stats| has_accuracy(s) && &s.row.context.family == fam;
             let mut methods: Vec<String> = Vec::new();
             for s in all.iter().filter(of_fam) {
-                if !methods.contains(&s.row.method) {
-                    methods.push(s.row.method.clone());
+                if !methods.contains(&s.row.record.method) {
+                    methods.push(s.row.record.method.clone());
                 }
             }
             for (ki, kind) in ERROR_KINDS.iter().enumerate() {
@@ -370,8 +370,10 @@ pub fn accuracy_vs_time(all: &[Stats], path: &Path) -> Result<bool> {
                         let mut pts: Vec<(u32, f64, f64)> = all
                             .iter()
                             .filter(of_fam)
-                            .filter(|s| &s.row.method == m)
-                            .filter_map(|s| Some((s.row.level, s.total_ms, (kind.value)(s)?)))
+                            .filter(|s| &s.row.record.method == m)
+                            .filter_map(|s| {
+                                Some((s.row.context.level, s.total_ms, (kind.value)(s)?))
+                            })
                             .collect();
                         pts.sort_by_key(|p| p.0);
                         Line {
@@ -422,8 +424,11 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
         let areas = root.split_evenly((fams.len(), 2));
         for (fi, fam) in fams.iter().enumerate() {
             let mut keys: Vec<(String, AccelKind)> = Vec::new();
-            for s in all.iter().filter(|s| shown(s) && &s.row.family == fam) {
-                let k = (s.row.method.clone(), s.job.accel);
+            for s in all
+                .iter()
+                .filter(|s| shown(s) && &s.row.context.family == fam)
+            {
+                let k = (s.row.record.method.clone(), s.job.accel);
                 if !keys.contains(&k) {
                     keys.push(k);
                 }
@@ -444,11 +449,11 @@ pub fn scaling(all: &[Stats], path: &Path) -> Result<bool> {
                             .iter()
                             .filter(|s| {
                                 shown(s)
-                                    && &s.row.family == fam
-                                    && &s.row.method == m
+                                    && &s.row.context.family == fam
+                                    && &s.row.record.method == m
                                     && s.job.accel == *a
                             })
-                            .map(|s| (s.row.faces_in as f64, value(s)))
+                            .map(|s| (s.row.context.faces_in as f64, value(s)))
                             .collect();
                         pts.sort_by(|p, q| p.0.total_cmp(&q.0));
                         let ci = methods.iter().position(|x| *x == m).unwrap_or(0);

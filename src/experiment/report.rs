@@ -109,7 +109,10 @@ fn avg_increase(
     let v: Vec<f64> = all
         .iter()
         .filter(|s| {
-            s.job.method == method && s.job.set == set && s.job.accel == accel && s.row.in_average
+            s.job.method == method
+                && s.job.set == set
+                && s.job.accel == accel
+                && s.row.context.in_average
         })
         .filter_map(|s| increase(all, s, f))
         .collect();
@@ -138,16 +141,16 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             o,
             "Measured on {} ({} cores), commit `{}`, {} to {}; {}x{} pixels, {} threads, \
              median of {} runs after {} warm-up run(s).\n",
-            r.cpu,
-            r.cores,
-            r.commit,
+            r.record.cpu,
+            r.record.cores,
+            r.record.commit,
             dates.iter().min().unwrap_or(&""),
             dates.iter().max().unwrap_or(&""),
-            r.width,
-            r.height,
-            r.threads,
-            r.repeats,
-            r.warmup
+            r.record.width,
+            r.record.height,
+            r.record.threads,
+            r.context.repeats,
+            r.context.warmup
         );
     } else {
         o.push_str("No runs yet.\n");
@@ -200,7 +203,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 let src = main
                     .iter()
                     .find(|s| s.mesh() == n)
-                    .map(|s| format!("`{}`", s.row.source))
+                    .map(|s| format!("`{}`", s.row.context.source))
                     .unwrap_or_default();
                 let mut r = vec![n.to_string(), src];
                 if has_paper {
@@ -212,7 +215,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 }
                 r.extend(e.methods.iter().map(|&m| {
                     find(n, m)
-                        .map(|s| format!("{} ({})", s.row.faces, s.row.triangles))
+                        .map(|s| format!("{} ({})", s.row.record.faces, s.row.record.triangles))
                         .unwrap_or_else(|| "–".into())
                 }));
                 r
@@ -256,7 +259,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             .collect();
         let n_avg = main
             .iter()
-            .filter(|s| s.row.in_average && s.job.method == e.methods[0])
+            .filter(|s| s.row.context.in_average && s.job.method == e.methods[0])
             .count();
         let mut avg = vec![format!("**average ({n_avg} meshes)**")];
         avg.extend(e.methods.iter().map(|&m| {
@@ -394,7 +397,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 let faces = main
                     .iter()
                     .find(|s| s.mesh() == n)
-                    .map(|s| s.row.faces_in.to_string())
+                    .map(|s| s.row.context.faces_in.to_string())
                     .unwrap_or_default();
                 let mut r = vec![n.to_string(), faces];
                 r.extend(e.methods.iter().map(|&m| {
@@ -470,8 +473,8 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
     let acc: Vec<&Stats> = all.iter().filter(|s| tables::has_accuracy(s)).collect();
     let mut fams: Vec<&str> = Vec::new();
     for s in &acc {
-        if !fams.contains(&s.row.family.as_str()) {
-            fams.push(&s.row.family);
+        if !fams.contains(&s.row.context.family.as_str()) {
+            fams.push(&s.row.context.family);
         }
     }
     let num = |v: Option<f64>, d: usize| v.map_or("–".into(), |x| format!("{x:.d$}"));
@@ -480,7 +483,7 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
         let of_fam: Vec<&Stats> = acc
             .iter()
             .copied()
-            .filter(|s| s.row.family == fam)
+            .filter(|s| s.row.context.family == fam)
             .collect();
         let h: Vec<String> = [
             "level (faces)",
@@ -497,7 +500,7 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
         let mut levels: Vec<(u32, &str, usize)> = Vec::new();
         for s in &of_fam {
             if !levels.iter().any(|l| l.1 == s.mesh()) {
-                levels.push((s.row.level, s.mesh(), s.row.faces_in));
+                levels.push((s.row.context.level, s.mesh(), s.row.context.faces_in));
             }
         }
         let mut rows = Vec::new();
@@ -512,9 +515,9 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
                 rows.push(vec![
                     format!("L{level} ({faces})"),
                     format!("`{m}`"),
-                    num(s.row.normal_err_mean_deg, 3),
-                    num(s.row.position_err_mean, 5),
-                    num(s.row.silhouette_err_pct, 2),
+                    num(s.row.image.normal_err_mean_deg, 3),
+                    num(s.row.image.position_err_mean, 5),
+                    num(s.row.image.silhouette_err_pct, 2),
                     format!("{:.2}", s.total_ms),
                     kib(s.heap_retained_bytes),
                 ]);
@@ -532,9 +535,14 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
             let mut by_method: Vec<(String, Vec<u32>)> = Vec::new();
             for i in front {
                 let s = pts[i].0;
-                match by_method.iter_mut().find(|(m, _)| *m == s.row.method) {
-                    Some((_, l)) => l.push(s.row.level),
-                    None => by_method.push((s.row.method.clone(), vec![s.row.level])),
+                match by_method
+                    .iter_mut()
+                    .find(|(m, _)| *m == s.row.record.method)
+                {
+                    Some((_, l)) => l.push(s.row.context.level),
+                    None => {
+                        by_method.push((s.row.record.method.clone(), vec![s.row.context.level]))
+                    }
                 }
             }
             let list: Vec<String> = by_method
@@ -575,7 +583,7 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
          methods.\n",
         set.repeats, set.warmup
     );
-    let errors = of.iter().any(|s| s.row.silhouette_px.is_some());
+    let errors = of.iter().any(|s| s.row.image.silhouette_px.is_some());
     let main_of = |s: &Stats| {
         all.iter().find(|m| {
             m.job.set == Set::Main
@@ -619,12 +627,12 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
             s.mesh().to_string(),
             format!("{}x{}", s.job.width, s.job.height),
             format!("`{}`", s.job.method),
-            s.row.triangles.to_string(),
+            s.row.record.triangles.to_string(),
         ];
         if errors {
-            r.push(num(s.row.normal_err_mean_deg, 3));
-            r.push(num(s.row.position_err_mean, 5));
-            r.push(num(s.row.silhouette_err_pct, 2));
+            r.push(num(s.row.image.normal_err_mean_deg, 3));
+            r.push(num(s.row.image.position_err_mean, 5));
+            r.push(num(s.row.image.silhouette_err_pct, 2));
         }
         r.push(format!("{:.2}", s.total_ms));
         r.push(pct(increase(all, s, TOTAL)));
@@ -632,7 +640,7 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
         r.push(pct(increase(all, s, HEAP_RETAINED)));
         r.push(format!(
             "{:.1}",
-            s.heap_retained_bytes / s.row.triangles.max(1) as f64
+            s.heap_retained_bytes / s.row.record.triangles.max(1) as f64
         ));
         if scene {
             r.push(pct(
@@ -671,7 +679,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
         all.iter()
             .find(|s| s.job.set == Set::Main && s.mesh() == mesh && s.job.method == m)
     };
-    let smooth = |mesh: &str, m: Method| find(mesh, m).and_then(|s| s.row.smoothness);
+    let smooth = |mesh: &str, m: Method| find(mesh, m).and_then(|s| s.row.image.smoothness);
     if !mesh_names
         .iter()
         .any(|n| e.methods.iter().any(|&m| smooth(n, m).is_some()))
@@ -680,7 +688,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
     }
     let has_ref = mesh_names
         .iter()
-        .any(|n| find(n, e.methods[0]).is_some_and(|s| s.row.ref_smoothness.is_some()));
+        .any(|n| find(n, e.methods[0]).is_some_and(|s| s.row.image.ref_smoothness.is_some()));
     o.push_str(
         "## Smoothness (Table 1's claim)\n\nThe smoothness number of each shaded image: \
          the mean magnitude of the Laplacian of display luminance over the object's interior \
@@ -702,7 +710,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
                     .map(|&m| smooth(n, m).map_or("–".into(), |v| format!("{v:.5}"))),
             );
             if has_ref {
-                let v = find(n, e.methods[0]).and_then(|s| s.row.ref_smoothness);
+                let v = find(n, e.methods[0]).and_then(|s| s.row.image.ref_smoothness);
                 r.push(v.map_or("–".into(), |v| format!("{v:.5}")));
             }
             r
@@ -805,17 +813,21 @@ fn face_counts(o: &mut String, e: &Experiment, all: &[Stats], mesh_names: &[&str
                 r.extend(["–".into(), "–".into()]);
                 continue;
             };
-            let fi = s.row.faces_in.max(1) as f64;
-            r.push(format!("{} ({:.2}x)", s.row.faces, s.row.faces as f64 / fi));
+            let fi = s.row.context.faces_in.max(1) as f64;
             r.push(format!(
                 "{} ({:.2}x)",
-                s.row.triangles,
-                s.row.triangles as f64 / fi
+                s.row.record.faces,
+                s.row.record.faces as f64 / fi
             ));
-            if s.row.faces == ps {
+            r.push(format!(
+                "{} ({:.2}x)",
+                s.row.record.triangles,
+                s.row.record.triangles as f64 / fi
+            ));
+            if s.row.record.faces == ps {
                 equal.push(format!("`{m}` faces"));
             }
-            if s.row.triangles == ps {
+            if s.row.record.triangles == ps {
                 equal.push(format!("`{m}` triangles"));
             }
         }
@@ -876,7 +888,7 @@ fn brute_force_beside_paper(
                 (Some(s), Some(f)) => format!(
                     "{} / {:.2}x / {}",
                     pct(increase(all, s, TOTAL)),
-                    s.row.triangles as f64 / f.row.triangles.max(1) as f64,
+                    s.row.record.triangles as f64 / f.row.record.triangles.max(1) as f64,
                     pct(Some(paper))
                 ),
                 _ => format!("– / – / {}", pct(Some(paper))),
@@ -964,7 +976,7 @@ fn comparison(
             let faces = match pf {
                 Some(pf) => format!(
                     "faces {} -> {} (paper {} -> {}), ",
-                    s.row.faces_in, s.row.faces, PAPER_FACES[i].0, pf
+                    s.row.context.faces_in, s.row.record.faces, PAPER_FACES[i].0, pf
                 ),
                 None => String::new(),
             };

@@ -80,21 +80,21 @@ impl Job {
     /// True when `row` is a run of this job (by set, mesh, method, accelerator and size;
     /// the runner also checks the identity, [`job_id`]).
     pub fn same_job(&self, e: &Experiment, row: &Row) -> bool {
-        row.set == self.set.name(e)
-            && row.mesh == e.meshes[self.mesh].name
-            && row.method == self.method.to_string()
-            && row.accel == self.accel.name()
-            && row.width == self.width
-            && row.height == self.height
+        row.context.set == self.set.name(e)
+            && row.record.mesh == e.meshes[self.mesh].name
+            && row.record.method == self.method.to_string()
+            && row.record.accel == self.accel.name()
+            && row.record.width == self.width
+            && row.record.height == self.height
     }
 
     /// True when `row` is one of this job's measured runs (a repeat it asks for, with the
     /// experiment's samples per pixel and smooth angle, which change every image).
     pub fn matches(&self, e: &Experiment, row: &Row) -> bool {
         self.same_job(e, row)
-            && (1..=self.repeats).contains(&row.repeat)
-            && row.spp == e.spp.get()
-            && row.smooth_angle == e.smooth_angle.get()
+            && (1..=self.repeats).contains(&row.context.repeat)
+            && row.record.spp == e.spp.get()
+            && row.record.smooth_angle == e.smooth_angle.get()
     }
 }
 
@@ -163,10 +163,21 @@ pub fn measures_accuracy(e: &Experiment, job: &Job, mesh: &PolyMesh) -> bool {
 }
 
 /// One measured run: a row of `runs.csv`. The job's context (experiment, set, mesh
-/// metadata, repeat, identity and global order) and then the run's [`RunRecord`] column
-/// for column, so the CSV and `--stats json` name every measure alike.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+/// metadata, repeat, identity and global order), then the run's [`RunRecord`] as it is,
+/// then the job's image measures: the CSV and `--stats json` share the record's columns
+/// because they are written from the one type. The parts are written as one tuple and
+/// read back by column name, part by part ([`read_rows`]): the csv crate cannot nest
+/// structs in a row.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Row {
+    pub context: RunContext,
+    pub record: RunRecord,
+    pub image: ImageMeasures,
+}
+
+/// Where a row's run sits: the columns of `runs.csv` before the record's.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunContext {
     pub experiment: String,
     /// `main` or `baseline` (the brute-force comparison).
     pub set: String,
@@ -194,90 +205,10 @@ pub struct Row {
     pub warmup: u32,
     /// Faces of the mesh before the method.
     pub faces_in: usize,
-    pub mesh: String,
-    pub method: String,
-    /// Smooth angle, degrees (0: off, the paper's rule; absent in older files).
-    #[serde(default)]
-    pub smooth_angle: f32,
-    /// `bvh` or `brute-force`.
-    pub accel: String,
-    /// Samples per pixel of the shaded image (absent in older files: 1).
-    #[serde(default = "crate::measure::record::one_spp")]
-    pub spp: u32,
-    /// Faces and triangles after the method (subdivision multiplies them).
-    pub vertices: usize,
-    pub faces: usize,
-    pub triangles: usize,
-    pub width: u32,
-    pub height: u32,
-    pub threads: usize,
-    pub prepare_ms: f64,
-    pub bvh_ms: f64,
-    pub render_ms: f64,
-    pub total_ms: f64,
-    pub rays_primary: u64,
-    pub rays_shadow: u64,
-    pub rays_reflection: u64,
-    pub triangle_tests: u64,
-    pub box_tests: u64,
-    #[serde(default)]
-    pub nonfinite_samples: u64,
-    pub heap_peak_bytes: usize,
-    pub heap_retained_bytes: usize,
-    /// Peak resident set of the run's own process (Linux VmHWM).
-    pub peak_rss_bytes: Option<u64>,
-    /// The machine's 1-minute load average at the start and the end of the run.
-    #[serde(default)]
-    pub load_start: Option<f64>,
-    #[serde(default)]
-    pub load_end: Option<f64>,
-    pub commit: String,
-    /// UTC, ISO 8601.
-    pub date: String,
-    pub cpu: String,
-    pub cores: usize,
-    /// Smoothness number of the shaded image (see `measure::metrics::smoothness`).
-    pub smoothness: Option<f64>,
-    /// Smoothness number of the analytic surface's image of the same scene.
-    pub ref_smoothness: Option<f64>,
-    /// The error columns below are absent in files written before they were measured
-    /// apart; those rows' identity differs, so a rerun measures them again.
-    ///
-    /// Closest-point normal error over the pixels where the mesh is hit: the angle between
-    /// the shading normal at the mesh hit and the true normal at the closest point of the
-    /// true surface, degrees (see `experiment::surface_error`).
-    #[serde(default)]
-    pub normal_err_mean_deg: Option<f64>,
-    #[serde(default)]
-    pub normal_err_p95_deg: Option<f64>,
-    #[serde(default)]
-    pub normal_err_max_deg: Option<f64>,
-    /// Distance of the mesh hit points from the true surface, in units of its bounding
-    /// radius.
-    #[serde(default)]
-    pub position_err_mean: Option<f64>,
-    #[serde(default)]
-    pub position_err_max: Option<f64>,
-    /// Pixels where exactly one of the mesh and the true surface is hit, as a percentage
-    /// of the true surface's pixels, and their count.
-    #[serde(default)]
-    pub silhouette_err_pct: Option<f64>,
-    #[serde(default)]
-    pub silhouette_px: Option<u64>,
-    /// Closest-point normal error over area-uniform samples of the mesh, degrees: no
-    /// camera involved.
-    #[serde(default)]
-    pub normal_err_surface_deg: Option<f64>,
-    /// Image error against the analytic render (display values in [0, 1]) over the
-    /// `shared_px` pixels where both the mesh and the true surface are hit.
-    pub rmse: Option<f64>,
-    pub psnr_db: Option<f64>,
-    #[serde(default)]
-    pub shared_px: Option<usize>,
 }
 
 /// Where a row's run sits: its job, identity, repeat and order.
-pub struct RowContext<'a> {
+pub struct Placement<'a> {
     pub e: &'a Experiment,
     pub job: &'a Job,
     pub faces_in: usize,
@@ -288,107 +219,66 @@ pub struct RowContext<'a> {
 }
 
 impl Row {
-    /// The row of one measured run: its context, the record, the job's image measures.
-    pub fn new(c: &RowContext, r: &RunRecord, img: &ImageMeasures) -> Row {
+    /// The row of one measured run: its place, the record (named after the experiment's
+    /// mesh and method), the job's image measures.
+    pub fn new(c: &Placement, r: &RunRecord, image: &ImageMeasures) -> Row {
         let spec = &c.e.meshes[c.job.mesh];
         Row {
-            experiment: c.e.stem.clone(),
-            set: c.job.set.name(c.e).into(),
-            job_id: c.job_id.into(),
-            mesh_hash: c.mesh_hash.into(),
-            seq: c.seq,
-            family: spec.family.clone(),
-            level: spec.level,
-            paper_mesh: spec.paper,
-            in_average: spec.average,
-            source: match spec.pre {
-                Some(p) => format!("{} pre {p}", spec.source),
-                None => spec.source.clone(),
+            context: RunContext {
+                experiment: c.e.stem.clone(),
+                set: c.job.set.name(c.e).into(),
+                job_id: c.job_id.into(),
+                mesh_hash: c.mesh_hash.into(),
+                seq: c.seq,
+                family: spec.family.clone(),
+                level: spec.level,
+                paper_mesh: spec.paper,
+                in_average: spec.average,
+                source: match spec.pre {
+                    Some(p) => format!("{} pre {p}", spec.source),
+                    None => spec.source.clone(),
+                },
+                repeat: c.repeat,
+                repeats: c.job.repeats,
+                warmup: c.job.warmup,
+                faces_in: c.faces_in,
             },
-            repeat: c.repeat,
-            repeats: c.job.repeats,
-            warmup: c.job.warmup,
-            faces_in: c.faces_in,
-            mesh: spec.name.clone(),
-            method: c.job.method.to_string(),
-            smooth_angle: r.smooth_angle,
-            accel: r.accel.clone(),
-            spp: r.spp,
-            vertices: r.vertices,
-            faces: r.faces,
-            triangles: r.triangles,
-            width: r.width,
-            height: r.height,
-            threads: r.threads,
-            prepare_ms: r.prepare_ms,
-            bvh_ms: r.bvh_ms,
-            render_ms: r.render_ms,
-            total_ms: r.total_ms,
-            rays_primary: r.rays_primary,
-            rays_shadow: r.rays_shadow,
-            rays_reflection: r.rays_reflection,
-            triangle_tests: r.triangle_tests,
-            box_tests: r.box_tests,
-            nonfinite_samples: r.nonfinite_samples,
-            heap_peak_bytes: r.heap_peak_bytes,
-            heap_retained_bytes: r.heap_retained_bytes,
-            peak_rss_bytes: r.peak_rss_bytes,
-            load_start: r.load_start,
-            load_end: r.load_end,
-            commit: r.commit.clone(),
-            date: r.date.clone(),
-            cpu: r.cpu.clone(),
-            cores: r.cores,
-            smoothness: img.smoothness,
-            ref_smoothness: img.ref_smoothness,
-            normal_err_mean_deg: img.normal_err_mean_deg,
-            normal_err_p95_deg: img.normal_err_p95_deg,
-            normal_err_max_deg: img.normal_err_max_deg,
-            position_err_mean: img.position_err_mean,
-            position_err_max: img.position_err_max,
-            silhouette_err_pct: img.silhouette_err_pct,
-            silhouette_px: img.silhouette_px,
-            normal_err_surface_deg: img.normal_err_surface_deg,
-            rmse: img.rmse,
-            psnr_db: img.psnr_db,
-            shared_px: img.shared_px,
+            record: RunRecord {
+                mesh: spec.name.clone(),
+                method: c.job.method.to_string(),
+                ..r.clone()
+            },
+            image: *image,
         }
     }
 
-    /// The job's image measures this row carries.
-    pub fn images(&self) -> ImageMeasures {
-        ImageMeasures {
-            smoothness: self.smoothness,
-            ref_smoothness: self.ref_smoothness,
-            normal_err_mean_deg: self.normal_err_mean_deg,
-            normal_err_p95_deg: self.normal_err_p95_deg,
-            normal_err_max_deg: self.normal_err_max_deg,
-            position_err_mean: self.position_err_mean,
-            position_err_max: self.position_err_max,
-            silhouette_err_pct: self.silhouette_err_pct,
-            silhouette_px: self.silhouette_px,
-            normal_err_surface_deg: self.normal_err_surface_deg,
-            rmse: self.rmse,
-            psnr_db: self.psnr_db,
-            shared_px: self.shared_px,
-        }
+    /// The parts in column order, as they are written.
+    fn columns(&self) -> (&RunContext, &RunRecord, &ImageMeasures) {
+        (&self.context, &self.record, &self.image)
     }
 }
 
 /// The column names of `runs.csv`.
 pub fn row_header() -> Vec<String> {
-    record::header_of(&Row::default())
+    record::header_of(&Row::default().columns())
 }
 
 /// Read the rows of a `runs.csv` (none when the file does not exist; a torn last line,
 /// left by a kill while appending, is dropped).
 pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
-    record::read_csv(path)
+    record::read_csv_with(path, |rec, header| {
+        Ok(Row {
+            context: rec.deserialize(Some(header))?,
+            record: rec.deserialize(Some(header))?,
+            image: rec.deserialize(Some(header))?,
+        })
+    })
 }
 
 /// Write rows to `path` atomically (the old or the new complete table, never half).
 pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
-    record::write_atomic(path, &record::csv_text(rows, &row_header())?)
+    let columns: Vec<_> = rows.iter().map(Row::columns).collect();
+    record::write_atomic(path, &record::csv_text(&columns, &row_header())?)
 }
 
 /// FNV-1a over `bytes`, continuing from `h`: a hash that is the same in every build and on
@@ -663,7 +553,7 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
         done: mine.iter().filter(|&&i| has_rows(&rows, &all[i])).count(),
     });
     let mut summary = Summary::default();
-    let mut seq = rows.iter().map(|r| r.seq).max().unwrap_or(0);
+    let mut seq = rows.iter().map(|r| r.context.seq).max().unwrap_or(0);
     // Identities of this run's jobs, to drop rows they supersede.
     let mut current: Vec<(usize, String)> = Vec::new();
     let start = Instant::now();
@@ -736,10 +626,10 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
             current.push((i, id.clone()));
             let have: Vec<&Row> = rows
                 .iter()
-                .filter(|r| r.job_id == id && job.matches(e, r))
+                .filter(|r| r.context.job_id == id && job.matches(e, r))
                 .collect();
             let missing: Vec<u32> = (1..=job.repeats)
-                .filter(|k| !have.iter().any(|r| r.repeat == *k))
+                .filter(|k| !have.iter().any(|r| r.context.repeat == *k))
                 .collect();
             if missing.is_empty() {
                 summary.already_done += 1;
@@ -756,9 +646,9 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                 index: i,
                 label,
                 id,
-                images: have.first().map(|r| r.images()),
+                images: have.first().map(|r| r.image),
                 missing,
-                totals: have.iter().map(|r| r.total_ms).collect(),
+                totals: have.iter().map(|r| r.record.total_ms).collect(),
                 failed: false,
             });
         }
@@ -839,7 +729,7 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                     }
                     seq += 1;
                     let row = Row::new(
-                        &RowContext {
+                        &Placement {
                             e,
                             job,
                             faces_in,
@@ -851,7 +741,7 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                         &m.record,
                         &p.images.unwrap_or_default(),
                     );
-                    record::append_csv(&runs_path, &row, &header)?;
+                    record::append_csv(&runs_path, &row.columns(), &header)?;
                     crash_hook(seq);
                     rows.push(row);
                     p.totals.push(m.record.total_ms);
@@ -884,7 +774,7 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
     rows.retain(|r| {
         !current
             .iter()
-            .any(|(i, id)| all[*i].same_job(e, r) && r.job_id != *id)
+            .any(|(i, id)| all[*i].same_job(e, r) && r.context.job_id != *id)
     });
     if rows.len() != before {
         write_rows(&runs_path, &rows)?;
@@ -974,22 +864,22 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     let mut rows: Vec<Row> = Vec::new();
     for d in dirs {
         for r in read_rows(&d.join(RUNS_CSV))? {
-            if r.experiment != stem {
+            if r.context.experiment != stem {
                 return Err(Error::new(format!(
                     "{}: rows of experiment '{}', not '{stem}'",
                     d.join(RUNS_CSV).display(),
-                    r.experiment
+                    r.context.experiment
                 )));
             }
             // Overlapping shards measured some runs twice: keep the first.
             let dup = rows.iter().any(|o| {
-                o.job_id == r.job_id
-                    && o.repeat == r.repeat
-                    && o.set == r.set
-                    && o.mesh == r.mesh
-                    && o.method == r.method
-                    && o.accel == r.accel
-                    && (o.width, o.height) == (r.width, r.height)
+                o.context.job_id == r.context.job_id
+                    && o.context.repeat == r.context.repeat
+                    && o.context.set == r.context.set
+                    && o.record.mesh == r.record.mesh
+                    && o.record.method == r.record.method
+                    && o.record.accel == r.record.accel
+                    && (o.record.width, o.record.height) == (r.record.width, r.record.height)
             });
             if !dup {
                 rows.push(r);
@@ -1002,7 +892,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
             jobs.iter()
                 .position(|j| j.same_job(&e, r))
                 .unwrap_or(usize::MAX),
-            r.repeat,
+            r.context.repeat,
         )
     };
     rows.sort_by_key(order);
@@ -1038,7 +928,7 @@ fn rows_stem(dir: &Path) -> Option<String> {
     read_rows(&dir.join(RUNS_CSV))
         .ok()?
         .first()
-        .map(|r| r.experiment.clone())
+        .map(|r| r.context.experiment.clone())
 }
 
 #[cfg(test)]

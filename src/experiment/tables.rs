@@ -135,7 +135,7 @@ pub fn pairs(s: &Stats, flat: &Stats, f: fn(&Row) -> f64) -> Vec<(f64, f64)> {
         .filter_map(|r| {
             flat.runs_of
                 .iter()
-                .find(|b| b.repeat == r.repeat)
+                .find(|b| b.context.repeat == r.context.repeat)
                 .map(|b| (f(r), f(b)))
         })
         .collect()
@@ -182,10 +182,10 @@ pub struct Stats<'a> {
 
 impl Stats<'_> {
     pub fn mesh(&self) -> &str {
-        &self.row.mesh
+        &self.row.record.mesh
     }
     pub fn method(&self) -> &str {
-        &self.row.method
+        &self.row.record.method
     }
 }
 
@@ -195,7 +195,7 @@ pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
         .into_iter()
         .filter_map(|job| {
             let mut runs: Vec<&Row> = rows.iter().filter(|r| job.matches(e, r)).collect();
-            runs.sort_by_key(|r| r.repeat);
+            runs.sort_by_key(|r| r.context.repeat);
             let row = *runs.first()?;
             let med = |f: fn(&Row) -> f64| {
                 let mut v: Vec<f64> = runs.iter().map(|r| f(r)).collect();
@@ -203,15 +203,19 @@ pub fn summarize<'a>(e: &Experiment, rows: &'a [Row]) -> Vec<Stats<'a>> {
             };
             Some(Stats {
                 row,
-                date: runs.iter().map(|r| r.date.as_str()).max().unwrap_or(""),
+                date: runs
+                    .iter()
+                    .map(|r| r.record.date.as_str())
+                    .max()
+                    .unwrap_or(""),
                 runs: runs.len(),
-                prepare_ms: med(|r| r.prepare_ms),
-                bvh_ms: med(|r| r.bvh_ms),
-                render_ms: med(|r| r.render_ms),
-                total_ms: med(|r| r.total_ms),
-                heap_peak_bytes: med(|r| r.heap_peak_bytes as f64),
-                heap_retained_bytes: med(|r| r.heap_retained_bytes as f64),
-                peak_rss_bytes: runs.iter().filter_map(|r| r.peak_rss_bytes).max(),
+                prepare_ms: med(|r| r.record.prepare_ms),
+                bvh_ms: med(|r| r.record.bvh_ms),
+                render_ms: med(|r| r.record.render_ms),
+                total_ms: med(|r| r.record.total_ms),
+                heap_peak_bytes: med(|r| r.record.heap_peak_bytes as f64),
+                heap_retained_bytes: med(|r| r.record.heap_retained_bytes as f64),
+                peak_rss_bytes: runs.iter().filter_map(|r| r.record.peak_rss_bytes).max(),
                 runs_of: runs,
                 job,
             })
@@ -256,15 +260,15 @@ pub const PROVENANCE: [&str; 9] = [
 fn provenance(s: &Stats) -> Vec<String> {
     let r = s.row;
     vec![
-        r.width.to_string(),
-        r.height.to_string(),
-        r.threads.to_string(),
-        r.repeats.to_string(),
+        r.record.width.to_string(),
+        r.record.height.to_string(),
+        r.record.threads.to_string(),
+        r.context.repeats.to_string(),
         s.runs.to_string(),
-        r.commit.clone(),
+        r.record.commit.clone(),
         s.date.to_string(),
-        r.cpu.clone(),
-        r.cores.to_string(),
+        r.record.cpu.clone(),
+        r.record.cores.to_string(),
     ]
 }
 
@@ -337,7 +341,7 @@ fn averages(
                     s.job.method == m
                         && s.job.set == set
                         && s.job.accel == accel
-                        && s.row.in_average
+                        && s.row.context.in_average
                 })
                 .map(cols)
                 .collect();
@@ -371,13 +375,16 @@ pub fn faces(all: &[Stats]) -> Table {
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
         let r = s.row;
         let mut row = vec![
-            r.mesh.clone(),
-            r.source.clone(),
-            r.method.clone(),
-            r.faces_in.to_string(),
-            r.faces.to_string(),
-            r.triangles.to_string(),
-            num(Some(r.faces as f64 / r.faces_in.max(1) as f64), 3),
+            r.record.mesh.clone(),
+            r.context.source.clone(),
+            r.record.method.clone(),
+            r.context.faces_in.to_string(),
+            r.record.faces.to_string(),
+            r.record.triangles.to_string(),
+            num(
+                Some(r.record.faces as f64 / r.context.faces_in.max(1) as f64),
+                3,
+            ),
         ];
         row.extend(provenance(s));
         t.rows.push(row);
@@ -417,11 +424,11 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
         let (ri, ti) = incr(s);
         let mut row = vec![
-            s.row.mesh.clone(),
-            s.row.method.clone(),
-            s.row.accel.clone(),
-            s.row.faces.to_string(),
-            s.row.triangles.to_string(),
+            s.row.record.mesh.clone(),
+            s.row.record.method.clone(),
+            s.row.record.accel.clone(),
+            s.row.record.faces.to_string(),
+            s.row.record.triangles.to_string(),
             num(Some(s.prepare_ms), 3),
             num(Some(s.bvh_ms), 3),
             num(Some(s.render_ms), 3),
@@ -490,10 +497,10 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
     for s in all.iter().filter(|s| s.job.set == Set::Main) {
         let (pi, ri) = incr(s);
         let mut row = vec![
-            s.row.mesh.clone(),
-            s.row.method.clone(),
-            s.row.faces.to_string(),
-            s.row.triangles.to_string(),
+            s.row.record.mesh.clone(),
+            s.row.record.method.clone(),
+            s.row.record.faces.to_string(),
+            s.row.record.triangles.to_string(),
             int(s.heap_peak_bytes),
             int(s.heap_retained_bytes),
             opt(s.peak_rss_bytes),
@@ -531,10 +538,10 @@ pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
 }
 
 /// Measures of a run that the tables give intervals for.
-pub const RENDER: fn(&Row) -> f64 = |r| r.render_ms;
-pub const TOTAL: fn(&Row) -> f64 = |r| r.total_ms;
-pub const HEAP_PEAK: fn(&Row) -> f64 = |r| r.heap_peak_bytes as f64;
-pub const HEAP_RETAINED: fn(&Row) -> f64 = |r| r.heap_retained_bytes as f64;
+pub const RENDER: fn(&Row) -> f64 = |r| r.record.render_ms;
+pub const TOTAL: fn(&Row) -> f64 = |r| r.record.total_ms;
+pub const HEAP_PEAK: fn(&Row) -> f64 = |r| r.record.heap_peak_bytes as f64;
+pub const HEAP_RETAINED: fn(&Row) -> f64 = |r| r.record.heap_retained_bytes as f64;
 
 /// The main-set BVH jobs of `method` on the meshes that count in averages.
 pub fn averaged<'a, 'b>(all: &'b [Stats<'a>], method: Method) -> Vec<&'b Stats<'a>> {
@@ -543,7 +550,7 @@ pub fn averaged<'a, 'b>(all: &'b [Stats<'a>], method: Method) -> Vec<&'b Stats<'
             s.job.method == method
                 && s.job.set == Set::Main
                 && s.job.accel == AccelKind::Bvh
-                && s.row.in_average
+                && s.row.context.in_average
         })
         .collect()
 }
@@ -594,10 +601,10 @@ pub fn baseline(e: &Experiment, all: &[Stats]) -> Table {
     for s in all.iter().filter(bvh) {
         let (bf, bi, fi) = pair(s);
         let mut row = vec![
-            s.row.mesh.clone(),
-            s.row.method.clone(),
-            s.row.faces.to_string(),
-            s.row.triangles.to_string(),
+            s.row.record.mesh.clone(),
+            s.row.record.method.clone(),
+            s.row.record.faces.to_string(),
+            s.row.record.triangles.to_string(),
             num(Some(s.total_ms), 3),
             num(bf.map(|b| b.total_ms), 3),
             num(bf.map(|b| b.total_ms / s.total_ms.max(1e-9)), 2),
@@ -671,30 +678,30 @@ pub fn accuracy(all: &[Stats]) -> Table {
     ]);
     for s in all
         .iter()
-        .filter(|s| s.job.set == Set::Main && s.row.silhouette_px.is_some())
+        .filter(|s| s.job.set == Set::Main && s.row.image.silhouette_px.is_some())
     {
         let r = s.row;
         let mut row = vec![
-            r.family.clone(),
-            r.level.to_string(),
-            r.mesh.clone(),
-            r.method.clone(),
-            r.faces_in.to_string(),
-            r.faces.to_string(),
-            r.triangles.to_string(),
-            num(r.normal_err_mean_deg, 4),
-            num(r.normal_err_p95_deg, 4),
-            num(r.normal_err_max_deg, 4),
-            num(r.position_err_mean, 6),
-            num(r.position_err_max, 6),
-            num(r.silhouette_err_pct, 3),
-            opt(r.silhouette_px),
-            num(r.normal_err_surface_deg, 4),
-            num(r.rmse, 6),
-            num(r.psnr_db, 3),
-            opt(r.shared_px),
-            num(r.smoothness, 6),
-            num(r.ref_smoothness, 6),
+            r.context.family.clone(),
+            r.context.level.to_string(),
+            r.record.mesh.clone(),
+            r.record.method.clone(),
+            r.context.faces_in.to_string(),
+            r.record.faces.to_string(),
+            r.record.triangles.to_string(),
+            num(r.image.normal_err_mean_deg, 4),
+            num(r.image.normal_err_p95_deg, 4),
+            num(r.image.normal_err_max_deg, 4),
+            num(r.image.position_err_mean, 6),
+            num(r.image.position_err_max, 6),
+            num(r.image.silhouette_err_pct, 3),
+            opt(r.image.silhouette_px),
+            num(r.image.normal_err_surface_deg, 4),
+            num(r.image.rmse, 6),
+            num(r.image.psnr_db, 3),
+            opt(r.image.shared_px),
+            num(r.image.smoothness, 6),
+            num(r.image.ref_smoothness, 6),
             num(Some(s.prepare_ms), 3),
             num(Some(s.bvh_ms), 3),
             num(Some(s.render_ms), 3),
@@ -721,23 +728,23 @@ pub const ERROR_KINDS: [ErrorKind; 3] = [
     ErrorKind {
         name: "normal",
         axis: "mean normal error (degrees)",
-        value: |s| s.row.normal_err_mean_deg,
+        value: |s| s.row.image.normal_err_mean_deg,
     },
     ErrorKind {
         name: "position",
         axis: "mean position error (bounding radii)",
-        value: |s| s.row.position_err_mean,
+        value: |s| s.row.image.position_err_mean,
     },
     ErrorKind {
         name: "silhouette",
         axis: "silhouette error (% of true pixels)",
-        value: |s| s.row.silhouette_err_pct,
+        value: |s| s.row.image.silhouette_err_pct,
     },
 ];
 
 /// The jobs measured against a true surface (main set, mesh with an analytic surface).
 pub fn has_accuracy(s: &Stats) -> bool {
-    s.job.set == Set::Main && s.row.silhouette_px.is_some()
+    s.job.set == Set::Main && s.row.image.silhouette_px.is_some()
 }
 
 /// The indices of the points `(time, error)` no other point dominates (no more time and
@@ -788,15 +795,15 @@ pub fn scaling(e: &Experiment, all: &[Stats]) -> Table {
     for s in all {
         let r = s.row;
         let mut row = vec![
-            r.family.clone(),
-            r.level.to_string(),
-            r.mesh.clone(),
-            r.method.clone(),
+            r.context.family.clone(),
+            r.context.level.to_string(),
+            r.record.mesh.clone(),
+            r.record.method.clone(),
             s.job.set.name(e).into(),
             s.job.accel.name().into(),
-            r.faces_in.to_string(),
-            r.faces.to_string(),
-            r.triangles.to_string(),
+            r.context.faces_in.to_string(),
+            r.record.faces.to_string(),
+            r.record.triangles.to_string(),
             num(Some(s.prepare_ms), 3),
             num(Some(s.bvh_ms), 3),
             num(Some(s.render_ms), 3),

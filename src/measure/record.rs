@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// What one run produced and cost, and the machine and code it ran on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     pub mesh: String,
     pub method: String,
@@ -57,6 +57,8 @@ pub struct RunRecord {
     /// The machine's 1-minute load average before and after the run (Linux).
     pub load_start: Option<f64>,
     pub load_end: Option<f64>,
+    /// Absent in `runs.csv` files written before the record was written whole.
+    #[serde(default)]
     pub cancelled: bool,
     pub commit: String,
     /// UTC, ISO 8601.
@@ -283,6 +285,15 @@ fn drop_torn_line(path: &Path, len: u64) -> std::io::Result<u64> {
 /// newline is what a process killed while appending leaves: it is dropped, and so is a
 /// trailing row that does not parse for the same reason.
 pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
+    read_csv_with(path, |rec, header| rec.deserialize(Some(header)))
+}
+
+/// [`read_csv`] with a row built by `parse` from its fields and the file's header: for a
+/// row made of several structs, each deserialised by column name.
+pub fn read_csv_with<T>(
+    path: &Path,
+    parse: impl Fn(&csv::StringRecord, &csv::StringRecord) -> csv::Result<T>,
+) -> Result<Vec<T>> {
     let text = match std::fs::read(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -293,9 +304,15 @@ pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
         None => &text[..0],
     };
     let mut r = csv::Reader::from_reader(complete);
+    let at =
+        |i: usize, e: csv::Error| Error::new(format!("{}: row {}: {e}", path.display(), i + 1));
+    let header = r.headers().map_err(|e| at(0, e))?.clone();
     let mut rows = Vec::new();
-    for (i, row) in r.deserialize().enumerate() {
-        rows.push(row.map_err(|e| Error::new(format!("{}: row {}: {e}", path.display(), i + 1)))?);
+    for (i, rec) in r.records().enumerate() {
+        rows.push(
+            rec.and_then(|rec| parse(&rec, &header))
+                .map_err(|e| at(i, e))?,
+        );
     }
     Ok(rows)
 }
