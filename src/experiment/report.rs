@@ -580,7 +580,8 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
     let _ = writeln!(
         o,
         "Median of {} runs after {} warm-up run(s) per job, round-robin over the set's \
-         methods.\n",
+         methods; an increase over `flat` is the median of the paired increases (each \
+         run over flat's run of the same round).\n",
         set.repeats, set.warmup
     );
     let errors = of.iter().any(|s| s.row.image.silhouette_px.is_some());
