@@ -62,8 +62,7 @@ enum Command {
     Render {
         /// An OBJ file or builtin:NAME[:PARAMS] (see `lagrt info --list`).
         mesh: String,
-        /// flat, phong, simple:N, catmull-clark:N, loop:N, lagrange-curve:K, lagrange-quadratic[:RULE].
-        #[arg(long, short, default_value = "flat")]
+        #[arg(long, short, default_value = "flat", help = lagrt::method::SYNTAX)]
         method: Method,
         /// A scene file (TOML); defaults fit the mesh in view with one light.
         #[arg(long)]

@@ -245,4 +245,20 @@ fn bad_arguments_fail_with_one_line_starting_lagrt() {
         let text = stdout(&lagrt(args));
         assert!(text.contains("lagrt"), "{args:?}: {text}");
     }
+    // `render --help` names every method family the parser accepts.
+    let help = stdout(&lagrt(&["render", "--help"]));
+    for family in [
+        "flat",
+        "phong",
+        "simple:1",
+        "catmull-clark:1",
+        "loop:1",
+        "lagrange-curve:16",
+        "lagrange-quadratic",
+        "lagrange-surface",
+    ] {
+        assert!(family.parse::<lagrt::method::Method>().is_ok(), "{family}");
+        let name = family.split(':').next().unwrap();
+        assert!(help.contains(name), "render --help lacks {name}: {help}");
+    }
 }
