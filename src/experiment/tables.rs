@@ -285,11 +285,25 @@ pub struct Table {
 
 impl Table {
     fn new(cols: &[&str]) -> Table {
+        Table::with(cols, &[])
+    }
+
+    /// A table whose columns `cols` are followed by the increases over flat of the
+    /// `measures` (`total` gives `total_increase_pct`) and then their intervals, in the
+    /// order [`intervals`] fills them.
+    fn with(cols: &[&str], measures: &[&str]) -> Table {
+        let increases = measures.iter().map(|m| format!("{m}_increase_pct"));
+        let intervals = measures.iter().flat_map(|m| {
+            ["ci_low", "ci_high", "rerun_low", "rerun_high"]
+                .map(|k| format!("{m}_increase_{k}_pct"))
+        });
         Table {
             header: cols
                 .iter()
-                .chain(PROVENANCE.iter())
                 .map(|s| s.to_string())
+                .chain(increases)
+                .chain(intervals)
+                .chain(PROVENANCE.iter().map(|s| s.to_string()))
                 .collect(),
             rows: Vec::new(),
         }
@@ -394,27 +408,20 @@ pub fn faces(all: &[Stats]) -> Table {
 
 /// Table 3: median phase times and the increase over flat; average rows at the end.
 pub fn time(e: &Experiment, all: &[Stats]) -> Table {
-    let mut t = Table::new(&[
-        "mesh",
-        "method",
-        "accel",
-        "faces",
-        "triangles",
-        "prepare_ms",
-        "bvh_ms",
-        "render_ms",
-        "total_ms",
-        "render_increase_pct",
-        "total_increase_pct",
-        "render_increase_ci_low_pct",
-        "render_increase_ci_high_pct",
-        "render_increase_rerun_low_pct",
-        "render_increase_rerun_high_pct",
-        "total_increase_ci_low_pct",
-        "total_increase_ci_high_pct",
-        "total_increase_rerun_low_pct",
-        "total_increase_rerun_high_pct",
-    ]);
+    let mut t = Table::with(
+        &[
+            "mesh",
+            "method",
+            "accel",
+            "faces",
+            "triangles",
+            "prepare_ms",
+            "bvh_ms",
+            "render_ms",
+            "total_ms",
+        ],
+        &["render", "total"],
+    );
     let incr = |s: &Stats| {
         (
             increase_over_flat(all, s, RENDER),
@@ -469,25 +476,18 @@ pub fn time(e: &Experiment, all: &[Stats]) -> Table {
 
 /// Table 4: heap peak and retained bytes (medians), peak RSS, and the increase over flat.
 pub fn memory(e: &Experiment, all: &[Stats]) -> Table {
-    let mut t = Table::new(&[
-        "mesh",
-        "method",
-        "faces",
-        "triangles",
-        "heap_peak_bytes",
-        "heap_retained_bytes",
-        "peak_rss_bytes",
-        "heap_peak_increase_pct",
-        "heap_retained_increase_pct",
-        "heap_peak_increase_ci_low_pct",
-        "heap_peak_increase_ci_high_pct",
-        "heap_peak_increase_rerun_low_pct",
-        "heap_peak_increase_rerun_high_pct",
-        "heap_retained_increase_ci_low_pct",
-        "heap_retained_increase_ci_high_pct",
-        "heap_retained_increase_rerun_low_pct",
-        "heap_retained_increase_rerun_high_pct",
-    ]);
+    let mut t = Table::with(
+        &[
+            "mesh",
+            "method",
+            "faces",
+            "triangles",
+            "heap_peak_bytes",
+            "heap_retained_bytes",
+            "peak_rss_bytes",
+        ],
+        &["heap_peak", "heap_retained"],
+    );
     let incr = |s: &Stats| {
         (
             increase_over_flat(all, s, HEAP_PEAK),
