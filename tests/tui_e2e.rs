@@ -136,8 +136,10 @@ fn pick_render_and_export_in_tmux() {
     std::fs::create_dir_all(&dir).unwrap();
     let tmux = Tmux { socket: id };
     tmux.start(&dir);
-    let s = tmux.wait_for("the mesh list", |s| s.contains("Meshes"));
-    assert!(s.contains("preview: halfblocks"), "{s}");
+    // A capture can catch a frame half drawn: wait for its last line too.
+    tmux.wait_for("the first screen and its picture protocol", |s| {
+        s.contains("Meshes") && s.contains("preview: halfblocks")
+    });
     // Pick the icosphere by filtering for it.
     tmux.keys(&["/", "i", "c", "o", "Enter"]);
     tmux.wait_for("the filtered list", |s| s.contains("Meshes /ico"));
