@@ -7,7 +7,9 @@
 
 use std::path::{Path, PathBuf};
 
+use lagrt::experiment::process::ImageMeasures;
 use lagrt::experiment::{self, runner, Experiment, RunOptions, Shard};
+use lagrt::measure::record::RunRecord;
 
 // The counting allocator, as the binary installs it, so the memory columns are real.
 #[global_allocator]
@@ -181,8 +183,12 @@ fn a_tiny_experiment_writes_every_table() {
             "total_increase_pct",
             "render_increase_ci_low_pct",
             "render_increase_ci_high_pct",
+            "render_increase_rerun_low_pct",
+            "render_increase_rerun_high_pct",
             "total_increase_ci_low_pct",
             "total_increase_ci_high_pct",
+            "total_increase_rerun_low_pct",
+            "total_increase_rerun_high_pct",
         ],
         6 + 3,
     );
@@ -200,8 +206,12 @@ fn a_tiny_experiment_writes_every_table() {
             "heap_retained_increase_pct",
             "heap_peak_increase_ci_low_pct",
             "heap_peak_increase_ci_high_pct",
+            "heap_peak_increase_rerun_low_pct",
+            "heap_peak_increase_rerun_high_pct",
             "heap_retained_increase_ci_low_pct",
             "heap_retained_increase_ci_high_pct",
+            "heap_retained_increase_rerun_low_pct",
+            "heap_retained_increase_rerun_high_pct",
         ],
         6 + 3,
     );
@@ -367,16 +377,21 @@ fn a_tiny_experiment_writes_every_table() {
     ] {
         col(&rh, c);
     }
-    // Every increase has an interval, and the interval holds the estimate.
+    // Every increase has both intervals, each holding the estimate.
     for r in tr.iter().filter(|r| r[col(&th, "method")] != "flat") {
         for m in ["render", "total"] {
             let v = |c: &str| r[col(&th, c)].parse::<f64>().unwrap();
-            let (lo, est, hi) = (
-                v(&format!("{m}_increase_ci_low_pct")),
-                v(&format!("{m}_increase_pct")),
-                v(&format!("{m}_increase_ci_high_pct")),
-            );
-            assert!(lo <= est && est <= hi, "{m}: {lo} {est} {hi} in {r:?}");
+            let est = v(&format!("{m}_increase_pct"));
+            for kind in ["ci", "rerun"] {
+                let (lo, hi) = (
+                    v(&format!("{m}_increase_{kind}_low_pct")),
+                    v(&format!("{m}_increase_{kind}_high_pct")),
+                );
+                assert!(
+                    lo <= est && est <= hi,
+                    "{m} {kind}: {lo} {est} {hi} in {r:?}"
+                );
+            }
         }
     }
     let date = &rr[0][col(&rh, "date")];
@@ -1093,23 +1108,31 @@ fn the_report_states_smoothness_from_runs_csv_alone() {
         .iter()
         .enumerate()
         .map(|(i, &(mesh, method, s))| runner::Row {
-            experiment: "rows".into(),
-            set: "main".into(),
-            seq: i as u64 + 1,
-            mesh: mesh.into(),
-            method: method.into(),
-            accel: "bvh".into(),
-            spp: 1,
-            repeat: 1,
-            repeats: 1,
-            width: 8,
-            height: 8,
-            faces_in: 10,
-            faces: 10,
-            triangles: 20,
-            total_ms: 1.0,
-            smoothness: Some(s),
-            ..Default::default()
+            context: runner::RunContext {
+                experiment: "rows".into(),
+                set: "main".into(),
+                seq: i as u64 + 1,
+                repeat: 1,
+                repeats: 1,
+                faces_in: 10,
+                ..Default::default()
+            },
+            record: RunRecord {
+                mesh: mesh.into(),
+                method: method.into(),
+                accel: "bvh".into(),
+                spp: 1,
+                width: 8,
+                height: 8,
+                faces: 10,
+                triangles: 20,
+                total_ms: 1.0,
+                ..Default::default()
+            },
+            image: ImageMeasures {
+                smoothness: Some(s),
+                ..Default::default()
+            },
         })
         .collect();
     runner::write_rows(&src.join(runner::RUNS_CSV), &rows).unwrap();
