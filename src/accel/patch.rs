@@ -53,6 +53,8 @@ const NEWTON_STEPS: usize = 8;
 const RELATIVE_TOLERANCE: f32 = 2e-6;
 /// Most patches a BVH leaf holds.
 const MAX_LEAF: usize = 4;
+/// Centroid bins the BVH build weighs its splits over.
+const SAH_BINS: usize = 12;
 
 /// The point of the patch at barycentrics `w`.
 #[inline]
@@ -572,7 +574,8 @@ struct Node {
     count: u32,
 }
 
-/// A BVH over patches, split at the median centroid on the widest axis. It holds node
+/// A BVH over patches, split by the surface area heuristic over [`SAH_BINS`] bins of the
+/// widest centroid axis (at the median where the centroids share one bin). It holds node
 /// boxes, patch ids and each patch's own box (in id-list order: a leaf tests them before
 /// moving a net into the ray's frame, which costs several box tests); the nets stay with
 /// their owner and are passed to each query.
@@ -581,6 +584,73 @@ pub struct PatchBvh {
     nodes: Vec<Node>,
     ids: Vec<u32>,
     boxes: Vec<(Vec3A, Vec3A)>,
+}
+
+/// Half the surface area of a box (0 for an empty one).
+#[inline]
+fn half_area((lo, hi): (Vec3A, Vec3A)) -> f32 {
+    let e = (hi - lo).max(Vec3A::ZERO);
+    e.x * e.y + e.y * e.z + e.z * e.x
+}
+
+/// Partition `ids` at the bin boundary of least surface area heuristic cost along `axis`,
+/// whose doubled centroids span `c0..c1`: the left part first, its length returned.
+/// `None` when every centroid falls in one bin.
+fn sah_partition(
+    boxes: &[(Vec3A, Vec3A)],
+    ids: &mut [u32],
+    axis: usize,
+    c0: f32,
+    c1: f32,
+) -> Option<usize> {
+    let width = c1 - c0;
+    if width.is_nan() || width <= 0.0 {
+        return None;
+    }
+    let bin = |i: u32| {
+        let (a, b) = boxes[i as usize];
+        ((((a + b)[axis] - c0) / width * SAH_BINS as f32) as usize).min(SAH_BINS - 1)
+    };
+    let empty = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
+    let union = |x: (Vec3A, Vec3A), y: (Vec3A, Vec3A)| (x.0.min(y.0), x.1.max(y.1));
+    let mut count = [0usize; SAH_BINS];
+    let mut bins = [empty; SAH_BINS];
+    for &i in ids.iter() {
+        let k = bin(i);
+        count[k] += 1;
+        bins[k] = union(bins[k], boxes[i as usize]);
+    }
+    // The right side of each boundary k (bins k..), swept from the right.
+    let mut right = [(0f32, 0usize); SAH_BINS];
+    let (mut acc, mut n) = (empty, 0);
+    for k in (1..SAH_BINS).rev() {
+        acc = union(acc, bins[k]);
+        n += count[k];
+        right[k] = (half_area(acc), n);
+    }
+    let (mut acc, mut n) = (empty, 0);
+    let mut best: Option<(f32, usize)> = None;
+    for k in 1..SAH_BINS {
+        acc = union(acc, bins[k - 1]);
+        n += count[k - 1];
+        let (right_area, right_n) = right[k];
+        if n == 0 || right_n == 0 {
+            continue;
+        }
+        let cost = half_area(acc) * n as f32 + right_area * right_n as f32;
+        if best.is_none_or(|(c, _)| cost < c) {
+            best = Some((cost, k));
+        }
+    }
+    let (_, split) = best?;
+    let mut left = 0;
+    for j in 0..ids.len() {
+        if bin(ids[j]) < split {
+            ids.swap(left, j);
+            left += 1;
+        }
+    }
+    Some(left)
 }
 
 impl PatchBvh {
@@ -648,10 +718,13 @@ impl PatchBvh {
         } else {
             2
         };
-        let mid = ids.len() / 2;
-        ids.select_nth_unstable_by(mid, |&a, &b| {
-            let (a, b) = (boxes[a as usize], boxes[b as usize]);
-            (a.0 + a.1)[axis].total_cmp(&(b.0 + b.1)[axis])
+        let mid = sah_partition(boxes, ids, axis, clo[axis], chi[axis]).unwrap_or_else(|| {
+            let mid = ids.len() / 2;
+            ids.select_nth_unstable_by(mid, |&a, &b| {
+                let (a, b) = (boxes[a as usize], boxes[b as usize]);
+                (a.0 + a.1)[axis].total_cmp(&(b.0 + b.1)[axis])
+            });
+            mid
         });
         let (left, right) = ids.split_at_mut(mid);
         self.split(boxes, left, first, leaf);
