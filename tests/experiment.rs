@@ -423,6 +423,9 @@ fn a_tiny_experiment_writes_every_table() {
     ] {
         assert!(report.contains(s), "report lacks {s}");
     }
+    // Flat's own column is 0 by definition, never "not distinguishable from flat".
+    assert!(report.contains("| ico | +0.00 % |"), "{report}");
+    assert!(!report.contains("+0.00 % (n.s.)"), "{report}");
 
     // A rerun finds everything done and rewrites the same tables.
     let again = run(&e, &out, None);

@@ -224,9 +224,13 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         md_table(&mut o, &h, &rows);
     }
 
-    // A cell whose 95 % interval holds 0 cannot be told from flat: marked "(n.s.)".
+    // A cell whose 95 % interval holds 0 cannot be told from flat: marked "(n.s.)". Flat's
+    // own column is 0 by definition and is not marked.
     let marked = |v: Option<f64>, of: &[&Stats], f: Measure| {
-        let ci = tables::intervals_of(all, of, f).map(|i| i.ci);
+        let flat = of.iter().all(|s| s.job.method == Method::Flat);
+        let ci = tables::intervals_of(all, of, f)
+            .map(|i| i.ci)
+            .filter(|_| !flat);
         match (pct(v), ci) {
             (cell, Some((lo, hi))) if lo <= 0.0 && hi >= 0.0 && v.is_some() => {
                 format!("{cell} (n.s.)")
