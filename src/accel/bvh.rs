@@ -1,7 +1,8 @@
 //! A bounding volume hierarchy over triangles, built as a binary tree by binned SAH (16
-//! bins on all three axes in one pass, subtrees in parallel) and collapsed to a 4-wide
-//! tree for tracing: each node holds its four children's boxes in structure-of-arrays
-//! form, so one ray tests all four with a few SIMD operations (glam's `Vec4`, SSE on
+//! bins on all three axes in one pass, subtrees in parallel) and collapsed to an 8-wide
+//! tree for tracing: each node holds its eight children's boxes in structure-of-arrays
+//! form, so one ray tests all eight with a few SIMD operations (one 256-bit operation per
+//! step with AVX2, two four-lane halves of glam's `Vec4` otherwise: SSE on
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
 //! subtrees that start beyond the closest hit so far.
 //!
@@ -48,9 +49,9 @@ const PARALLEL_MIN: usize = 4096;
 /// Binary levels split by SAH; below them, subtrees are halved at the median, so no tree
 /// is deeper than `SAH_DEPTH + 27` binary levels (triangle indices have 27 bits).
 const SAH_DEPTH: usize = 48;
-/// Traversal stack entries: at most three per level, and no path is deeper than
+/// Traversal stack entries: at most `WIDTH - 1` per level, and no path is deeper than
 /// `SAH_DEPTH + 28` levels.
-const STACK: usize = 3 * (SAH_DEPTH + 28) + 4;
+const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
 
 /// pbrt's conservative slab test: the exit distance is widened by its rounding error.
 pub(super) const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
@@ -75,14 +76,142 @@ pub(super) fn leaf_packets(leaf: ChildRef) -> (std::ops::Range<usize>, usize) {
     (start..start + count.div_ceil(PACKET), count)
 }
 
-/// A 4-wide node: `b[2 * axis]` holds the four children's minima on `axis`,
-/// `b[2 * axis + 1]` their maxima. Empty slots have min = +inf, max = -inf, which every
-/// ray misses.
+/// Children per node: eight, so AVX2 tests all their boxes with one 256-bit operation per
+/// plane (Embree's BVH8); the baseline kernel tests them as two four-lane halves.
+pub(super) const WIDTH: usize = 8;
+
+/// An 8-wide node: `b[2 * axis]` holds the eight children's minima on `axis` (two four-lane
+/// halves, contiguous), `b[2 * axis + 1]` their maxima. Empty slots have min = +inf,
+/// max = -inf, which every ray misses.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(64))]
+#[repr(C, align(32))]
 pub(super) struct Node {
-    pub(super) b: [Vec4; 6],
-    pub(super) child: [ChildRef; 4],
+    pub(super) b: [[Vec4; 2]; 6],
+    pub(super) child: [ChildRef; WIDTH],
+}
+
+/// A ray's slab test against a node's eight boxes, one implementation per kernel; each
+/// lane is computed by the same operations in the same order (pbrt's conservative test),
+/// so every kernel gives the same entry distances and hits bit for bit.
+trait Slabs {
+    /// The ray's origin and inverse direction; `neg` holds the signs of the direction
+    /// (1 where negative), which pick each axis's near plane.
+    fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self;
+    /// The mask of children whose box the ray enters no later than `t_max`, and the
+    /// distances at which it enters them.
+    fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]);
+}
+
+/// The slab test in two four-lane halves (SSE2 on x86-64).
+struct Slabs4 {
+    o: [Vec4; 3],
+    inv: [Vec4; 3],
+    near: [usize; 3],
+}
+
+impl Slabs for Slabs4 {
+    #[inline(always)]
+    fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
+        Slabs4 {
+            o: [o.x, o.y, o.z].map(Vec4::splat),
+            inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
+            // Masked to one bit, so the plane indices are provably in range.
+            near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+        }
+    }
+
+    #[inline(always)]
+    fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
+        let [nx, ny, nz] = self.near;
+        let (o, inv) = (&self.o, &self.inv);
+        let mut mask = 0;
+        let mut t = [0.0; WIDTH];
+        for h in 0..2 {
+            let t_near = ((n.b[nx][h] - o[0]) * inv[0])
+                .max((n.b[ny][h] - o[1]) * inv[1])
+                .max((n.b[nz][h] - o[2]) * inv[2])
+                .max(Vec4::ZERO);
+            let t_far = ((n.b[nx ^ 1][h] - o[0]) * inv[0])
+                .min((n.b[ny ^ 1][h] - o[1]) * inv[1])
+                .min((n.b[nz ^ 1][h] - o[2]) * inv[2])
+                .min(Vec4::splat(t_max))
+                * Vec4::splat(WIDEN);
+            mask |= t_near.cmple(t_far).bitmask() << (4 * h);
+            t[4 * h..4 * h + 4].copy_from_slice(&t_near.to_array());
+        }
+        (mask, t)
+    }
+}
+
+/// The slab test with one 256-bit operation per step; only inlined into AVX2 code.
+#[cfg(target_arch = "x86_64")]
+struct Slabs8 {
+    o: [std::arch::x86_64::__m256; 3],
+    inv: [std::arch::x86_64::__m256; 3],
+    near: [usize; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Slabs for Slabs8 {
+    #[inline(always)]
+    fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
+        use std::arch::x86_64::_mm256_set1_ps;
+        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2.
+        unsafe {
+            Slabs8 {
+                o: [
+                    _mm256_set1_ps(o.x),
+                    _mm256_set1_ps(o.y),
+                    _mm256_set1_ps(o.z),
+                ],
+                inv: [
+                    _mm256_set1_ps(inv.x),
+                    _mm256_set1_ps(inv.y),
+                    _mm256_set1_ps(inv.z),
+                ],
+                near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
+        use std::arch::x86_64::*;
+        let [nx, ny, nz] = self.near;
+        let (o, inv) = (&self.o, &self.inv);
+        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2; the
+        // planes are 32-byte aligned (`Node` is, and each plane is 32 bytes).
+        unsafe {
+            // A macro, not a closure: a closure lacks AVX and could keep the intrinsics
+            // out of line.
+            macro_rules! slab {
+                ($p:expr, $a:expr) => {
+                    _mm256_mul_ps(
+                        _mm256_sub_ps(_mm256_load_ps(n.b[$p].as_ptr().cast::<f32>()), o[$a]),
+                        inv[$a],
+                    )
+                };
+            }
+            let near = _mm256_max_ps(
+                _mm256_max_ps(_mm256_max_ps(slab!(nx, 0), slab!(ny, 1)), slab!(nz, 2)),
+                _mm256_setzero_ps(),
+            );
+            let far = _mm256_mul_ps(
+                _mm256_min_ps(
+                    _mm256_min_ps(
+                        _mm256_min_ps(slab!(nx ^ 1, 0), slab!(ny ^ 1, 1)),
+                        slab!(nz ^ 1, 2),
+                    ),
+                    _mm256_set1_ps(t_max),
+                ),
+                _mm256_set1_ps(WIDEN),
+            );
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(near, far)) as u32;
+            let mut t = [0.0; WIDTH];
+            _mm256_storeu_ps(t.as_mut_ptr(), near);
+            (mask, t)
+        }
+    }
 }
 
 /// The instruction set a traversal is compiled for.
@@ -296,21 +425,21 @@ impl Bvh {
         leaf_ref(packet, count)
     }
 
-    /// Number of 4-wide nodes (for statistics).
+    /// Number of 8-wide nodes (for statistics).
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }
 
-    /// Emit `tree` as 4-wide nodes (depth first, parent before children) and its leaves as
+    /// Emit `tree` as 8-wide nodes (depth first, parent before children) and its leaves as
     /// packets of `tris`, in the order of `refs`; returns its ref.
     fn flatten(&mut self, tree: &Build, refs: &[PrimRef], tris: &[[Vec3; 3]]) -> ChildRef {
         let children = match tree {
             Build::Leaf { first, count, .. } => return self.emit_leaf(refs, tris, *first, *count),
             Build::Inner { children, .. } => children,
         };
-        // Gather up to four children by opening the largest interior child.
+        // Gather up to eight children by opening the largest interior child.
         let mut slots: Vec<&Build> = vec![&children[0], &children[1]];
-        while slots.len() < 4 {
+        while slots.len() < WIDTH {
             let widest = slots
                 .iter()
                 .enumerate()
@@ -326,22 +455,21 @@ impl Bvh {
         }
         let index = self.nodes.len();
         let mut node = Node {
-            b: [
-                Vec4::INFINITY,
-                Vec4::NEG_INFINITY,
-                Vec4::INFINITY,
-                Vec4::NEG_INFINITY,
-                Vec4::INFINITY,
-                Vec4::NEG_INFINITY,
-            ],
-            child: [EMPTY; 4],
+            b: [0, 1, 2, 3, 4, 5].map(|i| {
+                [if i % 2 == 0 {
+                    Vec4::INFINITY
+                } else {
+                    Vec4::NEG_INFINITY
+                }; 2]
+            }),
+            child: [EMPTY; WIDTH],
         };
         self.nodes.push(node);
         for (k, c) in slots.iter().enumerate() {
             let b = c.bounds();
             for axis in 0..3 {
-                node.b[2 * axis][k] = b.lo[axis];
-                node.b[2 * axis + 1][k] = b.hi[axis];
+                node.b[2 * axis][k / 4][k % 4] = b.lo[axis];
+                node.b[2 * axis + 1][k / 4][k % 4] = b.hi[axis];
             }
             node.child[k] = self.flatten(c, refs, tris);
         }
@@ -361,7 +489,7 @@ impl Bvh {
             // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY>(ray, t_max, counters) },
-            _ => self.traverse_body::<ANY>(ray, t_max, counters),
+            _ => self.traverse_body::<ANY, Slabs4>(ray, t_max, counters),
         }
     }
 
@@ -374,12 +502,12 @@ impl Bvh {
         t_max: f32,
         counters: &mut Counters,
     ) -> Option<Hit> {
-        self.traverse_body::<ANY>(ray, t_max, counters)
+        self.traverse_body::<ANY, Slabs8>(ray, t_max, counters)
     }
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
-    fn traverse_body<const ANY: bool>(
+    fn traverse_body<const ANY: bool, S: Slabs>(
         &self,
         ray: &Ray,
         mut t_max: f32,
@@ -400,32 +528,21 @@ impl Bvh {
         let inv = Vec3A::ONE / d;
         let o = Vec3A::from(ray.o);
         // pbrt's conservative slab test: widen the exit distance by its rounding error.
-        let widen = WIDEN;
         counters.box_tests += 1;
         {
             let (lo, hi) = self.bounds;
             let t0 = (lo - o) * inv;
             let t1 = (hi - o) * inv;
             let near = t0.min(t1).max_element().max(0.0);
-            let far = t0.max(t1).min_element().min(t_max) * widen;
+            let far = t0.max(t1).min_element().min(t_max) * WIDEN;
             if near > far {
                 return None;
             }
         }
         let pre = RayPre4::new(&RayPre::new(ray));
-        // The near and far planes per axis, chosen once by the direction's signs.
+        // The near plane per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
-        let (nx, ny, nz) = (
-            neg.test(0) as usize,
-            neg.test(1) as usize,
-            neg.test(2) as usize,
-        );
-        // Masked to one bit, so the indices are provably in range (no bounds checks).
-        let (nx, ny, nz) = (nx & 1, ny & 1, nz & 1);
-        let (near_x, near_y, near_z) = (nx, 2 + ny, 4 + nz);
-        let (far_x, far_y, far_z) = (1 - nx, 3 - ny, 5 - nz);
-        let (ox, oy, oz) = (Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z));
-        let (ix, iy, iz) = (Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z));
+        let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
 
         let mut hit: Option<Hit> = None;
         // Counted in registers, added to `counters` on the way out.
@@ -455,17 +572,8 @@ impl Bvh {
                 }
             } else {
                 let n = &self.nodes[cur as usize];
-                box_tests += 4;
-                let t_near = ((n.b[near_x] - ox) * ix)
-                    .max((n.b[near_y] - oy) * iy)
-                    .max((n.b[near_z] - oz) * iz)
-                    .max(Vec4::ZERO);
-                let t_far = ((n.b[far_x] - ox) * ix)
-                    .min((n.b[far_y] - oy) * iy)
-                    .min((n.b[far_z] - oz) * iz)
-                    .min(Vec4::splat(t_max))
-                    * widen;
-                let mask = t_near.cmple(t_far).bitmask();
+                box_tests += WIDTH as u64;
+                let (mask, t_near) = slabs.test(n, t_max);
                 if let Some(next) = stack.descend(n, mask, t_near) {
                     cur = next;
                     continue;
@@ -504,11 +612,10 @@ impl Stack {
     /// visit next (the nearest hit), with the others pushed farthest first; `None` when no
     /// child is hit.
     #[inline(always)]
-    pub(super) fn descend(&mut self, n: &Node, mask: u32, t: Vec4) -> Option<ChildRef> {
+    pub(super) fn descend(&mut self, n: &Node, mask: u32, t: [f32; WIDTH]) -> Option<ChildRef> {
         if mask == 0 {
             return None;
         }
-        let t = t.to_array();
         let first = mask.trailing_zeros() as usize;
         let rest = mask & (mask - 1);
         if rest == 0 {
@@ -526,7 +633,7 @@ impl Stack {
             self.sp += 1;
             return Some(n.child[a]);
         }
-        // Three or four: push all, sort them farthest first, pop the nearest.
+        // Three or more: push all, sort them farthest first, pop the nearest.
         let base = self.sp;
         let mut m = mask;
         while m != 0 {

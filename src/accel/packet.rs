@@ -8,7 +8,7 @@
 
 use glam::{Vec3A, Vec4};
 
-use super::bvh::{leaf_packets, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN};
+use super::bvh::{leaf_packets, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN, WIDTH};
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
@@ -135,24 +135,30 @@ impl Bvh {
                 packet_t = ray_t[..n].iter().copied().fold(f32::NEG_INFINITY, f32::max);
             } else {
                 let node = &self.nodes[cur as usize];
-                box_tests += 4;
-                // Each ray's slab distance (b - o) / d lies between the products with the
-                // least and the greatest inverse; rounding keeps that order.
-                let bound = |plane: usize, a: usize| {
-                    let d = node.b[plane] - o4[a];
-                    (d * lo4[a], d * hi4[a])
-                };
-                let entry = |a: usize| {
-                    let (p, q) = bound(near[a], a);
-                    p.min(q)
-                };
-                let exit = |a: usize| {
-                    let (p, q) = bound(far[a], a);
-                    p.max(q)
-                };
-                let t_near = entry(0).max(entry(1)).max(entry(2)).max(Vec4::ZERO);
-                let t_far = exit(0).min(exit(1)).min(exit(2)).min(Vec4::splat(packet_t)) * WIDEN;
-                let mask = t_near.cmple(t_far).bitmask();
+                box_tests += WIDTH as u64;
+                let mut mask = 0;
+                let mut t_near = [0.0; WIDTH];
+                for h in 0..2 {
+                    // Each ray's slab distance (b - o) / d lies between the products with
+                    // the least and the greatest inverse; rounding keeps that order.
+                    let bound = |plane: usize, a: usize| {
+                        let d = node.b[plane][h] - o4[a];
+                        (d * lo4[a], d * hi4[a])
+                    };
+                    let entry = |a: usize| {
+                        let (p, q) = bound(near[a], a);
+                        p.min(q)
+                    };
+                    let exit = |a: usize| {
+                        let (p, q) = bound(far[a], a);
+                        p.max(q)
+                    };
+                    let enter = entry(0).max(entry(1)).max(entry(2)).max(Vec4::ZERO);
+                    let leave =
+                        exit(0).min(exit(1)).min(exit(2)).min(Vec4::splat(packet_t)) * WIDEN;
+                    mask |= enter.cmple(leave).bitmask() << (4 * h);
+                    t_near[4 * h..4 * h + 4].copy_from_slice(&enter.to_array());
+                }
                 if let Some(next) = stack.descend(node, mask, t_near) {
                     cur = next;
                     continue;
