@@ -553,8 +553,13 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
                 tri_tests += count as u64;
-                // Sliced once per leaf: one bounds check, not one per packet.
-                let (tris, ids) = (&self.tris[packets.clone()], &self.ids[packets]);
+                // SAFETY: `flatten` made every leaf ref of packets it had pushed.
+                let (tris, ids) = unsafe {
+                    (
+                        self.tris.get_unchecked(packets.clone()),
+                        self.ids.get_unchecked(packets),
+                    )
+                };
                 for (tri4, id) in tris.iter().zip(ids) {
                     if let Some((lane, t, b)) = triangle::intersect4(&pre, tri4, t_max) {
                         t_max = t;
@@ -571,7 +576,8 @@ impl Bvh {
                     }
                 }
             } else {
-                let n = &self.nodes[cur as usize];
+                // SAFETY: `flatten` made every node ref of a node it had pushed.
+                let n = unsafe { self.nodes.get_unchecked(cur as usize) };
                 box_tests += WIDTH as u64;
                 let (mask, t_near) = slabs.test(n, t_max);
                 if let Some(next) = stack.descend(n, mask, t_near) {

@@ -31,16 +31,14 @@ impl TriSoa {
     }
 }
 
-/// Four triangles transposed across SIMD lanes, for [`intersect4`]: `x[k]` holds corner
-/// `k`'s x coordinate of the four triangles (lanes 0..4), and so on. A leaf of fewer
-/// than four fills the spare lanes with copies of its last triangle, which can only
-/// repeat that triangle's answer.
+/// Four triangles transposed across SIMD lanes, for [`intersect4`]: `p[axis][k]` holds
+/// corner `k`'s coordinate on `axis` of the four triangles (lanes 0..4), so a ray's
+/// permutation picks an axis by one offset. A leaf of fewer than four fills the spare lanes
+/// with copies of its last triangle, which can only repeat that triangle's answer.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(16))]
 pub struct Tri4 {
-    pub x: [Vec4; 3],
-    pub y: [Vec4; 3],
-    pub z: [Vec4; 3],
+    pub p: [[Vec4; 3]; 3],
 }
 
 impl Tri4 {
@@ -49,9 +47,7 @@ impl Tri4 {
         let lane = |i: usize| tris[i.min(tris.len() - 1)];
         let pick = |k: usize, axis: usize| Vec4::from_array([0, 1, 2, 3].map(|i| lane(i)[k][axis]));
         Tri4 {
-            x: [0, 1, 2].map(|k| pick(k, 0)),
-            y: [0, 1, 2].map(|k| pick(k, 1)),
-            z: [0, 1, 2].map(|k| pick(k, 2)),
+            p: [0, 1, 2].map(|axis| [0, 1, 2].map(|k| pick(k, axis))),
         }
     }
 }
@@ -59,41 +55,34 @@ impl Tri4 {
 /// [`RayPre`] splatted to four lanes, for [`intersect4`].
 #[derive(Debug, Clone, Copy)]
 pub struct RayPre4 {
-    pub o: [Vec4; 3],
-    pub cx: [Vec4; 3],
-    pub cy: [Vec4; 3],
-    pub cz: [Vec4; 3],
+    /// The permutation (private: [`RayPre::new`] makes every index less than 3).
+    k: [usize; 3],
+    o: [Vec4; 3],
+    s: [Vec4; 3],
 }
 
 impl RayPre4 {
     #[inline]
     pub fn new(r: &RayPre) -> RayPre4 {
-        let splat = |v: &[Vec3A; 3]| v.map(|c| Vec4::splat(c.x));
         RayPre4 {
-            o: [r.ox, r.oy, r.oz].map(|c| Vec4::splat(c.x)),
-            cx: splat(&r.cx),
-            cy: splat(&r.cy),
-            cz: splat(&r.cz),
+            k: r.k,
+            o: r.o.map(|c| Vec4::splat(c.x)),
+            s: r.s.map(|c| Vec4::splat(c.x)),
         }
     }
 }
 
-/// Per-ray constants of the test, computed once per ray.
-///
-/// The permutation and shear are folded into three coefficient rows: the sheared
-/// coordinate `x' = q[kx] + sx q[kz]` is computed as `(qx cx0 + qy cx1) + qz cx2` with
-/// `cx = e_kx + sx e_kz`. Products with 0 and 1 and sums with 0 are exact, so this is
-/// bit-identical to pbrt's permute-then-shear, evaluated for three corners at once.
+/// Per-ray constants of the test, computed once per ray: pbrt's permutation, which makes
+/// the direction's largest component z, and its shear.
 #[derive(Debug, Clone, Copy)]
 pub struct RayPre {
-    pub o: Vec3A,
-    pub ox: Vec3A,
-    pub oy: Vec3A,
-    pub oz: Vec3A,
-    /// Coefficient rows of x', y' and z' (z' = sz q[kz]).
-    pub cx: [Vec3A; 3],
-    pub cy: [Vec3A; 3],
-    pub cz: [Vec3A; 3],
+    /// The axes that become x, y and z (private: each is less than 3, which lets the
+    /// tests pick coordinates without bounds checks).
+    k: [usize; 3],
+    /// The origin's permuted coordinates, each splatted.
+    o: [Vec3A; 3],
+    /// pbrt's shear `(sx, sy, sz)`, each splatted.
+    s: [Vec3A; 3],
 }
 
 impl RayPre {
@@ -112,26 +101,23 @@ impl RayPre {
         } else {
             2
         };
-        let kx = (kz + 1) % 3;
-        let ky = (kx + 1) % 3;
-        let d = ray.d.to_array();
-        let (sx, sy, sz) = (-d[kx] / d[kz], -d[ky] / d[kz], 1.0 / d[kz]);
-        let row = |k: usize, v: f32, shear: f32| {
-            let mut r = [0.0f32; 3];
-            r[k] = v;
-            r[kz] += shear;
-            r.map(Vec3A::splat)
-        };
+        let kx = if kz == 2 { 0 } else { kz + 1 };
+        let ky = if kx == 2 { 0 } else { kx + 1 };
+        let (d, o) = (ray.d.to_array(), ray.o.to_array());
         RayPre {
-            o: Vec3A::from(ray.o),
-            ox: Vec3A::splat(ray.o.x),
-            oy: Vec3A::splat(ray.o.y),
-            oz: Vec3A::splat(ray.o.z),
-            cx: row(kx, 1.0, sx),
-            cy: row(ky, 1.0, sy),
-            cz: row(kz, sz, 0.0),
+            k: [kx, ky, kz],
+            o: [o[kx], o[ky], o[kz]].map(Vec3A::splat),
+            s: [-d[kx] / d[kz], -d[ky] / d[kz], 1.0 / d[kz]].map(Vec3A::splat),
         }
     }
+}
+
+/// `v[k]` for a permutation index of [`RayPre`], which is always less than 3.
+#[inline(always)]
+fn axis<T>(v: &[T; 3], k: usize) -> &T {
+    debug_assert!(k < 3);
+    // SAFETY: `RayPre::new` is the only maker of permutation indices, all less than 3.
+    unsafe { v.get_unchecked(k) }
 }
 
 /// True when the triangle has no area in f32 (repeated or collinear corners): pbrt's
@@ -156,11 +142,17 @@ pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
 /// brute force leave degenerate triangles out when they are built).
 #[inline]
 pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> {
-    // Translate to the ray origin (lanes: the three corners).
-    let (qx, qy, qz) = (p.x - r.ox, p.y - r.oy, p.z - r.oz);
-    // Permute and shear so the ray points down +z.
-    let x = qx * r.cx[0] + qy * r.cx[1] + qz * r.cx[2];
-    let y = qx * r.cy[0] + qy * r.cy[1] + qz * r.cy[2];
+    // Translate to the ray origin (lanes: the three corners), permute and shear so the
+    // ray points down +z, as pbrt does.
+    let [kx, ky, kz] = r.k;
+    let p = [p.x, p.y, p.z];
+    let (qx, qy, qz) = (
+        *axis(&p, kx) - r.o[0],
+        *axis(&p, ky) - r.o[1],
+        *axis(&p, kz) - r.o[2],
+    );
+    let x = qx + r.s[0] * qz;
+    let y = qy + r.s[1] * qz;
     // Edge functions: e_i = x_{i+1} y_{i+2} - y_{i+1} x_{i+2}.
     let e = x.yzx() * y.zxy() - y.yzx() * x.zxy();
     let zero = e.cmpeq(Vec3A::ZERO).bitmask();
@@ -185,7 +177,7 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
         return None;
     }
     // Scaled hit distance, compared against the range before dividing.
-    let z = (qx * r.cz[0] + qy * r.cz[1] + qz * r.cz[2]).to_array();
+    let z = (r.s[2] * qz).to_array();
     let t_scaled = e0 * z[0] + e1 * z[1] + e2 * z[2];
     if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
         return None;
@@ -221,11 +213,13 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     let mut x = [Vec4::ZERO; 3];
     let mut y = [Vec4::ZERO; 3];
     let mut z = [Vec4::ZERO; 3];
+    let [kx, ky, kz] = r.k;
+    let (px, py, pz) = (axis(&p.p, kx), axis(&p.p, ky), axis(&p.p, kz));
     for k in 0..3 {
-        let (qx, qy, qz) = (p.x[k] - r.o[0], p.y[k] - r.o[1], p.z[k] - r.o[2]);
-        x[k] = qx * r.cx[0] + qy * r.cx[1] + qz * r.cx[2];
-        y[k] = qx * r.cy[0] + qy * r.cy[1] + qz * r.cy[2];
-        z[k] = qx * r.cz[0] + qy * r.cz[1] + qz * r.cz[2];
+        let (qx, qy, qz) = (px[k] - r.o[0], py[k] - r.o[1], pz[k] - r.o[2]);
+        x[k] = qx + r.s[0] * qz;
+        y[k] = qy + r.s[1] * qz;
+        z[k] = r.s[2] * qz;
     }
     let mut e = [
         x[1] * y[2] - y[1] * x[2],
