@@ -6,7 +6,7 @@ use std::fmt::Write;
 use super::runner::Row;
 use super::runner::Set;
 use super::spec::{Experiment, Output};
-use super::tables::{self, flat_of, increase_pct, Stats};
+use super::tables::{self, increase_pct, Stats, HEAP_PEAK, HEAP_RETAINED, TOTAL};
 use crate::flow::AccelKind;
 use crate::method::{Method, Scheme};
 
@@ -91,11 +91,11 @@ fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
-/// The measure of a stats entry and the increase over flat of the same mesh and set.
-type Measure = fn(&Stats) -> f64;
+/// A measure of a run, whose increase over flat the report gives.
+type Measure = fn(&Row) -> f64;
 
 fn increase(all: &[Stats], s: &Stats, f: Measure) -> Option<f64> {
-    flat_of(all, s).and_then(|b| increase_pct(f(s), f(b)))
+    tables::increase_over_flat(all, s, f)
 }
 
 /// The mean increase of `method` over the meshes that count in averages.
@@ -109,21 +109,14 @@ fn avg_increase(
     let v: Vec<f64> = all
         .iter()
         .filter(|s| {
-            s.job.method == method && s.job.set == set && s.job.accel == accel && s.row.in_average
+            s.job.method == method
+                && s.job.set == set
+                && s.job.accel == accel
+                && s.row.context.in_average
         })
         .filter_map(|s| increase(all, s, f))
         .collect();
     (mean(&v), v.len())
-}
-
-fn total(s: &Stats) -> f64 {
-    s.total_ms
-}
-fn retained(s: &Stats) -> f64 {
-    s.heap_retained_bytes
-}
-fn peak(s: &Stats) -> f64 {
-    s.heap_peak_bytes
 }
 
 /// The report of an experiment from its summarised jobs.
@@ -148,16 +141,16 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             o,
             "Measured on {} ({} cores), commit `{}`, {} to {}; {}x{} pixels, {} threads, \
              median of {} runs after {} warm-up run(s).\n",
-            r.cpu,
-            r.cores,
-            r.commit,
+            r.record.cpu,
+            r.record.cores,
+            r.record.commit,
             dates.iter().min().unwrap_or(&""),
             dates.iter().max().unwrap_or(&""),
-            r.width,
-            r.height,
-            r.threads,
-            r.repeats,
-            r.warmup
+            r.record.width,
+            r.record.height,
+            r.record.threads,
+            r.context.repeats,
+            r.context.warmup
         );
     } else {
         o.push_str("No runs yet.\n");
@@ -210,7 +203,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 let src = main
                     .iter()
                     .find(|s| s.mesh() == n)
-                    .map(|s| format!("`{}`", s.row.source))
+                    .map(|s| format!("`{}`", s.row.context.source))
                     .unwrap_or_default();
                 let mut r = vec![n.to_string(), src];
                 if has_paper {
@@ -222,7 +215,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 }
                 r.extend(e.methods.iter().map(|&m| {
                     find(n, m)
-                        .map(|s| format!("{} ({})", s.row.faces, s.row.triangles))
+                        .map(|s| format!("{} ({})", s.row.record.faces, s.row.record.triangles))
                         .unwrap_or_else(|| "–".into())
                 }));
                 r
@@ -232,8 +225,8 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
     }
 
     // A cell whose 95 % interval holds 0 cannot be told from flat: marked "(n.s.)".
-    let marked = |v: Option<f64>, of: &[&Stats], rf: fn(&Row) -> f64| {
-        let ci = tables::interval_of(all, of, rf);
+    let marked = |v: Option<f64>, of: &[&Stats], f: Measure| {
+        let ci = tables::intervals_of(all, of, f).map(|i| i.ci);
         match (pct(v), ci) {
             (cell, Some((lo, hi))) if lo <= 0.0 && hi >= 0.0 && v.is_some() => {
                 format!("{cell} (n.s.)")
@@ -241,64 +234,62 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             (cell, _) => cell,
         }
     };
-    let increase_table =
-        |o: &mut String, f: Measure, rf: fn(&Row) -> f64, paper: Option<PaperTable>| {
-            let mut h = vec!["mesh".to_string()];
-            h.extend(e.methods.iter().map(|m| m.to_string()));
-            if paper.is_some() && has_paper {
-                h.push("paper: subdivision".into());
-                h.push("paper: Lagrange".into());
-            }
-            let mut rows: Vec<Vec<String>> = mesh_names
-                .iter()
-                .map(|&n| {
-                    let mut r = vec![n.to_string()];
-                    r.extend(e.methods.iter().map(|&m| match find(n, m) {
-                        Some(s) => marked(increase(all, s, f), &[s], rf),
-                        None => pct(None),
-                    }));
-                    if let (Some((p, _)), true) = (paper, has_paper) {
-                        let i = paper_of(n);
-                        r.push(pct(i.map(|i| p[i].0)));
-                        r.push(pct(i.map(|i| p[i].1)));
-                    }
-                    r
-                })
-                .collect();
-            let n_avg = main
-                .iter()
-                .filter(|s| s.row.in_average && s.job.method == e.methods[0])
-                .count();
-            let mut avg = vec![format!("**average ({n_avg} meshes)**")];
-            avg.extend(e.methods.iter().map(|&m| {
-                marked(
-                    avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0,
-                    &tables::averaged(all, m),
-                    rf,
-                )
-            }));
-            if let (Some((_, (a, b))), true) = (paper, has_paper) {
-                avg.push(pct(Some(a)));
-                avg.push(pct(Some(b)));
-            }
-            rows.push(avg);
-            md_table(o, &h, &rows);
-        };
+    let increase_table = |o: &mut String, f: Measure, paper: Option<PaperTable>| {
+        let mut h = vec!["mesh".to_string()];
+        h.extend(e.methods.iter().map(|m| m.to_string()));
+        if paper.is_some() && has_paper {
+            h.push("paper: subdivision".into());
+            h.push("paper: Lagrange".into());
+        }
+        let mut rows: Vec<Vec<String>> = mesh_names
+            .iter()
+            .map(|&n| {
+                let mut r = vec![n.to_string()];
+                r.extend(e.methods.iter().map(|&m| match find(n, m) {
+                    Some(s) => marked(increase(all, s, f), &[s], f),
+                    None => pct(None),
+                }));
+                if let (Some((p, _)), true) = (paper, has_paper) {
+                    let i = paper_of(n);
+                    r.push(pct(i.map(|i| p[i].0)));
+                    r.push(pct(i.map(|i| p[i].1)));
+                }
+                r
+            })
+            .collect();
+        let n_avg = main
+            .iter()
+            .filter(|s| s.row.context.in_average && s.job.method == e.methods[0])
+            .count();
+        let mut avg = vec![format!("**average ({n_avg} meshes)**")];
+        avg.extend(e.methods.iter().map(|&m| {
+            marked(
+                avg_increase(all, m, Set::Main, AccelKind::Bvh, f).0,
+                &tables::averaged(all, m),
+                f,
+            )
+        }));
+        if let (Some((_, (a, b))), true) = (paper, has_paper) {
+            avg.push(pct(Some(a)));
+            avg.push(pct(Some(b)));
+        }
+        rows.push(avg);
+        md_table(o, &h, &rows);
+    };
 
     if e.writes(Output::Time) {
         o.push_str(
-            "## Time (Table 3)\n\nIncrease of the median total time (prepare + BVH + \
-                    render) over `flat` of the same mesh, the paper's measure. Repeats run \
-                    round-robin over the methods of a mesh, each in its own process; \
-                    \"(n.s.)\" marks a cell whose 95 % bootstrap interval (time.csv) \
-                    contains 0: not distinguishable from `flat`.\n\n",
+            "## Time (Table 3)\n\nIncrease of the total time (prepare + BVH + render) \
+                    over `flat` of the same mesh, the paper's measure. Repeats run \
+                    round-robin over the methods of a mesh, each in its own process, and a \
+                    cell is the median over the rounds of the increase of the method's run \
+                    over flat's run of the same round, so outside load that slows a round \
+                    cancels. \"(n.s.)\" marks a cell whose 95 % bootstrap interval \
+                    (time.csv `*_ci_*`) contains 0: not distinguishable from `flat`; \
+                    `*_rerun_*` is where a rerun's cell lands with 95 % probability, the \
+                    interval `lagrt experiment compare` checks.\n\n",
         );
-        increase_table(
-            &mut o,
-            total,
-            tables::TOTAL,
-            Some((&PAPER_TIME_PCT, PAPER_AVG_TIME_PCT)),
-        );
+        increase_table(&mut o, TOTAL, Some((&PAPER_TIME_PCT, PAPER_AVG_TIME_PCT)));
         o.push_str("Median times in ms (prepare / BVH / render):\n\n");
         let mut h = vec!["mesh".to_string()];
         h.extend(e.methods.iter().map(|m| m.to_string()));
@@ -325,15 +316,14 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         );
         increase_table(
             &mut o,
-            retained,
-            tables::HEAP_RETAINED,
+            HEAP_RETAINED,
             Some((&PAPER_MEMORY_PCT, PAPER_AVG_MEMORY_PCT)),
         );
         o.push_str(
             "Increase of the peak heap during the run (prepare, build, render) over \
                     `flat`:\n\n",
         );
-        increase_table(&mut o, peak, tables::HEAP_PEAK, None);
+        increase_table(&mut o, HEAP_PEAK, None);
     }
     let baseline: Vec<&Stats> = all
         .iter()
@@ -366,9 +356,9 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             .map(|&n| {
                 let mut r = vec![n.to_string()];
                 r.extend(bf_methods.iter().map(|&m| {
-                    let a = bf_find(n, m, AccelKind::Bvh).and_then(|s| increase(all, s, total));
+                    let a = bf_find(n, m, AccelKind::Bvh).and_then(|s| increase(all, s, TOTAL));
                     let b =
-                        bf_find(n, m, AccelKind::BruteForce).and_then(|s| increase(all, s, total));
+                        bf_find(n, m, AccelKind::BruteForce).and_then(|s| increase(all, s, TOTAL));
                     format!("{} / {}", pct(a), pct(b))
                 }));
                 r
@@ -378,8 +368,8 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
         avg.extend(bf_methods.iter().map(|&m| {
             format!(
                 "{} / {}",
-                pct(avg_increase(all, m, Set::Baseline, AccelKind::Bvh, total).0),
-                pct(avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, total).0)
+                pct(avg_increase(all, m, Set::Baseline, AccelKind::Bvh, TOTAL).0),
+                pct(avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, TOTAL).0)
             )
         }));
         rows.push(avg);
@@ -407,7 +397,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
                 let faces = main
                     .iter()
                     .find(|s| s.mesh() == n)
-                    .map(|s| s.row.faces_in.to_string())
+                    .map(|s| s.row.context.faces_in.to_string())
                     .unwrap_or_default();
                 let mut r = vec![n.to_string(), faces];
                 r.extend(e.methods.iter().map(|&m| {
@@ -483,8 +473,8 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
     let acc: Vec<&Stats> = all.iter().filter(|s| tables::has_accuracy(s)).collect();
     let mut fams: Vec<&str> = Vec::new();
     for s in &acc {
-        if !fams.contains(&s.row.family.as_str()) {
-            fams.push(&s.row.family);
+        if !fams.contains(&s.row.context.family.as_str()) {
+            fams.push(&s.row.context.family);
         }
     }
     let num = |v: Option<f64>, d: usize| v.map_or("–".into(), |x| format!("{x:.d$}"));
@@ -493,7 +483,7 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
         let of_fam: Vec<&Stats> = acc
             .iter()
             .copied()
-            .filter(|s| s.row.family == fam)
+            .filter(|s| s.row.context.family == fam)
             .collect();
         let h: Vec<String> = [
             "level (faces)",
@@ -510,7 +500,7 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
         let mut levels: Vec<(u32, &str, usize)> = Vec::new();
         for s in &of_fam {
             if !levels.iter().any(|l| l.1 == s.mesh()) {
-                levels.push((s.row.level, s.mesh(), s.row.faces_in));
+                levels.push((s.row.context.level, s.mesh(), s.row.context.faces_in));
             }
         }
         let mut rows = Vec::new();
@@ -525,9 +515,9 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
                 rows.push(vec![
                     format!("L{level} ({faces})"),
                     format!("`{m}`"),
-                    num(s.row.normal_err_mean_deg, 3),
-                    num(s.row.position_err_mean, 5),
-                    num(s.row.silhouette_err_pct, 2),
+                    num(s.row.image.normal_err_mean_deg, 3),
+                    num(s.row.image.position_err_mean, 5),
+                    num(s.row.image.silhouette_err_pct, 2),
                     format!("{:.2}", s.total_ms),
                     kib(s.heap_retained_bytes),
                 ]);
@@ -545,9 +535,14 @@ fn accuracy_section(o: &mut String, e: &Experiment, all: &[Stats]) {
             let mut by_method: Vec<(String, Vec<u32>)> = Vec::new();
             for i in front {
                 let s = pts[i].0;
-                match by_method.iter_mut().find(|(m, _)| *m == s.row.method) {
-                    Some((_, l)) => l.push(s.row.level),
-                    None => by_method.push((s.row.method.clone(), vec![s.row.level])),
+                match by_method
+                    .iter_mut()
+                    .find(|(m, _)| *m == s.row.record.method)
+                {
+                    Some((_, l)) => l.push(s.row.context.level),
+                    None => {
+                        by_method.push((s.row.record.method.clone(), vec![s.row.context.level]))
+                    }
                 }
             }
             let list: Vec<String> = by_method
@@ -585,10 +580,11 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
     let _ = writeln!(
         o,
         "Median of {} runs after {} warm-up run(s) per job, round-robin over the set's \
-         methods.\n",
+         methods; an increase over `flat` is the median of the paired increases (each \
+         run over flat's run of the same round).\n",
         set.repeats, set.warmup
     );
-    let errors = of.iter().any(|s| s.row.silhouette_px.is_some());
+    let errors = of.iter().any(|s| s.row.image.silhouette_px.is_some());
     let main_of = |s: &Stats| {
         all.iter().find(|m| {
             m.job.set == Set::Main
@@ -632,20 +628,20 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
             s.mesh().to_string(),
             format!("{}x{}", s.job.width, s.job.height),
             format!("`{}`", s.job.method),
-            s.row.triangles.to_string(),
+            s.row.record.triangles.to_string(),
         ];
         if errors {
-            r.push(num(s.row.normal_err_mean_deg, 3));
-            r.push(num(s.row.position_err_mean, 5));
-            r.push(num(s.row.silhouette_err_pct, 2));
+            r.push(num(s.row.image.normal_err_mean_deg, 3));
+            r.push(num(s.row.image.position_err_mean, 5));
+            r.push(num(s.row.image.silhouette_err_pct, 2));
         }
         r.push(format!("{:.2}", s.total_ms));
-        r.push(pct(increase(all, s, total)));
+        r.push(pct(increase(all, s, TOTAL)));
         r.push(kib(s.heap_retained_bytes));
-        r.push(pct(increase(all, s, retained)));
+        r.push(pct(increase(all, s, HEAP_RETAINED)));
         r.push(format!(
             "{:.1}",
-            s.heap_retained_bytes / s.row.triangles.max(1) as f64
+            s.heap_retained_bytes / s.row.record.triangles.max(1) as f64
         ));
         if scene {
             r.push(pct(
@@ -684,7 +680,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
         all.iter()
             .find(|s| s.job.set == Set::Main && s.mesh() == mesh && s.job.method == m)
     };
-    let smooth = |mesh: &str, m: Method| find(mesh, m).and_then(|s| s.row.smoothness);
+    let smooth = |mesh: &str, m: Method| find(mesh, m).and_then(|s| s.row.image.smoothness);
     if !mesh_names
         .iter()
         .any(|n| e.methods.iter().any(|&m| smooth(n, m).is_some()))
@@ -693,7 +689,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
     }
     let has_ref = mesh_names
         .iter()
-        .any(|n| find(n, e.methods[0]).is_some_and(|s| s.row.ref_smoothness.is_some()));
+        .any(|n| find(n, e.methods[0]).is_some_and(|s| s.row.image.ref_smoothness.is_some()));
     o.push_str(
         "## Smoothness (Table 1's claim)\n\nThe smoothness number of each shaded image: \
          the mean magnitude of the Laplacian of display luminance over the object's interior \
@@ -715,7 +711,7 @@ fn smoothness_section(o: &mut String, e: &Experiment, all: &[Stats], mesh_names:
                     .map(|&m| smooth(n, m).map_or("–".into(), |v| format!("{v:.5}"))),
             );
             if has_ref {
-                let v = find(n, e.methods[0]).and_then(|s| s.row.ref_smoothness);
+                let v = find(n, e.methods[0]).and_then(|s| s.row.image.ref_smoothness);
                 r.push(v.map_or("–".into(), |v| format!("{v:.5}")));
             }
             r
@@ -818,17 +814,21 @@ fn face_counts(o: &mut String, e: &Experiment, all: &[Stats], mesh_names: &[&str
                 r.extend(["–".into(), "–".into()]);
                 continue;
             };
-            let fi = s.row.faces_in.max(1) as f64;
-            r.push(format!("{} ({:.2}x)", s.row.faces, s.row.faces as f64 / fi));
+            let fi = s.row.context.faces_in.max(1) as f64;
             r.push(format!(
                 "{} ({:.2}x)",
-                s.row.triangles,
-                s.row.triangles as f64 / fi
+                s.row.record.faces,
+                s.row.record.faces as f64 / fi
             ));
-            if s.row.faces == ps {
+            r.push(format!(
+                "{} ({:.2}x)",
+                s.row.record.triangles,
+                s.row.record.triangles as f64 / fi
+            ));
+            if s.row.record.faces == ps {
                 equal.push(format!("`{m}` faces"));
             }
-            if s.row.triangles == ps {
+            if s.row.record.triangles == ps {
                 equal.push(format!("`{m}` triangles"));
             }
         }
@@ -888,8 +888,8 @@ fn brute_force_beside_paper(
             let cell = match (bf(n, m), bf(n, Method::Flat)) {
                 (Some(s), Some(f)) => format!(
                     "{} / {:.2}x / {}",
-                    pct(increase_pct(s.total_ms, f.total_ms)),
-                    s.row.triangles as f64 / f.row.triangles.max(1) as f64,
+                    pct(increase(all, s, TOTAL)),
+                    s.row.record.triangles as f64 / f.row.record.triangles.max(1) as f64,
                     pct(Some(paper))
                 ),
                 _ => format!("– / – / {}", pct(Some(paper))),
@@ -922,9 +922,9 @@ fn comparison(
             PaperColumn::Subdivision => (PAPER_AVG_TIME_PCT.0, PAPER_AVG_MEMORY_PCT.0),
             PaperColumn::Lagrange => (PAPER_AVG_TIME_PCT.1, PAPER_AVG_MEMORY_PCT.1),
         };
-        let (t, n) = avg_increase(all, m, Set::Main, AccelKind::Bvh, total);
-        let (r, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, retained);
-        let (p, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, peak);
+        let (t, n) = avg_increase(all, m, Set::Main, AccelKind::Bvh, TOTAL);
+        let (r, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_RETAINED);
+        let (p, _) = avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_PEAK);
         let _ = writeln!(
             o,
             "- `{m}`, time: ours {} vs paper {} (over {n} meshes, with a BVH).",
@@ -932,7 +932,7 @@ fn comparison(
             pct(Some(pt))
         );
         if bf_methods.contains(&m) {
-            let (b, bn) = avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, total);
+            let (b, bn) = avg_increase(all, m, Set::Baseline, AccelKind::BruteForce, TOTAL);
             let _ = writeln!(
                 o,
                 "- `{m}`, time with brute force (the paper's renderer): ours {} vs paper {} \
@@ -977,14 +977,14 @@ fn comparison(
             let faces = match pf {
                 Some(pf) => format!(
                     "faces {} -> {} (paper {} -> {}), ",
-                    s.row.faces_in, s.row.faces, PAPER_FACES[i].0, pf
+                    s.row.context.faces_in, s.row.record.faces, PAPER_FACES[i].0, pf
                 ),
                 None => String::new(),
             };
             lines.push(format!(
                 "- {n} (paper mesh {}), `{m}`: {faces}time ours {} vs paper {}.",
                 i + 1,
-                pct(increase(all, s, total)),
+                pct(increase(all, s, TOTAL)),
                 pct(Some(pt))
             ));
         }
@@ -1001,8 +1001,8 @@ fn comparison(
         .map(|&m| {
             format!(
                 "`{m}` {} time, {} retained heap",
-                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, total).0),
-                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, retained).0)
+                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, TOTAL).0),
+                pct(avg_increase(all, m, Set::Main, AccelKind::Bvh, HEAP_RETAINED).0)
             )
         })
         .collect();
