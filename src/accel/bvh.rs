@@ -601,18 +601,8 @@ impl Bvh {
 /// The traversal stack: subtrees still to visit with the distance at which their box is
 /// entered. Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
 pub(super) struct Stack {
-    entries: [MaybeUninit<Entry>; STACK],
+    entries: [MaybeUninit<(ChildRef, f32)>; STACK],
     sp: usize,
-}
-
-/// A stack entry: the entry distance's bits above the child ref. Entry distances are
-/// non-negative (the slab test clamps them at +0), so ordering the keys as integers orders
-/// them by distance: one integer comparison per step of the sort.
-type Entry = u64;
-
-#[inline(always)]
-fn entry(child: ChildRef, t: f32) -> Entry {
-    (u64::from(t.to_bits()) << 32) | u64::from(child)
 }
 
 impl Stack {
@@ -645,7 +635,7 @@ impl Stack {
             } else {
                 (second, first)
             };
-            self.entries[self.sp].write(entry(n.child[b], t[b]));
+            self.entries[self.sp].write((n.child[b], t[b]));
             self.sp += 1;
             return Some(n.child[a]);
         }
@@ -655,19 +645,19 @@ impl Stack {
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
-            let key = entry(n.child[i], t[i]);
+            let entry = (n.child[i], t[i]);
             let mut j = self.sp;
             // SAFETY: entries base..sp were written by this loop.
-            while j > base && unsafe { self.entries[j - 1].assume_init() } < key {
+            while j > base && unsafe { self.entries[j - 1].assume_init() }.1 < entry.1 {
                 self.entries[j] = self.entries[j - 1];
                 j -= 1;
             }
-            self.entries[j].write(key);
+            self.entries[j].write(entry);
             self.sp += 1;
         }
         self.sp -= 1;
         // SAFETY: entry sp was written just above.
-        Some(unsafe { self.entries[self.sp].assume_init() } as ChildRef)
+        Some(unsafe { self.entries[self.sp].assume_init() }.0)
     }
 
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
@@ -676,9 +666,9 @@ impl Stack {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
-            let key = unsafe { self.entries[self.sp].assume_init() };
-            if f32::from_bits((key >> 32) as u32) <= t_max {
-                return Some(key as ChildRef);
+            let (next, t_entry) = unsafe { self.entries[self.sp].assume_init() };
+            if t_entry <= t_max {
+                return Some(next);
             }
         }
         None
