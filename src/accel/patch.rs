@@ -8,16 +8,22 @@
 //! Intersection (after Nishita's Bezier clipping and the subdivision ray tracers of
 //! triangular Bezier patches): the net is moved into a frame of the ray, where `x` and `y`
 //! are the distances from the ray across it and `z` is the ray parameter `t`. A hit is a
-//! root of `(x, y)(w) = 0`. Sub-triangles whose net box does not contain the ray (or lies
-//! outside the `t` range) are culled, and the rest are split in four, nearest first, until
-//! one is so nearly affine in `(x, y)` that the map is one-to-one on it. There Newton's
-//! method on `(u, v) = (w_1, w_2)` from the cell's centroid finds its only root. Since the
-//! culling is conservative (convex hull, boxes padded by the frame's rounding), a root the
-//! patch has is never culled: the cell holding it is either solved or split, and at the
-//! depth limit ([`MAX_DEPTH`], cells of 1/1024 of the patch's parameter width) the cell's
-//! centroid is taken as the hit, a point of the patch within the cell's box of the ray.
-//! Grazing rays are the ones that reach that depth; a ray touching a patch twice finds
-//! both roots in different cells and keeps the closer.
+//! root of `(x, y)(w) = 0`. A sub-triangle is culled when a separating axis puts the ray
+//! outside it: its net box, or an edge of its corner triangle pushed out by the most the
+//! quadratic part can bulge past it ([`PatchSearch::visible`] gives the bound), or when it
+//! lies outside the `t` range. The rest are split in four, nearest first, until one is so
+//! nearly affine in `(x, y)` that the map is one-to-one on it. There Newton's method on
+//! `(u, v) = (w_1, w_2)` starts from the root of the cell's affine part (the ray's
+//! barycentrics in its corner triangle, clamped into the cell) and finds its only root.
+//! Since the culling is conservative (convex hull and exact bulge bounds, padded by the
+//! frame's rounding and the solver's tolerance; proptests against the search without the
+//! edge cull), a root the patch has is never culled: the cell holding it is either solved
+//! or split, and at the depth limit ([`MAX_DEPTH`], cells of 1/1024 of the patch's
+//! parameter width) the cell's centroid is taken as the hit, a point of the patch within
+//! the cell's box of the ray. Grazing rays are the ones that reach that depth; a ray
+//! touching a patch twice finds both roots in different cells and keeps the closer. The
+//! BVH over the patches bounds each by its exact box ([`patch_bounds`]: corners, the
+//! extremes of the edge curves and the interior critical point), tighter than the net's.
 //!
 //! Watertightness: a root is accepted a little outside the patch ([`DOMAIN_MARGIN`], then
 //! clamped onto it), so a ray through an edge that two patches share is caught by at
