@@ -365,6 +365,22 @@ fn a_tiny_experiment_writes_every_table() {
     ico.sort_by_key(|r| r[col(&rh, "seq")].parse::<u64>().unwrap());
     let order: Vec<&str> = ico.iter().map(|r| r[col(&rh, "method")].as_str()).collect();
     assert_eq!(order, METHODS.repeat(3));
+    // ... and each round visits every mesh, so a job's repeats spread over the whole set:
+    // the main runs go ico's round, torus's round, ico's next round, ...
+    let mut main: Vec<&Vec<String>> = rr
+        .iter()
+        .filter(|r| r[col(&rh, "set")] == "main")
+        .collect();
+    main.sort_by_key(|r| r[col(&rh, "seq")].parse::<u64>().unwrap());
+    let meshes: Vec<&str> = main
+        .chunks(METHODS.len())
+        .map(|round| {
+            let m = round[0][col(&rh, "mesh")].as_str();
+            assert!(round.iter().all(|r| r[col(&rh, "mesh")] == m), "{round:?}");
+            m
+        })
+        .collect();
+    assert_eq!(meshes, ["ico", "torus"].repeat(3));
     for c in [
         "seq",
         "job_id",

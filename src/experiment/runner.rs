@@ -517,9 +517,11 @@ pub fn default_out_dir(e: &Experiment) -> PathBuf {
 /// Run the jobs of `e` (of one shard) whose runs are not yet in `runs.csv`, each run in a
 /// process of its own, then write every table, image and plot from all rows.
 ///
-/// The runs of a mesh go round-robin over its methods (warm-up rounds first): flat, m1,
-/// m2, ..., flat, m1, ..., so a burst of outside load spreads over all methods instead of
-/// landing on one. Every run's row is appended to `runs.csv` and synced as soon as it is
+/// The runs of a set go round-robin over all its jobs, every mesh and method (warm-up
+/// rounds first): m1 flat, m1 phong, ..., m2 flat, ..., then m1 flat again, so a burst of
+/// outside load spreads over all methods instead of landing on one, and a job's repeats
+/// spread over the whole set's time: a slow drift of the machine shows in the spread of
+/// its repeats, and so in its intervals, instead of shifting the whole job. Every run's row is appended to `runs.csv` and synced as soon as it is
 /// measured, so a kill loses at most the run in flight and a rerun measures only what is
 /// missing, by identity ([`job_id`]): edit a job's scene or mesh and only it runs again.
 pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
@@ -564,6 +566,7 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
     // Position of a plan index among this shard's jobs, 1-based, for progress lines.
     let nth = |i: usize| mine.iter().position(|&j| j == i).map_or(0, |p| p + 1);
     let jobs_n = mine.len();
+    let mut todo: Vec<Pending> = Vec::new();
     for mesh_index in 0..e.meshes.len() {
         let of_mesh: Vec<usize> = mine
             .iter()
@@ -596,7 +599,6 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
         };
         let hash = mesh_hash(&mesh);
         let faces_in = mesh.face_count();
-        let mut todo: Vec<Pending> = Vec::new();
         for &i in &of_mesh {
             let job = &all[i];
             let label = job.label(e);
@@ -647,118 +649,120 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                 label,
                 id,
                 images: have.first().map(|r| r.image),
+                faces_in,
+                hash: hash.clone(),
                 missing,
                 totals: have.iter().map(|r| r.record.total_ms).collect(),
                 failed: false,
             });
         }
         drop(mesh);
-        let sets = [Set::Main, Set::Baseline]
-            .into_iter()
-            .chain((0..e.sets.len()).map(Set::Extra));
-        for set in sets {
-            let mut group: Vec<&mut Pending> = todo
-                .iter_mut()
-                .filter(|p| all[p.index].set == set)
-                .collect();
-            let Some(first) = group.first() else {
-                continue;
-            };
-            let warmup = all[first.index].warmup;
-            let rounds = warmup as usize + group.iter().map(|p| p.missing.len()).max().unwrap_or(0);
-            for round in 0..rounds {
-                for p in group.iter_mut() {
-                    let job = &all[p.index];
-                    let warm = round < warmup as usize;
-                    let repeat = if warm {
-                        None
-                    } else {
-                        match p.missing.get(round - warmup as usize) {
-                            Some(&k) => Some(k),
-                            None => continue,
-                        }
-                    };
-                    if p.failed {
-                        continue;
+    }
+    let sets = [Set::Main, Set::Baseline]
+        .into_iter()
+        .chain((0..e.sets.len()).map(Set::Extra));
+    for set in sets {
+        let mut group: Vec<&mut Pending> = todo
+            .iter_mut()
+            .filter(|p| all[p.index].set == set)
+            .collect();
+        let Some(first) = group.first() else {
+            continue;
+        };
+        let warmup = all[first.index].warmup;
+        let rounds = warmup as usize + group.iter().map(|p| p.missing.len()).max().unwrap_or(0);
+        for round in 0..rounds {
+            for p in group.iter_mut() {
+                let job = &all[p.index];
+                let warm = round < warmup as usize;
+                let repeat = if warm {
+                    None
+                } else {
+                    match p.missing.get(round - warmup as usize) {
+                        Some(&k) => Some(k),
+                        None => continue,
                     }
-                    let measure_images = repeat.is_some() && p.images.is_none();
-                    let request = MeasureJob {
-                        experiment: e.text.clone(),
-                        stem: e.stem.clone(),
-                        base_dir: e.base_dir.clone(),
-                        job: p.index,
-                        images: measure_images,
-                        image: (measure_images && e.writes(Output::Images) && job.set == Set::Main)
-                            .then(|| out.join(image_path(&spec.name, &job.method.to_string()))),
-                    };
-                    let m = match measurer.measure(&request, opts.cancel) {
-                        Ok(Some(m)) => m,
-                        Ok(None) => {
-                            summary.cancelled = true;
-                            break;
-                        }
-                        Err(err) => {
-                            p.failed = true;
-                            summary.failures.push(format!("{}: {err}", p.label));
-                            emit(Event::Failed {
-                                job: nth(p.index),
-                                jobs: jobs_n,
-                                label: p.label.clone(),
-                                error: err.0,
-                            });
-                            continue;
-                        }
-                    };
-                    runs_done += 1;
-                    runs_left = runs_left.saturating_sub(1);
-                    emit(Event::Run {
-                        job: nth(p.index),
-                        jobs: jobs_n,
-                        label: p.label.clone(),
-                        run: round as u32 + 1,
-                        runs: rounds as u32,
-                        warmup: warm,
-                        total_ms: m.record.total_ms,
-                        eta_s: eta(runs_done, runs_left),
-                    });
-                    let Some(repeat) = repeat else {
-                        continue;
-                    };
-                    if let Some(img) = m.images {
-                        p.images = Some(img);
+                };
+                if p.failed {
+                    continue;
+                }
+                let measure_images = repeat.is_some() && p.images.is_none();
+                let request = MeasureJob {
+                    experiment: e.text.clone(),
+                    stem: e.stem.clone(),
+                    base_dir: e.base_dir.clone(),
+                    job: p.index,
+                    images: measure_images,
+                    image: (measure_images && e.writes(Output::Images) && job.set == Set::Main)
+                        .then(|| {
+                            let mesh = &e.meshes[job.mesh].name;
+                            out.join(image_path(mesh, &job.method.to_string()))
+                        }),
+                };
+                let m = match measurer.measure(&request, opts.cancel) {
+                    Ok(Some(m)) => m,
+                    Ok(None) => {
+                        summary.cancelled = true;
+                        break;
                     }
-                    seq += 1;
-                    let row = Row::new(
-                        &Placement {
-                            e,
-                            job,
-                            faces_in,
-                            job_id: &p.id,
-                            mesh_hash: &hash,
-                            repeat,
-                            seq,
-                        },
-                        &m.record,
-                        &p.images.unwrap_or_default(),
-                    );
-                    record::append_csv(&runs_path, &row.columns(), &header)?;
-                    crash_hook(seq);
-                    rows.push(row);
-                    p.totals.push(m.record.total_ms);
-                    if p.totals.len() >= job.repeats as usize {
-                        summary.ran += 1;
-                        emit(Event::JobDone {
+                    Err(err) => {
+                        p.failed = true;
+                        summary.failures.push(format!("{}: {err}", p.label));
+                        emit(Event::Failed {
                             job: nth(p.index),
                             jobs: jobs_n,
                             label: p.label.clone(),
-                            median_total_ms: tables::median(&mut p.totals.clone()).unwrap_or(0.0),
-                            elapsed_s: start.elapsed().as_secs_f64(),
-                            eta_s: eta(runs_done, runs_left),
+                            error: err.0,
                         });
+                        continue;
                     }
+                };
+                runs_done += 1;
+                runs_left = runs_left.saturating_sub(1);
+                emit(Event::Run {
+                    job: nth(p.index),
+                    jobs: jobs_n,
+                    label: p.label.clone(),
+                    run: round as u32 + 1,
+                    runs: rounds as u32,
+                    warmup: warm,
+                    total_ms: m.record.total_ms,
+                    eta_s: eta(runs_done, runs_left),
+                });
+                let Some(repeat) = repeat else {
+                    continue;
+                };
+                if let Some(img) = m.images {
+                    p.images = Some(img);
                 }
-                if summary.cancelled {
-                    break;
+                seq += 1;
+                let row = Row::new(
+                    &Placement {
+                        e,
+                        job,
+                        faces_in: p.faces_in,
+                        job_id: &p.id,
+                        mesh_hash: &p.hash,
+                        repeat,
+                        seq,
+                    },
+                    &m.record,
+                    &p.images.unwrap_or_default(),
+                );
+                record::append_csv(&runs_path, &row.columns(), &header)?;
+                crash_hook(seq);
+                rows.push(row);
+                p.totals.push(m.record.total_ms);
+                if p.totals.len() >= job.repeats as usize {
+                    summary.ran += 1;
+                    emit(Event::JobDone {
+                        job: nth(p.index),
+                        jobs: jobs_n,
+                        label: p.label.clone(),
+                        median_total_ms: tables::median(&mut p.totals.clone()).unwrap_or(0.0),
+                        elapsed_s: start.elapsed().as_secs_f64(),
+                        eta_s: eta(runs_done, runs_left),
+                    });
                 }
             }
             if summary.cancelled {
@@ -795,6 +799,9 @@ struct Pending {
     images: Option<ImageMeasures>,
     /// Repeat numbers not yet in `runs.csv`.
     missing: Vec<u32>,
+    /// Faces and content hash of its mesh (loaded once, when the runs were planned).
+    faces_in: usize,
+    hash: String,
     totals: Vec<f64>,
     failed: bool,
 }
