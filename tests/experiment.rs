@@ -367,10 +367,7 @@ fn a_tiny_experiment_writes_every_table() {
     assert_eq!(order, METHODS.repeat(3));
     // ... and each round visits every mesh, so a job's repeats spread over the whole set:
     // the main runs go ico's round, torus's round, ico's next round, ...
-    let mut main: Vec<&Vec<String>> = rr
-        .iter()
-        .filter(|r| r[col(&rh, "set")] == "main")
-        .collect();
+    let mut main: Vec<&Vec<String>> = rr.iter().filter(|r| r[col(&rh, "set")] == "main").collect();
     main.sort_by_key(|r| r[col(&rh, "seq")].parse::<u64>().unwrap());
     let meshes: Vec<&str> = main
         .chunks(METHODS.len())
