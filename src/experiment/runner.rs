@@ -991,6 +991,32 @@ mod tests {
     }
 
     #[test]
+    fn rows_of_older_files_without_the_newer_record_columns_still_read() {
+        let header = row_header();
+        let mut row = Row::default();
+        row.record.mesh = "m1".into();
+        row.record.total_ms = 12.5;
+        let text = record::csv_text(&[row.columns()], &header).unwrap();
+        // Drop the columns older files lack.
+        let keep: Vec<usize> = (0..header.len())
+            .filter(|&i| !["cancelled", "nonfinite_samples"].contains(&header[i].as_str()))
+            .collect();
+        let old: String = String::from_utf8(text)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                keep.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",") + "\n"
+            })
+            .collect();
+        let path = std::env::temp_dir().join(format!("lagrt-old-runs-{}.csv", std::process::id()));
+        std::fs::write(&path, old).unwrap();
+        let rows = read_rows(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(rows, [row]);
+    }
+
+    #[test]
     fn file_names_are_safe() {
         assert_eq!(
             image_path("builtin:uv-sphere:16x12", "catmull-clark:2+phong"),

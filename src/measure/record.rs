@@ -44,7 +44,9 @@ pub struct RunRecord {
     pub rays_reflection: u64,
     pub triangle_tests: u64,
     pub box_tests: u64,
-    /// Pixels whose value was NaN or infinite, written as black.
+    /// Pixels whose value was NaN or infinite, written as black (absent in `runs.csv`
+    /// files written before it was counted: 0).
+    #[serde(default)]
     pub nonfinite_samples: u64,
     /// Highest live heap of the run above the level before it (0 without the counting
     /// allocator).
