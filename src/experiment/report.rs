@@ -284,9 +284,9 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
     if e.writes(Output::Time) {
         o.push_str(
             "## Time (Table 3)\n\nIncrease of the total time (prepare + BVH + render) \
-                    over `flat` of the same mesh, the paper's measure. Repeats run \
-                    round-robin over the methods of a mesh, each in its own process, and a \
-                    cell is the median over the rounds of the increase of the method's run \
+                    over `flat` of the same mesh, the paper's measure. Each round of \
+                    repeats visits every mesh and method once, each run in its own \
+                    process, and a cell is the median over the rounds of the increase of the method's run \
                     over flat's run of the same round, so outside load that slows a round \
                     cancels. \"(n.s.)\" marks a cell whose 95 % bootstrap interval \
                     (time.csv `*_ci_*`) contains 0: not distinguishable from `flat`; \

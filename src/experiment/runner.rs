@@ -189,7 +189,7 @@ pub struct RunContext {
     #[serde(default)]
     pub mesh_hash: String,
     /// Position of this run in the order the runs of this folder were measured (1-based):
-    /// repeats go round-robin over the methods of a mesh.
+    /// each round of repeats visits every job of a set, every mesh and method.
     #[serde(default)]
     pub seq: u64,
     pub family: String,
