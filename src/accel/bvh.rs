@@ -97,9 +97,10 @@ trait Slabs {
     /// The ray's origin and inverse direction; `neg` holds the signs of the direction
     /// (1 where negative), which pick each axis's near plane.
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self;
-    /// The mask of children whose box the ray enters no later than `t_max`, and the
-    /// distances at which it enters them.
-    fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]);
+    /// Test node `n`'s boxes against the range up to `t_max` and step down: the nearest
+    /// hit child, with the other hit children pushed on `stack` as [`Stack::descend`]
+    /// pushes them; `None` when none is hit.
+    fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef>;
 }
 
 /// The slab test in two four-lane halves (SSE2 on x86-64).
@@ -120,6 +121,16 @@ impl Slabs for Slabs4 {
         }
     }
 
+    #[inline(always)]
+    fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef> {
+        let (mask, t) = self.test(n, t_max);
+        stack.descend(n, mask, t)
+    }
+}
+
+impl Slabs4 {
+    /// The mask of children whose box the ray enters no later than `t_max`, and the
+    /// distances at which it enters them.
     #[inline(always)]
     fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
         let [nx, ny, nz] = self.near;
@@ -152,30 +163,11 @@ struct Slabs8 {
 }
 
 #[cfg(target_arch = "x86_64")]
-impl Slabs for Slabs8 {
+impl Slabs8 {
+    /// The entry distances of the eight boxes and the mask vector of those entered no
+    /// later than `t_max` (all ones in a hit slot).
     #[inline(always)]
-    fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
-        use std::arch::x86_64::_mm256_set1_ps;
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2.
-        unsafe {
-            Slabs8 {
-                o: [
-                    _mm256_set1_ps(o.x),
-                    _mm256_set1_ps(o.y),
-                    _mm256_set1_ps(o.z),
-                ],
-                inv: [
-                    _mm256_set1_ps(inv.x),
-                    _mm256_set1_ps(inv.y),
-                    _mm256_set1_ps(inv.z),
-                ],
-                near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
-            }
-        }
-    }
-
-    #[inline(always)]
-    fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
+    fn slab(&self, n: &Node, t_max: f32) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
         use std::arch::x86_64::*;
         let [nx, ny, nz] = self.near;
         let (o, inv) = (&self.o, &self.inv);
@@ -206,10 +198,57 @@ impl Slabs for Slabs8 {
                 ),
                 _mm256_set1_ps(WIDEN),
             );
-            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(near, far)) as u32;
-            let mut t = [0.0; WIDTH];
-            _mm256_storeu_ps(t.as_mut_ptr(), near);
-            (mask, t)
+            (near, _mm256_cmp_ps::<_CMP_LE_OS>(near, far))
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Slabs for Slabs8 {
+    #[inline(always)]
+    fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
+        use std::arch::x86_64::_mm256_set1_ps;
+        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2.
+        unsafe {
+            Slabs8 {
+                o: [
+                    _mm256_set1_ps(o.x),
+                    _mm256_set1_ps(o.y),
+                    _mm256_set1_ps(o.z),
+                ],
+                inv: [
+                    _mm256_set1_ps(inv.x),
+                    _mm256_set1_ps(inv.y),
+                    _mm256_set1_ps(inv.z),
+                ],
+                near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+            }
+        }
+    }
+
+    /// [`Stack::descend`] with the sort of three or more children in registers.
+    #[inline(always)]
+    fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef> {
+        use std::arch::x86_64::*;
+        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2;
+        // `flatten` fills all eight child slots of every node.
+        unsafe {
+            let (near, hit) = self.slab(n, t_max);
+            let mask = _mm256_movemask_ps(hit) as u32;
+            if mask == 0 {
+                return None;
+            }
+            let first = mask.trailing_zeros() as usize;
+            let rest = mask & (mask - 1);
+            if rest == 0 {
+                return Some(*n.child.get_unchecked(first));
+            }
+            if rest & (rest - 1) == 0 {
+                let mut t = [0.0; WIDTH];
+                _mm256_storeu_ps(t.as_mut_ptr(), near);
+                return Some(stack.descend_two(n, first, rest.trailing_zeros() as usize, &t));
+            }
+            Some(stack.descend_sorted_avx2(n, mask.count_ones() as usize, hit, near))
         }
     }
 }
@@ -579,8 +618,7 @@ impl Bvh {
                 // SAFETY: `flatten` made every node ref of a node it had pushed.
                 let n = unsafe { self.nodes.get_unchecked(cur as usize) };
                 box_tests += WIDTH as u64;
-                let (mask, t_near) = slabs.test(n, t_max);
-                if let Some(next) = stack.descend(n, mask, t_near) {
+                if let Some(next) = slabs.visit(n, t_max, &mut stack) {
                     cur = next;
                     continue;
                 }
@@ -599,24 +637,43 @@ impl Bvh {
 }
 
 /// The traversal stack: subtrees still to visit with the distance at which their box is
-/// entered. Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
+/// entered, as two arrays so the AVX2 kernel pushes eight children with two stores.
+/// Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
 pub(super) struct Stack {
-    entries: [MaybeUninit<(ChildRef, f32)>; STACK],
+    refs: [MaybeUninit<ChildRef>; STACK],
+    ts: [MaybeUninit<f32>; STACK],
     sp: usize,
+}
+
+/// The sort key of a hit child entered at `t` (never negative) in slot `lane`: the
+/// distance's bits with the slot in the lowest three, so keys are distinct and order as the
+/// distances do (up to 8 ulps, broken by slot).
+#[inline(always)]
+fn order_key(t: f32, lane: usize) -> u32 {
+    (t.to_bits() & !7) | lane as u32
 }
 
 impl Stack {
     #[inline(always)]
     pub(super) fn new() -> Stack {
         Stack {
-            entries: [const { MaybeUninit::uninit() }; STACK],
+            refs: [const { MaybeUninit::uninit() }; STACK],
+            ts: [const { MaybeUninit::uninit() }; STACK],
             sp: 0,
         }
     }
 
+    #[inline(always)]
+    fn push(&mut self, child: ChildRef, t: f32) {
+        self.refs[self.sp].write(child);
+        self.ts[self.sp].write(t);
+        self.sp += 1;
+    }
+
     /// After testing node `n`'s children (`mask`: those hit, entered at `t`): the child to
-    /// visit next (the nearest hit), with the others pushed farthest first; `None` when no
-    /// child is hit.
+    /// visit next, with the others pushed so the nearest pops first; `None` when no child is
+    /// hit. Two children are ordered by distance (ties: the first slot); three or more by
+    /// [`order_key`], which every kernel sorts alike.
     #[inline(always)]
     pub(super) fn descend(&mut self, n: &Node, mask: u32, t: [f32; WIDTH]) -> Option<ChildRef> {
         if mask == 0 {
@@ -627,37 +684,93 @@ impl Stack {
         if rest == 0 {
             return Some(n.child[first]);
         }
-        let second = rest.trailing_zeros() as usize;
         if rest & (rest - 1) == 0 {
-            // Two children: visit the nearer, push the farther.
-            let (a, b) = if t[first] <= t[second] {
-                (first, second)
-            } else {
-                (second, first)
-            };
-            self.entries[self.sp].write((n.child[b], t[b]));
-            self.sp += 1;
-            return Some(n.child[a]);
+            return Some(self.descend_two(n, first, rest.trailing_zeros() as usize, &t));
         }
-        // Three or more: push all, sort them farthest first, pop the nearest.
-        let base = self.sp;
+        // Three or more: push them farthest first, pop the nearest.
+        let mut keys = [0u32; WIDTH];
+        let mut k = 0;
         let mut m = mask;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
-            let entry = (n.child[i], t[i]);
-            let mut j = self.sp;
-            // SAFETY: entries base..sp were written by this loop.
-            while j > base && unsafe { self.entries[j - 1].assume_init() }.1 < entry.1 {
-                self.entries[j] = self.entries[j - 1];
-                j -= 1;
-            }
-            self.entries[j].write(entry);
-            self.sp += 1;
+            keys[k] = order_key(t[i], i);
+            k += 1;
+        }
+        let keys = &mut keys[..k];
+        keys.sort_unstable_by(|a, b| b.cmp(a));
+        for &key in keys.iter() {
+            let i = (key & 7) as usize;
+            self.push(n.child[i], t[i]);
         }
         self.sp -= 1;
         // SAFETY: entry sp was written just above.
-        Some(unsafe { self.entries[self.sp].assume_init() }.0)
+        Some(unsafe { self.refs[self.sp].assume_init() })
+    }
+
+    /// [`Self::descend`] for two hit children, in slots `first < second`: visit the nearer
+    /// (on a tie the first), push the farther.
+    #[inline(always)]
+    fn descend_two(&mut self, n: &Node, first: usize, second: usize, t: &[f32; WIDTH]) -> ChildRef {
+        let (a, b) = if t[first] <= t[second] {
+            (first, second)
+        } else {
+            (second, first)
+        };
+        self.push(n.child[b], t[b]);
+        n.child[a]
+    }
+
+    /// [`Self::descend`] for three or more hit children, by a sorting network on the keys
+    /// in one AVX2 register: `hit` is the mask vector of the hit children (all ones where
+    /// hit), `t` their entry distances; pushes the same entries in the same order.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn descend_sorted_avx2(
+        &mut self,
+        n: &Node,
+        count: usize,
+        hit: std::arch::x86_64::__m256,
+        t: std::arch::x86_64::__m256,
+    ) -> ChildRef {
+        use std::arch::x86_64::*;
+        // Keys of hit slots (non-negative as i32), -1 for the others, which sort last.
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let keys = _mm256_or_si256(
+            _mm256_and_si256(_mm256_castps_si256(t), _mm256_set1_epi32(!7)),
+            lanes,
+        );
+        let mut v = _mm256_blendv_epi8(_mm256_set1_epi32(-1), keys, _mm256_castps_si256(hit));
+        // Batcher's odd-even merge sort of eight (19 comparators in 6 layers), descending:
+        // each layer swaps pairs by `perm` and keeps the larger in the slots of `first`.
+        macro_rules! layer {
+            ($p0:expr, $p1:expr, $p2:expr, $p3:expr, $p4:expr, $p5:expr, $p6:expr, $p7:expr, $first:expr) => {
+                let p = _mm256_permutevar8x32_epi32(
+                    v,
+                    _mm256_setr_epi32($p0, $p1, $p2, $p3, $p4, $p5, $p6, $p7),
+                );
+                v = _mm256_blend_epi32::<$first>(_mm256_min_epi32(v, p), _mm256_max_epi32(v, p));
+            };
+        }
+        layer!(1, 0, 3, 2, 5, 4, 7, 6, 0b0101_0101);
+        layer!(2, 3, 0, 1, 6, 7, 4, 5, 0b0011_0011);
+        layer!(0, 2, 1, 3, 4, 6, 5, 7, 0b0010_0010);
+        layer!(4, 5, 6, 7, 0, 1, 2, 3, 0b0000_1111);
+        layer!(0, 1, 4, 5, 2, 3, 6, 7, 0b0000_1100);
+        layer!(0, 2, 1, 4, 3, 6, 5, 7, 0b0010_1010);
+        let slot = _mm256_and_si256(v, _mm256_set1_epi32(7));
+        let child = _mm256_load_si256(n.child.as_ptr().cast());
+        let refs = _mm256_permutevar8x32_epi32(child, slot);
+        let ts = _mm256_permutevar8x32_ps(t, slot);
+        // The stack has room for `WIDTH` entries above any reachable `sp` (see `STACK`).
+        debug_assert!(self.sp + WIDTH <= STACK);
+        _mm256_storeu_si256(self.refs.as_mut_ptr().add(self.sp).cast(), refs);
+        _mm256_storeu_ps(self.ts.as_mut_ptr().add(self.sp).cast(), ts);
+        self.sp += count - 1;
+        self.refs[self.sp].assume_init()
     }
 
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
@@ -666,9 +779,9 @@ impl Stack {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
-            let (next, t_entry) = unsafe { self.entries[self.sp].assume_init() };
+            let t_entry = unsafe { self.ts[self.sp].assume_init() };
             if t_entry <= t_max {
-                return Some(next);
+                return Some(unsafe { self.refs[self.sp].assume_init() });
             }
         }
         None
@@ -936,6 +1049,55 @@ mod tests {
         }
         // The widest supported kernel is the one chosen.
         assert_eq!(Kernel::best(), *kernels.last().unwrap());
+    }
+
+    /// The AVX2 sorting network pushes what the baseline's sort pushes, in the same order,
+    /// for every set of three or more hit slots, with distinct, tied and near distances.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_sorting_network_orders_children_as_the_baseline() {
+        use std::arch::x86_64::*;
+        if !Kernel::Avx2.is_supported() {
+            return;
+        }
+        let node = Node {
+            b: [[Vec4::ZERO; 2]; 6],
+            child: [10, 11, 12, 13, 14, 15, 16, 17],
+        };
+        let mut rng = crate::accel::bench::SplitMix64(3);
+        for mask in (0u32..256).filter(|m| m.count_ones() >= 3) {
+            for round in 0..20 {
+                let t: [f32; WIDTH] = std::array::from_fn(|_| match round % 3 {
+                    0 => rng.next_f32() * 4.0,
+                    // Ties and distances a few ulps apart.
+                    1 => f32::from_bits(1.0f32.to_bits() + (rng.next_u64() % 12) as u32),
+                    _ => (rng.next_u64() % 3) as f32,
+                });
+                let (mut a, mut b) = (Stack::new(), Stack::new());
+                let next_a = a.descend(&node, mask, t);
+                // SAFETY: AVX2 was detected above.
+                let next_b = unsafe {
+                    let hit: [u32; WIDTH] =
+                        std::array::from_fn(|i| if mask >> i & 1 == 1 { !0 } else { 0 });
+                    b.descend_sorted_avx2(
+                        &node,
+                        mask.count_ones() as usize,
+                        _mm256_castsi256_ps(_mm256_loadu_si256(hit.as_ptr().cast())),
+                        _mm256_loadu_ps(t.as_ptr()),
+                    )
+                };
+                assert_eq!(next_a, Some(next_b), "{mask:b} {t:?}");
+                assert_eq!(a.sp, b.sp);
+                while let Some(x) = a.pop(f32::INFINITY) {
+                    let (ta, tb) = unsafe { (a.ts[a.sp].assume_init(), b.ts[a.sp].assume_init()) };
+                    assert_eq!(
+                        (x, ta),
+                        (b.pop(f32::INFINITY).unwrap(), tb),
+                        "{mask:b} {t:?}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
