@@ -5,7 +5,7 @@
 //! normalise(0.35, 0.45, 1), +y up); and *incoherent* rays, from points uniform on a sphere
 //! of radius 2r about the bounding-box centre to points uniform in the bounding box, from a
 //! fixed seed. *Packet* traces the coherent set in 4x4 tiles as ray packets
-//! ([`Bvh::intersect_packet`]). Or any rays, read from a file ([`parse_rays`]), so other tracers can be
+//! ([`Intersect::intersect_packet`](super::Intersect::intersect_packet)). Or any rays, read from a file ([`parse_rays`]), so other tracers can be
 //! compared on identical rays. Throughput is the median of five timed passes after one
 //! warm-up pass.
 

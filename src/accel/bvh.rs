@@ -451,15 +451,22 @@ impl Bvh {
         count: usize,
     ) -> ChildRef {
         let packet = self.tris.len();
-        for chunk in refs[first..first + count].chunks(PACKET) {
+        // In index order, for the tie rule of [`replaces`].
+        let mut ids = [0u32; MAX_LEAF];
+        let ids = &mut ids[..count];
+        for (id, r) in ids.iter_mut().zip(&refs[first..first + count]) {
+            *id = r.id;
+        }
+        ids.sort_unstable();
+        for chunk in ids.chunks(PACKET) {
             let mut corners = [[Vec3::ZERO; 3]; PACKET];
-            for (c, r) in corners.iter_mut().zip(chunk) {
-                *c = tris[r.id as usize];
+            for (c, &id) in corners.iter_mut().zip(chunk) {
+                *c = tris[id as usize];
             }
             self.tris.push(Tri4::new(&corners[..chunk.len()]));
             // Spare lanes repeat the last triangle (see `Tri4`).
             self.ids
-                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)].id));
+                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)]));
         }
         leaf_ref(packet, count)
     }
@@ -584,6 +591,7 @@ impl Bvh {
         let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
 
         let mut hit: Option<Hit> = None;
+        let mut best_tri = u32::MAX;
         // Counted in registers, added to `counters` on the way out.
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
         let mut stack = Stack::new();
@@ -601,16 +609,16 @@ impl Bvh {
                 };
                 for (tri4, id) in tris.iter().zip(ids) {
                     if let Some((lane, t, b)) = triangle::intersect4(&pre, tri4, t_max) {
-                        t_max = t;
-                        hit = Some(Hit {
-                            t,
-                            tri: id[lane],
-                            b,
-                        });
-                        if ANY {
-                            counters.box_tests += box_tests;
-                            counters.triangle_tests += tri_tests;
-                            return hit;
+                        let tri = id[lane];
+                        if replaces(t, tri, t_max, best_tri) {
+                            t_max = t;
+                            best_tri = tri;
+                            hit = Some(Hit { t, tri, b });
+                            if ANY {
+                                counters.box_tests += box_tests;
+                                counters.triangle_tests += tri_tests;
+                                return hit;
+                            }
                         }
                     }
                 }
@@ -788,6 +796,17 @@ impl Stack {
     }
 }
 
+/// Whether a hit of triangle `tri` at `t`, which the triangle test accepted against the
+/// closest hit so far (at `best_t`, of triangle `best_tri`; `u32::MAX` before any), replaces
+/// it: always, except at exactly the same `t`, where the lower triangle index wins. So the
+/// closest hit does not depend on the order in which the triangles are met (single rays and
+/// packets meet them in different orders); a leaf's packets hold its triangles in index
+/// order, so the lowest lane of a tie is its lowest index.
+#[inline(always)]
+pub(super) fn replaces(t: f32, tri: u32, best_t: f32, best_tri: u32) -> bool {
+    t != best_t || tri < best_tri
+}
+
 impl Intersect for Bvh {
     #[inline]
     fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit> {
@@ -797,6 +816,17 @@ impl Intersect for Bvh {
     #[inline]
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool {
         self.traverse::<true>(ray, t_max, counters).is_some()
+    }
+
+    #[inline]
+    fn intersect_packet(
+        &self,
+        rays: &[Ray],
+        t_max: f32,
+        hits: &mut [Option<Hit>],
+        counters: &mut Counters,
+    ) {
+        self.trace_packet(rays, t_max, hits, counters)
     }
 }
 

@@ -17,7 +17,7 @@ pub use brute::BruteForce;
 pub use bvh::Bvh;
 
 /// A ray `o + t d`. `d` need not be unit length.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Ray {
     pub o: Vec3,
     pub d: Vec3,
@@ -47,4 +47,18 @@ pub trait Intersect: Sync {
     fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>;
     /// True when anything is hit with `0 < t < t_max`.
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool;
+    /// [`Intersect::intersect`] of each of `rays` (at most [`packet::PACKET_RAYS`], a tile of
+    /// primary rays) into `hits`, with the same answers; one by one unless the structure
+    /// traces packets.
+    fn intersect_packet(
+        &self,
+        rays: &[Ray],
+        t_max: f32,
+        hits: &mut [Option<Hit>],
+        counters: &mut Counters,
+    ) {
+        for (ray, hit) in rays.iter().zip(hits) {
+            *hit = self.intersect(ray, t_max, counters);
+        }
+    }
 }

@@ -48,8 +48,9 @@ fn shared_frame(rays: &[Ray]) -> Option<Frame> {
 
 impl Bvh {
     /// The closest hit with `0 < t < t_max` of each of `rays` (at most [`PACKET_RAYS`])
-    /// into `hits`, traced as one packet where they share an origin and direction signs.
-    pub fn intersect_packet(
+    /// into `hits`, traced as one packet where they share an origin and direction signs:
+    /// [`Intersect::intersect_packet`] of the BVH.
+    pub(super) fn trace_packet(
         &self,
         rays: &[Ray],
         t_max: f32,
@@ -57,7 +58,8 @@ impl Bvh {
         counters: &mut Counters,
     ) {
         assert!(rays.len() <= PACKET_RAYS && hits.len() == rays.len());
-        let Some(frame) = shared_frame(rays) else {
+        // One ray alone is faster by itself.
+        let Some(frame) = shared_frame(rays).filter(|_| rays.len() > 1) else {
             for (ray, hit) in rays.iter().zip(hits) {
                 *hit = self.intersect(ray, t_max, counters);
             }
@@ -104,6 +106,7 @@ impl Bvh {
         let pre: [RayPre4; PACKET_RAYS] =
             std::array::from_fn(|i| RayPre4::new(&RayPre::new(&rays[i.min(n - 1)])));
         let mut ray_t = [t_max; PACKET_RAYS];
+        let mut ray_tri = [u32::MAX; PACKET_RAYS];
         // The farthest any ray of the packet may still hit.
         let mut packet_t = t_max;
         let o = frame.o;
@@ -126,9 +129,12 @@ impl Bvh {
                         if let Some((lane, t, b)) =
                             triangle::intersect4(&pre[r], &self.tris[i], ray_t[r])
                         {
-                            ray_t[r] = t;
                             let tri = self.ids[i][lane];
-                            hits[r] = Some(Hit { t, tri, b });
+                            if super::bvh::replaces(t, tri, ray_t[r], ray_tri[r]) {
+                                ray_t[r] = t;
+                                ray_tri[r] = tri;
+                                hits[r] = Some(Hit { t, tri, b });
+                            }
                         }
                     }
                 }
@@ -179,8 +185,8 @@ mod tests {
     use super::*;
     use crate::accel::bench::{self, RayKind};
 
-    /// Packets find each ray's single-ray closest hit: the same `t`, the same triangle or
-    /// one hit at exactly that `t`; on every kernel; and mixed packets fall back.
+    /// Packets find each ray's single-ray closest hit, the same triangle at the same `t`
+    /// with the same barycentrics; on every kernel; and mixed packets fall back.
     #[test]
     fn packets_find_what_single_rays_find() {
         let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
@@ -203,19 +209,9 @@ mod tests {
                 let t_max = if k % 3 == 0 { 2.5 } else { f32::INFINITY };
                 shared += shared_frame(&rays).is_some() as usize;
                 let mut hits = vec![None; rays.len()];
-                bvh.intersect_packet(&rays, t_max, &mut hits, &mut c);
+                bvh.trace_packet(&rays, t_max, &mut hits, &mut c);
                 for (ray, got) in rays.iter().zip(&hits) {
-                    let want = bvh.intersect(ray, t_max, &mut c);
-                    assert_eq!(got.map(|h| h.t), want.map(|h| h.t), "{ray:?}");
-                    if let (Some(g), Some(w)) = (got, want) {
-                        if g.tri != w.tri {
-                            let pre = RayPre::new(ray);
-                            let other = triangle::intersect(&pre, &tris[g.tri as usize], t_max);
-                            assert_eq!(other.map(|h| h.0), Some(w.t));
-                        } else {
-                            assert_eq!(g.b, w.b);
-                        }
-                    }
+                    assert_eq!(*got, bvh.intersect(ray, t_max, &mut c), "{ray:?}");
                 }
             }
         }

@@ -38,6 +38,31 @@ impl<S: Surface> Integrator<'_, S> {
     #[inline]
     pub fn closest(&self, ray: &Ray, n: &mut RayCounts) -> Option<(SurfaceHit, Material)> {
         let hit = self.surface.intersect(ray, f32::INFINITY, &mut n.accel);
+        self.with_ground(ray, hit)
+    }
+
+    /// [`Integrator::closest`] of each of `rays` (at most
+    /// [`crate::accel::packet::PACKET_RAYS`], a tile of primary rays) into `hits`, the
+    /// surface traced as one packet where it can.
+    pub fn closest_packet(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Option<(SurfaceHit, Material)>],
+        n: &mut RayCounts,
+    ) {
+        let mut found = [None; crate::accel::packet::PACKET_RAYS];
+        let found = &mut found[..rays.len()];
+        self.surface
+            .intersect_packet(rays, f32::INFINITY, found, &mut n.accel);
+        for ((ray, hit), h) in rays.iter().zip(hits).zip(found) {
+            *hit = self.with_ground(ray, *h);
+        }
+    }
+
+    /// The closest of the surface's hit `hit` along `ray` and the ground plane, with its
+    /// material.
+    #[inline]
+    fn with_ground(&self, ray: &Ray, hit: Option<SurfaceHit>) -> Option<(SurfaceHit, Material)> {
         if let Some(g) = &self.scene.ground {
             let t = (g.height - ray.o.y) / ray.d.y;
             if t > 0.0 && t.is_finite() && hit.is_none_or(|h| t < h.t) {
@@ -71,7 +96,21 @@ impl<S: Surface> Integrator<'_, S> {
         depth: u32,
         n: &mut RayCounts,
     ) -> (Vec3, u32) {
-        match self.closest(ray, n) {
+        let hit = self.closest(ray, n);
+        self.trace_hit::<SHADOWS, SPECULAR, REFLECT>(ray, hit, depth, n)
+    }
+
+    /// [`Integrator::trace`] from `hit`, the closest hit along `ray` (as
+    /// [`Integrator::closest`] finds it).
+    #[inline]
+    pub fn trace_hit<const SHADOWS: bool, const SPECULAR: bool, const REFLECT: bool>(
+        &self,
+        ray: &Ray,
+        hit: Option<(SurfaceHit, Material)>,
+        depth: u32,
+        n: &mut RayCounts,
+    ) -> (Vec3, u32) {
+        match hit {
             Some((hit, m)) => (
                 self.shade::<SHADOWS, SPECULAR, REFLECT>(ray, &hit, &m, depth, n),
                 hit.face,

@@ -22,11 +22,23 @@ pub use sampling::Spp;
 pub use scene::{Scene, SceneFile};
 pub use surface::{MeshSurface, Surface, SurfaceHit};
 
+use crate::accel::packet::PACKET_RAYS;
+use crate::accel::Ray;
 use crate::error::{Error, Result};
 
 /// Tile edge in pixels: small enough to balance two to many threads, large enough that
 /// the per-tile overhead (cancellation check, progress) vanishes.
 pub const TILE: u32 = 16;
+/// Edge of the blocks of a tile whose primary rays are traced as one packet (4x4 =
+/// [`PACKET_RAYS`]).
+const BLOCK: u32 = 4;
+const _: () = assert!((BLOCK * BLOCK) as usize == PACKET_RAYS && TILE.is_multiple_of(BLOCK));
+
+/// The top-left corners of the `BLOCK x BLOCK` blocks covering `xs x ys`, row by row.
+fn blocks(xs: std::ops::Range<u32>, ys: std::ops::Range<u32>) -> impl Iterator<Item = (u32, u32)> {
+    ys.step_by(BLOCK as usize)
+        .flat_map(move |y| xs.clone().step_by(BLOCK as usize).map(move |x| (x, y)))
+}
 
 /// A rendered image: linear RGB, and the polygon seen at each pixel.
 #[derive(Debug, Clone, PartialEq)]
@@ -176,17 +188,18 @@ pub fn render<S: Surface>(
         .rgb
         .par_chunks_mut(band)
         .zip(frame.face.par_chunks_mut(band));
+    let closest = |rays: &[_], hits: &mut [_], n: &mut _| integrator.closest_packet(rays, hits, n);
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, opts.spp, bands, |ray, n| {
-                integrator.trace::<$sh, $sp, $rf>(ray, 0, n)
+            run_tiles(scene, opts, opts.spp, bands, closest, |ray, hit, n| {
+                integrator.trace_hit::<$sh, $sp, $rf>(ray, hit, 0, n)
             })
         };
     }
     let stats = match opts.pass {
         Pass::Shaded => per_effects!(fx, tiles),
-        pass => run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
-            let Some((h, _)) = integrator.closest(ray, n) else {
+        pass => run_tiles(scene, opts, Spp::ONE, bands, closest, |ray, hit, _| {
+            let Some((h, _)) = hit else {
                 return (Vec3::ZERO, NO_FACE);
             };
             let (ns, ng) = faced_normals(&h, ray);
@@ -300,10 +313,11 @@ pub fn render_gbuffer<S: Surface>(
         .zip(g.geometric_normal.par_chunks_mut(band))
         .zip(g.depth.par_chunks_mut(band))
         .zip(g.face.par_chunks_mut(band));
+    let closest = |rays: &[_], hits: &mut [_], n: &mut _| integrator.closest_packet(rays, hits, n);
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, Spp::ONE, bands, |ray, n| {
-                let Some((h, m)) = integrator.closest(ray, n) else {
+            run_tiles(scene, opts, Spp::ONE, bands, closest, |ray, hit, n| {
+                let Some((h, m)) = hit else {
                     return GPixel {
                         shaded: scene.background,
                         normal: Vec3::ZERO,
@@ -416,18 +430,23 @@ impl Band for GBand<'_> {
 
 /// Run `shade` for every pixel centre (or `spp` stratified samples of every pixel,
 /// combined by [`Sample`]), tile by tile in parallel, writing each band of `bands` (TILE
-/// rows each, top first) in place.
-fn run_tiles<B, I, F>(
+/// rows each, top first) in place. `shade` gets each primary ray's closest hit from
+/// `closest`, which traces the pixel centres of each 4x4 block of a tile together (a
+/// packet) and every sample of several per pixel alone.
+fn run_tiles<B, I, H, C, F>(
     scene: &Scene,
     opts: &RenderOptions,
     spp: Spp,
     bands: I,
+    closest: C,
     shade: F,
 ) -> Result<RenderStats>
 where
     B: Band,
     I: IndexedParallelIterator<Item = B>,
-    F: Fn(&crate::accel::Ray, &mut RayCounts) -> B::Pixel + Sync,
+    H: Copy,
+    C: Fn(&[Ray], &mut [Option<H>], &mut RayCounts) + Sync,
+    F: Fn(&Ray, Option<H>, &mut RayCounts) -> B::Pixel + Sync,
 {
     let (w, h) = (scene.width, scene.height);
     let rays = scene.camera.rays(w, h);
@@ -437,7 +456,8 @@ where
     let rays_so_far = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
     let start = Instant::now();
-    let (shade, done, rays_so_far, cancelled_ref) = (&shade, &done, &rays_so_far, &cancelled);
+    let (closest, shade) = (&closest, &shade);
+    let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
         bands
             .enumerate()
@@ -451,27 +471,47 @@ where
                         break;
                     }
                     let before = n.primary + n.shadow + n.reflection;
-                    let x1 = (x0 + TILE).min(w);
-                    for y in y0..(y0 + TILE).min(h) {
-                        for x in x0..x1 {
-                            let p = if spp == Spp::ONE {
-                                let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
-                                n.primary += 1;
-                                shade(&ray, &mut n)
-                            } else {
+                    let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+                    let mut set = |x: u32, y: u32, p| {
+                        if !band.set(((y - y0) * w + x) as usize, p) {
+                            nonfinite += 1;
+                        }
+                    };
+                    if spp == Spp::ONE {
+                        for (bx, by) in blocks(x0..x1, y0..y1) {
+                            let block = || {
+                                (by..(by + BLOCK).min(y1))
+                                    .flat_map(|y| (bx..(bx + BLOCK).min(x1)).map(move |x| (x, y)))
+                            };
+                            let mut batch = [Ray::default(); PACKET_RAYS];
+                            let mut count = 0;
+                            for ((x, y), ray) in block().zip(&mut batch) {
+                                *ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                                count += 1;
+                            }
+                            let mut hits = [None; PACKET_RAYS];
+                            closest(&batch[..count], &mut hits[..count], &mut n);
+                            n.primary += count as u64;
+                            for (((x, y), ray), hit) in block().zip(&batch).zip(hits) {
+                                set(x, y, shade(ray, hit, &mut n));
+                            }
+                        }
+                    } else {
+                        for y in y0..y1 {
+                            for x in x0..x1 {
                                 let pixel = y as u64 * w as u64 + x as u64;
                                 let n = &mut n;
-                                B::Pixel::combine(sampling::pixel_offsets(spp, pixel).map(
+                                let p = B::Pixel::combine(sampling::pixel_offsets(spp, pixel).map(
                                     |(dx, dy)| {
                                         n.primary += 1;
                                         let ray = rays.ray(x as f32 + dx, y as f32 + dy);
                                         let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
-                                        (shade(&ray, n), d)
+                                        let mut hit = [None];
+                                        closest(std::slice::from_ref(&ray), &mut hit, n);
+                                        (shade(&ray, hit[0], n), d)
                                     },
-                                ))
-                            };
-                            if !band.set(((y - y0) * w + x) as usize, p) {
-                                nonfinite += 1;
+                                ));
+                                set(x, y, p);
                             }
                         }
                     }
@@ -518,4 +558,85 @@ where
     stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
     stats.cancelled = cancelled.load(Ordering::Relaxed);
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::DVec3;
+
+    use super::*;
+    use crate::accel::{Bvh, Counters, Hit, Intersect};
+    use crate::smoothing::{phong::PhongField, TriMesh};
+
+    /// The BVH with its packets hidden: the default one-by-one `intersect_packet`.
+    struct SingleRays<'a>(&'a Bvh);
+
+    impl Intersect for SingleRays<'_> {
+        fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<Hit> {
+            self.0.intersect(ray, t_max, c)
+        }
+        fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+            self.0.occluded(ray, t_max, c)
+        }
+    }
+
+    /// Primary rays traced as 4x4 packets give the frame of single rays bit for bit: every
+    /// pass, the G-buffer, one and several samples a pixel, sizes that leave partial blocks.
+    #[test]
+    fn packets_render_the_frame_of_single_rays() {
+        for name in ["builtin:icosphere:3", "assets/meshes/bunny.obj"] {
+            let m = crate::mesh::load(name).unwrap();
+            let tm = TriMesh::from_poly(&m);
+            let field = PhongField::new(&m, Default::default());
+            let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
+            let bvh = Bvh::build(&tris);
+            let packets = MeshSurface {
+                mesh: &tm,
+                accel: &bvh,
+                field: &field,
+            };
+            let single = MeshSurface {
+                mesh: &tm,
+                accel: &SingleRays(&bvh),
+                field: &field,
+            };
+            let scene = SceneFile::parse("width = 70\nheight = 45\n[ground]\n")
+                .unwrap()
+                .resolve(&m.view_bounds(), DVec3::ZERO, &[])
+                .unwrap();
+            let bits = |f: &Frame| -> Vec<[u32; 3]> {
+                f.rgb
+                    .iter()
+                    .map(|c| c.to_array().map(f32::to_bits))
+                    .collect()
+            };
+            for (pass, spp) in [
+                (Pass::Shaded, Spp::ONE),
+                (Pass::Normal, Spp::ONE),
+                (Pass::FaceId, Spp::ONE),
+                (Pass::Shaded, Spp::new(4).unwrap()),
+            ] {
+                let opts = RenderOptions {
+                    threads: 1,
+                    pass,
+                    spp,
+                    ..Default::default()
+                };
+                let (a, sa) = render(&packets, &scene, &opts).unwrap();
+                let (b, sb) = render(&single, &scene, &opts).unwrap();
+                assert_eq!(bits(&a), bits(&b), "{name} {pass:?}");
+                assert_eq!(a.face, b.face, "{name} {pass:?}");
+                assert!(a.face.iter().any(|&f| f != NO_FACE && f != GROUND_FACE));
+                // The packets ran: they count their node tests per packet.
+                assert_eq!(sa.box_tests != sb.box_tests, spp == Spp::ONE, "{name}");
+            }
+            let opts = RenderOptions {
+                threads: 1,
+                ..Default::default()
+            };
+            let (a, _) = render_gbuffer(&packets, &scene, &opts).unwrap();
+            let (b, _) = render_gbuffer(&single, &scene, &opts).unwrap();
+            assert_eq!(a, b, "{name}");
+        }
+    }
 }

@@ -5,8 +5,9 @@
 use glam::Vec3;
 
 use crate::accel::offset::hit_point;
+use crate::accel::packet::PACKET_RAYS;
 use crate::accel::patch::{self, PatchBvh};
-use crate::accel::{Counters, Intersect, Ray};
+use crate::accel::{Counters, Hit, Intersect, Ray};
 use crate::geometry::triangle_normal;
 use crate::smoothing::lagrange_surface::LagrangeSurfaceField;
 use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
@@ -37,6 +38,20 @@ pub trait Surface: Sync {
     /// Where shadow rays from `hit` start (before the offset off the surface);
     /// `back_facing` when the viewer sees the side opposite the winding.
     fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3;
+    /// [`Surface::intersect`] of each of `rays` (at most [`PACKET_RAYS`], a tile of primary
+    /// rays) into `hits`, with the same answers bit for bit; one by one unless the surface
+    /// traces packets.
+    fn intersect_packet(
+        &self,
+        rays: &[Ray],
+        t_max: f32,
+        hits: &mut [Option<SurfaceHit>],
+        c: &mut Counters,
+    ) {
+        for (ray, hit) in rays.iter().zip(hits) {
+            *hit = self.intersect(ray, t_max, c);
+        }
+    }
 }
 
 /// A triangle mesh, its acceleration structure and its shading field.
@@ -46,10 +61,10 @@ pub struct MeshSurface<'a, A, F> {
     pub field: &'a F,
 }
 
-impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
+impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
+    /// The shading-ready form of the triangle hit `h`.
     #[inline]
-    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
-        let h = self.accel.intersect(ray, t_max, c)?;
+    fn surface_hit(&self, h: Hit) -> SurfaceHit {
         let corners = self.mesh.corners(h.tri);
         let (p, p_error) = hit_point(&corners, h.b);
         let ng = triangle_normal(corners[0], corners[1], corners[2])
@@ -59,7 +74,7 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
             b: h.b,
             p,
         };
-        Some(SurfaceHit {
+        SurfaceHit {
             t: h.t,
             p,
             p_error,
@@ -69,7 +84,31 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
             b: h.b,
             face: self.mesh.tri_face[h.tri as usize],
             material: self.mesh.material(h.tri),
-        })
+        }
+    }
+}
+
+impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
+    #[inline]
+    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+        let h = self.accel.intersect(ray, t_max, c)?;
+        Some(self.surface_hit(h))
+    }
+
+    #[inline]
+    fn intersect_packet(
+        &self,
+        rays: &[Ray],
+        t_max: f32,
+        hits: &mut [Option<SurfaceHit>],
+        c: &mut Counters,
+    ) {
+        let mut found = [None; PACKET_RAYS];
+        let found = &mut found[..rays.len()];
+        self.accel.intersect_packet(rays, t_max, found, c);
+        for (hit, h) in hits.iter_mut().zip(found) {
+            *hit = h.map(|h| self.surface_hit(h));
+        }
     }
 
     #[inline]
