@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 
 use super::topology::EdgeMap;
 use super::PolyMesh;
@@ -49,10 +49,29 @@ impl Report {
 
 /// True when face `f` repeats a vertex index or has no area: such faces are not traced.
 pub fn is_degenerate(mesh: &PolyMesh, f: usize) -> bool {
+    traced_area_normal(mesh, f).is_none()
+}
+
+/// The Newell area normal of face `f` (twice its vector area, not normalised), or `None`
+/// when the face is degenerate (see [`is_degenerate`]). One pass for callers that need
+/// both, so preparing a mesh computes each face's normal once.
+pub fn traced_area_normal(mesh: &PolyMesh, f: usize) -> Option<Vec3> {
     let face = mesh.face(f);
+    if let [a, b, c] = *face {
+        // The loop below written out for a triangle, with the same operations in the
+        // same order (so the same bits): most faces are triangles.
+        if a == b || b == c || a == c {
+            return None;
+        }
+        let [p0, p1, p2] = [a, b, c].map(|i| mesh.positions[i as usize]);
+        let scale = (p1 - p0).length_squared() + (p2 - p1).length_squared();
+        let scale = scale + (p0 - p2).length_squared();
+        let area_normal = Vec3::ZERO + Vec3::cross(p1 - p0, p2 - p0);
+        return unit_or_none(area_normal, scale).map(|_| area_normal);
+    }
     for (i, a) in face.iter().enumerate() {
         if face[i + 1..].contains(a) {
-            return true;
+            return None;
         }
     }
     let scale: f32 = (0..face.len())
@@ -62,7 +81,8 @@ pub fn is_degenerate(mesh: &PolyMesh, f: usize) -> bool {
             (b - a).length_squared()
         })
         .sum();
-    unit_or_none(mesh.face_area_normal(f), scale).is_none()
+    let area_normal = mesh.face_area_normal(f);
+    unit_or_none(area_normal, scale).map(|_| area_normal)
 }
 
 /// Validate `mesh`: topology, degeneracies and bounds.

@@ -99,7 +99,7 @@ impl LagrangeCurveField {
     /// Sample the curves of every triangle of `tri` (the triangles of `poly`) `samples`
     /// times with nodes by `placement`, and precompute each triangle's search set.
     pub fn new(poly: &PolyMesh, tri: &TriMesh, samples: u32, placement: NodePlacement) -> Self {
-        let phong = PhongField::new(poly, NormalWeight::Mean);
+        let phong = PhongField::of(poly, tri, NormalWeight::Mean);
         let k = samples.max(1) as usize;
         let n_tris = tri.tris.len();
         let mut points = Vec::with_capacity(n_tris * k);

@@ -59,17 +59,32 @@ pub type QNormal = [i16; 3];
 const Q_SCALE: f32 = i16::MAX as f32;
 
 /// Quantise a normal's direction to a [`QNormal`]: normalised first (robustly for tiny
-/// inputs), each component rounded to the nearest snorm16 step. Zero or non-finite input
-/// encodes `+Z`, so every code decodes to a unit, finite normal.
+/// inputs; a vector already unit to within 5e-7 is kept as it is), each component rounded
+/// to the nearest snorm16 step (ties to even). Zero or non-finite input encodes `+Z`, so
+/// every code decodes to a unit, finite normal.
 pub fn encode_normal(v: Vec3) -> QNormal {
-    let a = v.abs().max_element();
-    let u = if a > 0.0 && a.is_finite() {
-        (v / a).normalize()
+    let u = if (v.length_squared() - 1.0).abs() < 1e-6 {
+        v
     } else {
-        Vec3::Z
+        let a = v.abs().max_element();
+        if a > 0.0 && a.is_finite() {
+            (v / a).normalize()
+        } else {
+            Vec3::Z
+        }
     };
-    u.to_array()
-        .map(|c| (c.clamp(-1.0, 1.0) * Q_SCALE).round() as i16)
+    u.to_array().map(snorm16)
+}
+
+/// `c` in [-1, 1] (clamped) as the nearest snorm16 step, ties to even. Adding 1.5 * 2^23
+/// to `c * i16::MAX` leaves the sum no fraction bits, so the addition rounds, and the low
+/// 16 bits of the sum's mantissa are then the rounded value in two's complement (the
+/// 2^22 the sum also holds is a multiple of 2^16). Where `f32::round` and a saturating
+/// cast are a libm call and a few branches on baseline x86-64, this is an add and a move.
+#[inline(always)]
+fn snorm16(c: f32) -> i16 {
+    const SHIFT: f32 = 12_582_912.0;
+    (c.clamp(-1.0, 1.0) * Q_SCALE + SHIFT).to_bits() as u16 as i16
 }
 
 /// The quantised components of `q` as floats, not yet scaled by `1 / i16::MAX`.
@@ -87,24 +102,48 @@ pub fn decode_normal(q: QNormal) -> Vec3 {
 
 impl LagrangeQuadraticField {
     /// The field of `tri` (the triangles of `poly`) with mid-edge normals by `rule`.
+    ///
+    /// Where an edge's rule needs only its two end points and their vertex normals (every
+    /// edge of a closed smooth mesh under `pn` and `average`), each triangle computes the
+    /// normal itself, from the end points in index order, so every triangle on the edge
+    /// gets the same bits without an edge map. The edge map is built only when some edge
+    /// needs the faces on it: the `faces` rule, a cancelled vertex normal, or a rule that
+    /// degenerates.
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
-        let phong = PhongField::new(poly, NormalWeight::Mean);
-        let edges = tri.edge_map();
-        let edge_normals: Vec<Vec3> = (0..edges.edge_count())
-            .map(|e| mid_edge_normal(tri, &phong.vertex_normals, &edges, e, rule))
-            .collect();
-        let mid_edge_normals = edges
-            .corner_edges
-            .chunks_exact(3)
+        let phong = PhongField::of(poly, tri, NormalWeight::Mean);
+        let vn = &phong.vertex_normals;
+        let mut needs_faces = Vec::new();
+        let mut mid_edge_normals: Vec<[QNormal; 3]> = tri
+            .tris
+            .iter()
             .enumerate()
             .map(|(t, c)| {
-                let face = tri.face_normal(t as u32);
-                [c[0], c[1], c[2]].map(|e| {
-                    let m = edge_normals[e as usize];
-                    encode_normal(if m == Vec3::ZERO { face } else { m })
-                })
+                let mut corner = |k: usize| {
+                    let (a, b) = (c[k], c[(k + 1) % 3]);
+                    let [lo, hi] = [a.min(b) as usize, a.max(b) as usize];
+                    let d = tri.positions[hi] - tri.positions[lo];
+                    let m = from_end_points(vn[lo], vn[hi], d, rule);
+                    if m == Vec3::ZERO {
+                        needs_faces.push(3 * t + k);
+                    }
+                    encode_normal(m)
+                };
+                [corner(0), corner(1), corner(2)]
             })
             .collect();
+        if !needs_faces.is_empty() {
+            let edges = tri.edge_map();
+            for corner in needs_faces {
+                let e = edges.corner_edges[corner] as usize;
+                let m = mid_edge_normal(tri, vn, &edges, e, rule);
+                let t = corner / 3;
+                mid_edge_normals[t][corner % 3] = encode_normal(if m == Vec3::ZERO {
+                    tri.face_normal(t as u32)
+                } else {
+                    m
+                });
+            }
+        }
         LagrangeQuadraticField {
             phong,
             mid_edge_normals,
@@ -141,7 +180,33 @@ fn unit_or_zero(v: Vec3, mass: f32) -> Vec3 {
     }
 }
 
-/// The mid-edge normal of edge `e` by `rule`, with the fallbacks the module documents.
+/// The mid-edge normal by `rule` from the edge's end points alone: vertex normals `ni` at
+/// the smaller vertex index and `nj` at the larger, and the edge vector `d` from the first
+/// to the second. Zero where that is not enough: the `faces` rule, a cancelled vertex
+/// normal, or a rule that degenerates (`pn` falls back to `average` first).
+fn from_end_points(ni: Vec3, nj: Vec3, d: Vec3, rule: MidEdgeRule) -> Vec3 {
+    if ni == Vec3::ZERO || nj == Vec3::ZERO {
+        return Vec3::ZERO;
+    }
+    let average = || unit_or_zero(ni + nj, 2.0);
+    match rule {
+        MidEdgeRule::Faces => Vec3::ZERO,
+        MidEdgeRule::Average => average(),
+        MidEdgeRule::Pn => {
+            let v = 2.0 * d.dot(ni + nj) / d.length_squared();
+            let pn = unit_or_zero(ni + nj - v * d, 2.0 + (v * d).length());
+            if pn == Vec3::ZERO {
+                average()
+            } else {
+                pn
+            }
+        }
+    }
+}
+
+/// The mid-edge normal of edge `e` by `rule`, with the fallbacks the module documents:
+/// cancelled vertex normals and degenerate rules are replaced by the mean of the polygon
+/// normals of the triangles on the edge.
 fn mid_edge_normal(
     tri: &TriMesh,
     vertex_normals: &[Vec3],
@@ -149,7 +214,6 @@ fn mid_edge_normal(
     e: usize,
     rule: MidEdgeRule,
 ) -> Vec3 {
-    // Mean of the polygon normals of the triangles on the edge.
     let uses = edges.uses(e);
     let faces = unit_or_zero(
         uses.iter().map(|u| tri.face_normal(u.face)).sum(),
@@ -158,17 +222,12 @@ fn mid_edge_normal(
     let [a, b] = edges.edges[e].map(|v| v as usize);
     let or_faces = |n: Vec3| if n == Vec3::ZERO { faces } else { n };
     let (ni, nj) = (or_faces(vertex_normals[a]), or_faces(vertex_normals[b]));
-    let average = unit_or_zero(ni + nj, 2.0);
-    let pick = |n: Vec3, fallback: Vec3| if n == Vec3::ZERO { fallback } else { n };
-    match rule {
-        MidEdgeRule::Faces => faces,
-        MidEdgeRule::Average => pick(average, faces),
-        MidEdgeRule::Pn => {
-            let d = tri.positions[b] - tri.positions[a];
-            let v = 2.0 * d.dot(ni + nj) / d.length_squared();
-            let pn = unit_or_zero(ni + nj - v * d, 2.0 + (v * d).length());
-            pick(pn, pick(average, faces))
-        }
+    let d = tri.positions[b] - tri.positions[a];
+    let m = from_end_points(ni, nj, d, rule);
+    if m == Vec3::ZERO {
+        faces
+    } else {
+        m
     }
 }
 
@@ -309,6 +368,81 @@ mod tests {
                 assert!((held[0].length() - 1.0).abs() < 3e-5);
             }
         }
+    }
+
+    /// The mid-edge normals as one edge-map pass computes them: every edge by
+    /// [`mid_edge_normal`], a zero replaced by the triangle's face normal.
+    fn by_edge_map(tri: &TriMesh, vn: &[Vec3], rule: MidEdgeRule) -> Vec<[QNormal; 3]> {
+        let edges = tri.edge_map();
+        (0..tri.tris.len())
+            .map(|t| {
+                std::array::from_fn(|k| {
+                    let e = edges.corner_edges[3 * t + k] as usize;
+                    let m = mid_edge_normal(tri, vn, &edges, e, rule);
+                    encode_normal(if m == Vec3::ZERO {
+                        tri.face_normal(t as u32)
+                    } else {
+                        m
+                    })
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn per_triangle_construction_equals_the_edge_map_one() {
+        // Closed meshes (no fallback), an open one (boundary edges), a double-sided sheet
+        // (every vertex normal cancels, so every edge falls back to its faces), a fin (a
+        // non-manifold edge) and a degenerate PN edge (equal normals along the edge).
+        let sheet = PolyMesh::from_faces(
+            "sheet",
+            vec![Vec3::ZERO, Vec3::X, Vec3::Z],
+            &[vec![0, 1, 2], vec![0, 2, 1]],
+        );
+        let fin = PolyMesh::from_faces(
+            "fin",
+            vec![Vec3::ZERO, Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z],
+            &[vec![0, 1, 2], vec![1, 0, 3], vec![0, 1, 4]],
+        );
+        let along = PolyMesh::from_faces(
+            "along",
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(2.0, 0.0, 1e-3), Vec3::Y],
+            &[vec![0, 1, 3], vec![1, 2, 3]],
+        );
+        for mesh in [
+            primitives::torus(12, 8),
+            primitives::uv_sphere(8, 6, Vec3::ONE),
+            primitives::plane(3),
+            primitives::cylinder(12),
+            sheet,
+            fin,
+            along,
+        ] {
+            for rule in [MidEdgeRule::Average, MidEdgeRule::Pn, MidEdgeRule::Faces] {
+                let tri = TriMesh::from_poly(&mesh);
+                let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
+                let want = by_edge_map(&tri, &f.phong.vertex_normals, rule);
+                assert_eq!(f.mid_edge_normals, want, "{} {rule:?}", mesh.name);
+            }
+        }
+    }
+
+    #[test]
+    fn snorm16_is_the_rounded_saturated_step() {
+        // Every step, the half-way points between steps (ties go to even), their float
+        // neighbours, and values clamped at both ends.
+        let mut steps: Vec<f32> = Vec::new();
+        for k in -32768..=32768 {
+            let x = k as f32 + 0.5;
+            steps.extend([k as f32, x, x.next_up(), x.next_down()]);
+        }
+        for x in steps {
+            let c = x / Q_SCALE;
+            let want = (c.clamp(-1.0, 1.0) * Q_SCALE).round_ties_even() as i16;
+            assert_eq!(snorm16(c), want, "{c}");
+        }
+        assert_eq!(snorm16(7.0), i16::MAX);
+        assert_eq!(snorm16(-7.0), -i16::MAX);
     }
 
     #[test]

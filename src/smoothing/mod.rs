@@ -23,7 +23,6 @@ use glam::Vec3;
 
 use crate::error::Result;
 use crate::mesh::topology::EdgeMap;
-use crate::mesh::validate::is_degenerate;
 use crate::mesh::PolyMesh;
 use crate::method::Method;
 use crease::Creases;
@@ -39,7 +38,8 @@ pub struct TriMesh {
     pub tris: Vec<[u32; 3]>,
     /// The polygon each triangle came from.
     pub tri_face: Vec<u32>,
-    /// Unit normal of each polygon (Newell's), the flat shading normal.
+    /// Unit normal of each polygon (Newell's), the flat shading normal; zero for the
+    /// degenerate polygons, which have no triangles.
     pub face_normals: Vec<Vec3>,
     /// Material per polygon (empty: material 0).
     pub face_materials: Vec<u32>,
@@ -52,16 +52,23 @@ impl TriMesh {
             positions: mesh.positions.clone(),
             tris: Vec::with_capacity(mesh.triangle_count()),
             tri_face: Vec::with_capacity(mesh.triangle_count()),
-            face_normals: Vec::with_capacity(mesh.face_count()),
+            face_normals: normals::face_normals(mesh),
             face_materials: mesh.face_materials.clone(),
         };
         for f in 0..mesh.face_count() {
-            let n = mesh.face_area_normal(f).normalize_or_zero();
-            t.face_normals.push(n);
-            if is_degenerate(mesh, f) {
+            if t.face_normals[f] == Vec3::ZERO {
                 continue;
             }
             let face = mesh.face(f);
+            if let [a, b, c] = *face {
+                // A triangle that is not degenerate passes `triangle_normal` too: its cross
+                // product is the Newell normal, and the product of two edge lengths is
+                // below the sum of the squared edge lengths that `traced_area_normal`
+                // compares with.
+                t.tris.push([a, b, c]);
+                t.tri_face.push(f as u32);
+                continue;
+            }
             for k in 1..face.len() - 1 {
                 let tri = [face[0], face[k], face[k + 1]];
                 let [a, b, c] = tri.map(|i| mesh.positions[i as usize]);
@@ -236,7 +243,7 @@ pub fn prepare_with(
     let tri = TriMesh::from_poly(&poly);
     let field = match shading {
         Method::Flat | Method::Subdivide { .. } => Field::Flat(flat::FlatField),
-        Method::Phong(weight) => Field::Phong(phong::PhongField::new(&poly, weight)),
+        Method::Phong(weight) => Field::Phong(phong::PhongField::of(&poly, &tri, weight)),
         Method::LagrangeCurve { samples, nodes } => Field::LagrangeCurve(
             lagrange_curve::LagrangeCurveField::new(&poly, &tri, samples, nodes),
         ),

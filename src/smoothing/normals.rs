@@ -2,27 +2,43 @@
 
 use glam::Vec3;
 
-use crate::mesh::validate::is_degenerate;
+use crate::mesh::validate::traced_area_normal;
 use crate::mesh::PolyMesh;
 use crate::method::NormalWeight;
+
+/// The unit (Newell) normal of each face of `mesh`, zero for the degenerate faces, which
+/// are not traced: [`TriMesh::face_normals`](super::TriMesh::face_normals).
+pub fn face_normals(mesh: &PolyMesh) -> Vec<Vec3> {
+    (0..mesh.face_count())
+        .map(|f| traced_area_normal(mesh, f).map_or(Vec3::ZERO, Vec3::normalize_or_zero))
+        .collect()
+}
 
 /// Unit vertex normals of `mesh`. Where the face normals around a vertex cancel (both
 /// sides of a double-sided sheet) or the vertex has no faces, the normal is zero: callers
 /// fall back to the face normal there.
 pub fn vertex_normals(mesh: &PolyMesh, weight: NormalWeight) -> Vec<Vec3> {
+    vertex_normals_from(mesh, &face_normals(mesh), weight)
+}
+
+/// [`vertex_normals`] from the faces' unit normals `face_normals` (as [`face_normals`]
+/// gives them), so preparing a mesh computes each face's normal once.
+pub fn vertex_normals_from(
+    mesh: &PolyMesh,
+    face_normals: &[Vec3],
+    weight: NormalWeight,
+) -> Vec<Vec3> {
     let mut sum = vec![Vec3::ZERO; mesh.positions.len()];
     let mut mass = vec![0f32; mesh.positions.len()];
-    for f in 0..mesh.face_count() {
-        if is_degenerate(mesh, f) {
+    for (f, &unit) in face_normals.iter().enumerate() {
+        if unit == Vec3::ZERO {
             continue;
         }
-        let area_normal = mesh.face_area_normal(f);
-        let unit = area_normal.normalize();
         let face = mesh.face(f);
         for (k, &v) in face.iter().enumerate() {
             let w = match weight {
                 NormalWeight::Mean => 1.0,
-                NormalWeight::Area => area_normal.length() * 0.5,
+                NormalWeight::Area => mesh.face_area_normal(f).length() * 0.5,
                 NormalWeight::Angle => {
                     let p = mesh.positions[v as usize];
                     let prev = mesh.positions[face[(k + face.len() - 1) % face.len()] as usize];

@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 
-use super::normals::vertex_normals;
+use super::normals::{vertex_normals, vertex_normals_from};
 use super::{ShadingField, SurfacePoint, TriMesh};
 use crate::mesh::PolyMesh;
 use crate::method::NormalWeight;
@@ -20,6 +20,14 @@ impl PhongField {
     pub fn new(mesh: &PolyMesh, weight: NormalWeight) -> Self {
         PhongField {
             vertex_normals: vertex_normals(mesh, weight),
+        }
+    }
+
+    /// [`PhongField::new`] for `mesh` already triangulated as `tri`, reusing its face
+    /// normals.
+    pub fn of(mesh: &PolyMesh, tri: &TriMesh, weight: NormalWeight) -> Self {
+        PhongField {
+            vertex_normals: vertex_normals_from(mesh, &tri.face_normals, weight),
         }
     }
 
