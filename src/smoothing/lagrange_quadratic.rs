@@ -184,6 +184,7 @@ fn unit_or_zero(v: Vec3, mass: f32) -> Vec3 {
 /// the smaller vertex index and `nj` at the larger, and the edge vector `d` from the first
 /// to the second. Zero where that is not enough: the `faces` rule, a cancelled vertex
 /// normal, or a rule that degenerates (`pn` falls back to `average` first).
+#[inline(always)]
 fn from_end_points(ni: Vec3, nj: Vec3, d: Vec3, rule: MidEdgeRule) -> Vec3 {
     if ni == Vec3::ZERO || nj == Vec3::ZERO {
         return Vec3::ZERO;
