@@ -5,29 +5,43 @@
 //! of its net, so the net's box bounds it, and the net of any sub-triangle of the domain
 //! follows from the blossom by midpoints alone ([`split4`]).
 //!
-//! Intersection (after Nishita's Bezier clipping and the subdivision ray tracers of
-//! triangular Bezier patches): the net is moved into a frame of the ray, where `x` and `y`
-//! are the distances from the ray across it and `z` is the ray parameter `t`. A hit is a
-//! root of `(x, y)(w) = 0`. A sub-triangle is culled when a separating axis puts the ray
-//! outside it: its net box, or an edge of its corner triangle pushed out by the most the
-//! quadratic part can bulge past it ([`PatchSearch::visible`] gives the bound), or when it
-//! lies outside the `t` range. The rest are split in four, nearest first, until one is so
-//! nearly affine in `(x, y)` that the map is one-to-one on it. There Newton's method on
+//! Intersection: the net is moved into a frame of the ray, where `x` and `y` are the
+//! distances from the ray across it and `z` is the ray parameter `t`. A hit is a root of
+//! `(x, y)(w) = 0`. The whole patch is first culled when a separating axis puts the ray
+//! outside it (below). A patch so nearly affine in `(x, y)` that the map is one-to-one on
+//! it is solved by Newton's method at once (below). Any other, curved one is solved
+//! algebraically ([`super::patch_conic`]: `x = 0` and `y = 0` are two conics in the
+//! barycentrics, and the pencil of conics gives all their common points without
+//! subdividing, whatever the patch's size on screen or shape); where that pencil is
+//! degenerate or a step of it is not trusted, the subdivision search decides.
+//!
+//! The subdivision search (after Nishita's Bezier clipping and the subdivision ray tracers
+//! of triangular Bezier patches): a sub-triangle is culled when a separating axis puts the
+//! ray outside it: its net box, the line across the direction to its net's centroid, or an
+//! edge of its corner triangle pushed out by the most the quadratic part can bulge past
+//! it ([`PatchSearch::visible`] gives the bound), or when it lies outside the `t` range.
+//! The rest are split in four, nearest first, until one is so nearly affine in `(x, y)`
+//! that the map is one-to-one on it. There Newton's method on
 //! `(u, v) = (w_1, w_2)` starts from the root of the cell's affine part (the ray's
 //! barycentrics in its corner triangle, clamped into the cell) and finds its only root.
 //! Since the culling is conservative (convex hull and exact bulge bounds, padded by the
 //! frame's rounding and the solver's tolerance; proptests against the search without the
-//! edge cull), a root the patch has is never culled: the cell holding it is either solved
+//! edge cull, and the algebraic roots against every root that search finds), a root the
+//! patch has is never culled: the cell holding it is either solved
 //! or split, and at the depth limit ([`MAX_DEPTH`], cells of 1/1024 of the patch's
 //! parameter width) the cell's centroid is taken as the hit, a point of the patch within
-//! the cell's box of the ray. Grazing rays are the ones that reach that depth; a ray
-//! touching a patch twice finds both roots in different cells and keeps the closer. The
+//! the cell's box of the ray. Grazing rays are the ones that reach that depth (the
+//! algebraic solve hands them on: tangent conics make a double root of its cubic); a ray
+//! touching a patch twice finds both roots (in different cells, or on the two lines of the
+//! pencil) and keeps the closer. Both paths accept a root by the same residual bound in
+//! `(x, y)`, so [`hit_error`] bounds the hit point of either for the ray offsets. The
 //! BVH over the patches bounds each by its exact box ([`patch_bounds`]: corners, the
 //! extremes of the edge curves and the interior critical point), tighter than the net's.
 //!
 //! Watertightness: a root is accepted a little outside the patch ([`DOMAIN_MARGIN`], then
 //! clamped onto it), so a ray through an edge that two patches share is caught by at
-//! least one of them despite Newton's last-bit error. The shared edge's net points are
+//! least one of them despite Newton's last-bit error (the algebraic roots, polished in
+//! f64, are far inside that margin, whichever path each side takes). The shared edge's net points are
 //! the same numbers in both patches and every midpoint formula below is symmetric, so
 //! the cells along the edge hold bit-identical edge points on both sides.
 //!
@@ -38,6 +52,7 @@ use std::mem::MaybeUninit;
 
 use glam::{Mat3A, Vec2, Vec3, Vec3A};
 
+use super::patch_conic::{self, Roots};
 use super::{Counters, Ray};
 use crate::geometry::{gamma, Aabb};
 
@@ -274,6 +289,12 @@ impl PatchSearch {
     /// The closest root with `t_min < t < t_max` (or, with `any`, the first found).
     fn run(&self, mut t_max: f32, any: bool, c: &mut Counters) -> Option<(f32, Vec3)> {
         let t_near = self.visible(&self.net, t_max, c)?;
+        // A curved patch: solved algebraically unless the pencil is degenerate.
+        if self.edge_cull && !nearly_affine(&self.net) {
+            if let Some(roots) = patch_conic::roots(&self.net, self.tol) {
+                return self.closest_root(&roots, t_max, any);
+            }
+        }
         // Uninitialised, as it is per patch test: each split pops one cell and pushes at
         // most four, so no more than 3 MAX_DEPTH + 1 are ever held.
         let mut stack = [const { MaybeUninit::<Cell>::uninit() }; 3 * MAX_DEPTH as usize + 2];
@@ -335,8 +356,8 @@ impl PatchSearch {
 
     /// The cull: `None` when the net, in the ray's frame, provably holds no root with
     /// `t_min < t < t_max`, else its smallest `t`. Separating axes between the ray (the
-    /// frame's `z` axis) and the patch: the net's box, then the outward normals of the
-    /// corner triangle, pushed out by the most the quadratic part can bulge past them.
+    /// frame's `z` axis) and the patch: the net's box, the direction to the net's centroid
+    /// ([`beyond_the_centroid`]), then the outward normals of the corner triangle, pushed out by the most the quadratic part can bulge past them.
     /// With `w_a w_b <= 1/4` and `w_0 w_1 + w_1 w_2 + w_2 w_0 <= 1/3`, the patch is the
     /// corner triangle's affine map plus `sum_{a<b} w_a w_b d_ab` with
     /// `d_ab = 2 c_ab - c_a - c_b`, so along an inward normal `m` it reaches no further
@@ -357,7 +378,7 @@ impl PatchSearch {
         if hi.z <= self.t_min || lo.z >= t_max {
             return None;
         }
-        if self.edge_cull && beyond_an_edge(n, 2.0 * pad) {
+        if self.edge_cull && (beyond_the_centroid(n, pad) || beyond_an_edge(n, 2.0 * pad)) {
             return None;
         }
         Some(lo.z)
@@ -420,6 +441,23 @@ impl PatchSearch {
         (d[0] * l.x + d[1] * l.y + d[2] * l.z) / total
     }
 
+    /// The closest of the algebraic `roots` on the patch and in range (with `any`, the
+    /// first).
+    fn closest_root(&self, roots: &Roots, t_max: f32, any: bool) -> Option<(f32, Vec3)> {
+        let mut best = None;
+        let mut t_max = t_max;
+        for w in roots.iter() {
+            if let CellResult::Root(b, t) = self.accept(Vec2::new(w.y, w.z), t_max) {
+                t_max = t;
+                best = Some((t, b));
+                if any {
+                    break;
+                }
+            }
+        }
+        best
+    }
+
     /// A root at `uv` if it is on the patch (within the margin) and in range.
     fn accept(&self, uv: Vec2, t_max: f32) -> CellResult {
         let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
@@ -472,6 +510,20 @@ impl PatchSearch {
         let converged = p.x.abs() <= self.tol && p.y.abs() <= self.tol;
         converged.then_some(uv)
     }
+}
+
+/// True when every net point of `n` lies more than `pad` beyond the line through the ray
+/// (the frame's origin in `(x, y)`) across the direction to the net's centroid: the net's
+/// convex hull, hence the patch, is then on the far side. A separating axis the box and
+/// the edges miss on long thin patches seen along their length (the spokes of a capped
+/// fan).
+#[inline]
+fn beyond_the_centroid(n: &Net, pad: f32) -> bool {
+    let p = n.map(|p| Vec2::new(p.x, p.y));
+    let c = p.iter().fold(Vec2::ZERO, |a, &b| a + b);
+    let len = c.length();
+    let near = p.iter().fold(f32::INFINITY, |a, &b| a.min(b.dot(c)));
+    near > pad * len
 }
 
 /// True when the ray (the frame's origin in `(x, y)`) lies more than `pad` (in units of the
@@ -1043,7 +1095,7 @@ mod tests {
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
 
-        /// The edge cull never rejects a net the ray passes through.
+        /// The edge and centroid culls never reject a net the ray passes through.
         #[test]
         fn the_cull_keeps_every_net_a_ray_hits(
             c in proptest::collection::vec(-1f32..1.0, 18),
@@ -1056,6 +1108,7 @@ mod tests {
             let (local, r) = RayFrame::new(&ray).transform(&net);
             let tol = RELATIVE_TOLERANCE * r;
             proptest::prop_assert!(!beyond_an_edge(&local, 2.0 * tol));
+            proptest::prop_assert!(!beyond_the_centroid(&local, tol));
             // And so does each sub-net (a cell two levels down) holding the point.
             let uv = Vec2::new(w.y, w.z);
             let root = [Vec2::ZERO, Vec2::X, Vec2::Y];
@@ -1063,6 +1116,7 @@ mod tests {
                 for (subsub, dd) in split4(sub).iter().zip(split4_domain(&d)) {
                     if inside(&dd, uv, 0.0) {
                         proptest::prop_assert!(!beyond_an_edge(subsub, 2.0 * tol));
+                        proptest::prop_assert!(!beyond_the_centroid(subsub, tol));
                     }
                 }
             }
@@ -1103,6 +1157,112 @@ mod tests {
                 proptest::prop_assert!(ts <= tf + 1e-4, "{} behind {}", ts, tf);
             }
         }
+    }
+
+    /// The roots of `ray` with `net` the exhaustive search finds, each next one searched
+    /// beyond the last (so roots closer than that step count once), true roots only.
+    fn exhaustive_roots(net: &Net, ray: &Ray) -> Vec<f32> {
+        let frame = RayFrame::new(ray);
+        let (local, r) = frame.transform(net);
+        let tol = RELATIVE_TOLERANCE * r;
+        let mut search = PatchSearch {
+            net: local,
+            tol,
+            t_min: tol * frame.ez_length,
+            edge_cull: false,
+        };
+        let mut out = Vec::new();
+        let mut k = Counters::default();
+        while let Some((t, b)) = search.run(f32::INFINITY, false, &mut k) {
+            let p = eval(net, b) - ray.o;
+            if p.cross(ray.d).length() / ray.d.length() < 1e-5 {
+                out.push(t);
+            }
+            search.t_min = t + 1e-3;
+        }
+        out
+    }
+
+    /// The algebraic roots' ray parameters, or `None` where it falls back to the search.
+    fn conic_roots(net: &Net, ray: &Ray) -> Option<Vec<f32>> {
+        let frame = RayFrame::new(ray);
+        let (local, r) = frame.transform(net);
+        let roots = patch_conic::roots(&local, RELATIVE_TOLERANCE * r)?;
+        Some(roots.iter().map(|&w| eval(&local, w).z).collect())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+
+        /// Where the pencil of conics decides, it finds every root the exhaustive search
+        /// finds, the farther ones too (a shadow ray's any-hit may stop at any of them).
+        #[test]
+        fn the_conic_solve_finds_every_root(
+            c in proptest::collection::vec(-1f32..1.0, 18),
+            eye in proptest::collection::vec(-1f32..1.0, 3),
+            b in proptest::collection::vec(0f32..1.0, 2),
+            bend in 0.2f32..2.0,
+            miss in -0.2f32..0.2,
+        ) {
+            let net = random_net(&c, bend);
+            let (ray, _) = ray_at(&net, &eye, &b, miss);
+            if let Some(found) = conic_roots(&net, &ray) {
+                for t in exhaustive_roots(&net, &ray) {
+                    proptest::prop_assert!(
+                        found.iter().any(|f| (f - t).abs() < 2e-3),
+                        "root at {} not in {:?}", t, found
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_conic_solve_decides_most_curved_patches_and_leaves_flat_ones() {
+        let mut c = [0f32; 24];
+        let (mut decided, mut tried) = (0, 0);
+        for seed in 0..400u32 {
+            for (k, x) in c.iter_mut().enumerate() {
+                let h = (seed * 24 + k as u32).wrapping_mul(2_654_435_761) >> 8;
+                *x = h as f32 / (1 << 24) as f32;
+            }
+            let s = c.map(|x| 2.0 * x - 1.0);
+            let net = random_net(&s[..18], 0.5 + c[23]);
+            let (ray, _) = ray_at(&net, &s[18..21], &c[21..23], 0.0);
+            tried += 1;
+            if let Some(found) = conic_roots(&net, &ray) {
+                decided += 1;
+                // The ray was aimed at a point of the patch.
+                assert!(!found.is_empty(), "{seed}");
+            }
+        }
+        assert!(decided * 100 >= tried * 95, "{decided} of {tried}");
+        // A flat patch: both conics are line pairs through the line at infinity. Every
+        // member of the pencil splits into that line and one through the root, so where
+        // the rounded cubic does not vanish the split still finds the root.
+        let flat = [
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            Vec3::new(0.5, 0.0, 0.0),
+            Vec3::new(0.5, 0.5, 0.0),
+            Vec3::new(0.0, 0.5, 0.0),
+        ];
+        let ray = Ray {
+            o: Vec3::new(0.2, 0.3, 1.0),
+            d: Vec3::new(0.1, 0.05, -1.0),
+        };
+        let (t, _) = closest(&flat, &ray).expect("hits the flat patch");
+        if let Some(found) = conic_roots(&flat, &ray) {
+            assert!(found.iter().any(|f| (f - t).abs() < 1e-5), "{found:?}, {t}");
+        }
+        // In a plane holding the ray, one coordinate across the ray vanishes on the whole
+        // patch: no pencil, the search decides.
+        let along = Ray {
+            o: Vec3::new(-1.0, 0.3, 0.0),
+            d: Vec3::X,
+        };
+        assert!(conic_roots(&flat, &along).is_none());
     }
 
     #[test]
