@@ -29,7 +29,9 @@
 //! - no member that splits into real lines (all common points are then touching points);
 //! - computed lines that do not reproduce their member to 1e-7 (a root of the cubic too
 //!   inexact to split);
-//! - a line lying in the conic it is met with;
+//! - a line lying in the conic it is met with, or meeting it nearly tangentially
+//!   ([`NEAR_TANGENT`]: a ray grazing the patch, whose two close roots the search
+//!   resolves as it did before);
 //! - a candidate near the triangle that Newton does not polish into a root, or moves far
 //!   (a tangent line, or a root too close to another to tell apart).
 //!
@@ -51,6 +53,10 @@ const CANDIDATE_MARGIN: f64 = 0.05;
 /// A line pair whose common point `p` (of the member scaled to entries of at most 1) has
 /// `|p|^2` at least this is split well enough that no other member is tried.
 const WELL_SEPARATED: f64 = 1e-3;
+/// A line meets a conic nearly tangentially when its quadratic's discriminant is within
+/// this of its coefficients' scale squared: two roots closer than about `1e-3` of the
+/// line's span (the subdivision search's depth limit), which the search decides.
+const NEAR_TANGENT: f64 = 1e-6;
 /// Newton steps of the polish at most.
 const POLISH_STEPS: usize = 6;
 /// How far (in `(u, v)`) the polish may move a candidate before the split is not trusted.
@@ -190,7 +196,7 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
 }
 
 /// The points of line `l` on conic `e`, as barycentrics `w` (summing to 1) near the
-/// triangle; `None` when the line lies in the conic.
+/// triangle; `None` when the line lies in the conic or nearly touches it.
 fn meet(l: DVec3, e: &DMat3, out: &mut [DVec3; 2]) -> Option<usize> {
     // Two points spanning the line, from its largest coefficient.
     let k = if l.x.abs() >= l.y.abs() && l.x.abs() >= l.z.abs() {
@@ -215,10 +221,15 @@ fn meet(l: DVec3, e: &DMat3, out: &mut [DVec3; 2]) -> Option<usize> {
         return None;
     }
     let disc = qb * qb - qa * qc;
-    if disc < -1e-9 * scale * scale {
+    let near = NEAR_TANGENT * scale * scale;
+    if disc < -near {
         return Some(0);
     }
-    let q = -(qb + disc.max(0.0).sqrt().copysign(qb));
+    if disc <= near {
+        // Nearly tangent: two roots too close for the polish to tell apart, or none.
+        return None;
+    }
+    let q = -(qb + disc.sqrt().copysign(qb));
     if q == 0.0 {
         return None;
     }
