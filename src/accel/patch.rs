@@ -1265,6 +1265,52 @@ mod tests {
         assert!(conic_roots(&flat, &along).is_none());
     }
 
+    /// On the bunny's outline, where rays graze its patches, every pixel whose ray has a
+    /// root with some patch (by the exhaustive search over all patches) is hit by the BVH
+    /// and the culled, algebraic test, and no nearer than that root.
+    #[test]
+    fn the_bunny_outline_keeps_every_grazing_hit() {
+        use crate::method::{Method, PatchShading};
+        let mesh = crate::mesh::load("assets/meshes/bunny.obj").unwrap();
+        let method = Method::LagrangeSurface {
+            alpha_milli: 750,
+            shading: PatchShading::Geometric,
+        };
+        let prepared = crate::smoothing::prepare(&mesh, method).unwrap();
+        let crate::smoothing::Field::LagrangeSurface(f) = prepared.field else {
+            panic!("wrong field")
+        };
+        let nets = &f.patches;
+        let scene = crate::render::SceneFile::default()
+            .resolve(&mesh.view_bounds(), mesh.origin, &mesh.materials)
+            .unwrap();
+        let rays = scene.camera.rays(256, 256);
+        let bvh = PatchBvh::build(nets);
+        let mut k = Counters::default();
+        let mut checked = 0;
+        for y in 40..74 {
+            for x in 76..128 {
+                let ray = rays.ray(x as f32 + 0.5, y as f32 + 0.5);
+                let frame = RayFrame::new(&ray);
+                let want = nets
+                    .iter()
+                    .filter_map(|n| {
+                        let (t, b) = search(&frame, n, f32::INFINITY, false, false, &mut k)?;
+                        let p = eval(n, b) - ray.o;
+                        (p.cross(ray.d).length() / ray.d.length() < 1e-5).then_some(t)
+                    })
+                    .min_by(f32::total_cmp);
+                let got = bvh.intersect(nets, &ray, f32::INFINITY, &mut k);
+                if let Some(t) = want {
+                    checked += 1;
+                    let h = got.unwrap_or_else(|| panic!("pixel ({x}, {y}) misses a root at {t}"));
+                    assert!(h.t <= t * (1.0 + 1e-4), "({x}, {y}): {} behind {t}", h.t);
+                }
+            }
+        }
+        assert!(checked > 100, "{checked}");
+    }
+
     #[test]
     fn bvh_and_brute_force_agree_with_each_patch_tested_alone() {
         // A row of bumps at different heights.
