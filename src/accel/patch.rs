@@ -378,7 +378,7 @@ impl PatchSearch {
         if hi.z <= self.t_min || lo.z >= t_max {
             return None;
         }
-        if self.edge_cull && (beyond_the_centroid(n, pad) || beyond_an_edge(n, 2.0 * pad)) {
+        if self.edge_cull && (beyond_the_centroid(n, 2.0 * pad) || beyond_an_edge(n, 2.0 * pad)) {
             return None;
         }
         Some(lo.z)
@@ -512,7 +512,8 @@ impl PatchSearch {
     }
 }
 
-/// True when every net point of `n` lies more than `pad` beyond the line through the ray
+/// True when every net point of `n` lies more than `pad` (twice the solver's tolerance, as
+/// an accepted root's residual is within it per axis) beyond the line through the ray
 /// (the frame's origin in `(x, y)`) across the direction to the net's centroid: the net's
 /// convex hull, hence the patch, is then on the far side. A separating axis the box and
 /// the edges miss on long thin patches seen along their length (the spokes of a capped
@@ -1108,7 +1109,7 @@ mod tests {
             let (local, r) = RayFrame::new(&ray).transform(&net);
             let tol = RELATIVE_TOLERANCE * r;
             proptest::prop_assert!(!beyond_an_edge(&local, 2.0 * tol));
-            proptest::prop_assert!(!beyond_the_centroid(&local, tol));
+            proptest::prop_assert!(!beyond_the_centroid(&local, 2.0 * tol));
             // And so does each sub-net (a cell two levels down) holding the point.
             let uv = Vec2::new(w.y, w.z);
             let root = [Vec2::ZERO, Vec2::X, Vec2::Y];
@@ -1116,7 +1117,7 @@ mod tests {
                 for (subsub, dd) in split4(sub).iter().zip(split4_domain(&d)) {
                     if inside(&dd, uv, 0.0) {
                         proptest::prop_assert!(!beyond_an_edge(subsub, 2.0 * tol));
-                        proptest::prop_assert!(!beyond_the_centroid(subsub, tol));
+                        proptest::prop_assert!(!beyond_the_centroid(subsub, 2.0 * tol));
                     }
                 }
             }
