@@ -164,3 +164,52 @@ impl fmt::Display for Report {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triangle_case_gives_the_polygon_loops_bits_and_verdicts() {
+        // Ordinary, sliver, collinear, coincident, tiny, huge and far-off triangles.
+        let mut tris = vec![
+            [Vec3::ZERO, Vec3::X, Vec3::Y],
+            [Vec3::ZERO, Vec3::X, Vec3::new(2.0, 1e-7, 0.0)],
+            [Vec3::ZERO, Vec3::X, Vec3::new(2.0, 0.0, 0.0)],
+            [Vec3::ONE, Vec3::ONE, Vec3::Z],
+            [Vec3::ZERO, Vec3::splat(1e-30), Vec3::new(1e-30, 0.0, 0.0)],
+            [Vec3::ZERO, Vec3::splat(1e19), Vec3::new(-1e19, 3e18, 0.0)],
+            [
+                Vec3::splat(1e6),
+                Vec3::new(1e6 + 1.0, 1e6, 1e6),
+                Vec3::new(1e6, 1e6 + 1.0, 1e6),
+            ],
+        ];
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as f32 / u32::MAX as f32 - 0.5
+        };
+        for _ in 0..2000 {
+            let p = Vec3::new(next(), next(), next());
+            let thin = Vec3::new(next(), next(), next()) * 10f32.powi((next() * 20.0) as i32);
+            tris.push([p, p + Vec3::new(next(), next(), next()), p + thin]);
+        }
+        for t in tris {
+            let mesh = PolyMesh::from_faces("t", t.to_vec(), &[vec![0, 1, 2]]);
+            let loop_scale: f32 = (0..3)
+                .map(|k| (t[(k + 1) % 3] - t[k]).length_squared())
+                .sum();
+            let newell = mesh.face_area_normal(0);
+            let want = unit_or_none(newell, loop_scale).map(|_| newell);
+            let got = traced_area_normal(&mesh, 0);
+            assert_eq!(
+                got.map(|n| n.to_array().map(f32::to_bits)),
+                want.map(|n| n.to_array().map(f32::to_bits)),
+                "{t:?}"
+            );
+        }
+    }
+}
