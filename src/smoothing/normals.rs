@@ -35,10 +35,15 @@ pub fn vertex_normals_from(
             continue;
         }
         let face = mesh.face(f);
+        // The face's area, once per face rather than at each of its corners.
+        let area = match weight {
+            NormalWeight::Area => mesh.face_area_normal(f).length() * 0.5,
+            _ => 0.0,
+        };
         for (k, &v) in face.iter().enumerate() {
             let w = match weight {
                 NormalWeight::Mean => 1.0,
-                NormalWeight::Area => mesh.face_area_normal(f).length() * 0.5,
+                NormalWeight::Area => area,
                 NormalWeight::Angle => {
                     let p = mesh.positions[v as usize];
                     let prev = mesh.positions[face[(k + face.len() - 1) % face.len()] as usize];
