@@ -28,6 +28,33 @@ pub fn vertex_normals_from(
     face_normals: &[Vec3],
     weight: NormalWeight,
 ) -> Vec<Vec3> {
+    match weight {
+        NormalWeight::Mean => weighted_sum(mesh, face_normals, |_, _| |_| 1.0),
+        // The face's area, once per face rather than at each of its corners.
+        NormalWeight::Area => weighted_sum(mesh, face_normals, |f, _| {
+            let area = mesh.face_area_normal(f).length() * 0.5;
+            move |_| area
+        }),
+        NormalWeight::Angle => weighted_sum(mesh, face_normals, |_, face| {
+            move |k| {
+                let p = mesh.positions[face[k] as usize];
+                let prev = mesh.positions[face[(k + face.len() - 1) % face.len()] as usize];
+                let next = mesh.positions[face[(k + 1) % face.len()] as usize];
+                (prev - p).angle_between(next - p)
+            }
+        }),
+    }
+}
+
+/// The normalised sum of the unit face normals around each vertex, the corner `k` of face
+/// `f` weighted by `weights(f, face)(k)`. Generic over the weights so that the paper's
+/// plain mean (a weight of one) compiles to a loop of additions with no per-corner branch.
+#[inline(always)]
+fn weighted_sum<'m, C: Fn(usize) -> f32>(
+    mesh: &'m PolyMesh,
+    face_normals: &[Vec3],
+    weights: impl Fn(usize, &'m [u32]) -> C,
+) -> Vec<Vec3> {
     let mut sum = vec![Vec3::ZERO; mesh.positions.len()];
     let mut mass = vec![0f32; mesh.positions.len()];
     for (f, &unit) in face_normals.iter().enumerate() {
@@ -35,22 +62,9 @@ pub fn vertex_normals_from(
             continue;
         }
         let face = mesh.face(f);
-        // The face's area, once per face rather than at each of its corners.
-        let area = match weight {
-            NormalWeight::Area => mesh.face_area_normal(f).length() * 0.5,
-            _ => 0.0,
-        };
+        let weight = weights(f, face);
         for (k, &v) in face.iter().enumerate() {
-            let w = match weight {
-                NormalWeight::Mean => 1.0,
-                NormalWeight::Area => area,
-                NormalWeight::Angle => {
-                    let p = mesh.positions[v as usize];
-                    let prev = mesh.positions[face[(k + face.len() - 1) % face.len()] as usize];
-                    let next = mesh.positions[face[(k + 1) % face.len()] as usize];
-                    (prev - p).angle_between(next - p)
-                }
-            };
+            let w = weight(k);
             if w.is_finite() {
                 sum[v as usize] += unit * w;
                 mass[v as usize] += w;
@@ -62,8 +76,9 @@ pub fn vertex_normals_from(
         .map(|(&s, &m)| {
             // A sum much shorter than the weights that made it means the normals cancel:
             // its direction is rounding noise.
-            if m > 0.0 && s.length() > 1e-4 * m {
-                s.normalize()
+            let len = s.length();
+            if m > 0.0 && len > 1e-4 * m {
+                s * len.recip()
             } else {
                 Vec3::ZERO
             }

@@ -1,7 +1,7 @@
 //! Phong shading: the barycentric interpolation of vertex normals, normalised. The
 //! standard smooth shading of every renderer, which the paper does not compare against.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use super::normals::{vertex_normals, vertex_normals_from};
 use super::{ShadingField, SurfacePoint, TriMesh};
@@ -54,11 +54,19 @@ impl PhongField {
 /// two corners) fall back to the face normal.
 #[inline]
 pub fn normalize_or(n: Vec3, fallback: Vec3) -> Vec3 {
+    normalize_or_else(n.into(), || fallback)
+}
+
+/// [`normalize_or`] of a vector in SIMD registers' layout (the same operations, so the
+/// same bits), with the fallback computed only when it is needed, so a hit that
+/// normalises (almost every hit) does not load it.
+#[inline(always)]
+pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3 {
     let len2 = n.length_squared();
     if len2 > 1e-12 && len2.is_finite() {
-        n * len2.sqrt().recip()
+        (n * len2.sqrt().recip()).into()
     } else {
-        fallback
+        fallback()
     }
 }
 
