@@ -104,12 +104,13 @@ impl TriangleNormals {
         let cancelled = [n[0] == Vec3::ZERO, n[1] == Vec3::ZERO, n[2] == Vec3::ZERO];
         // Written out rather than with `std::array::from_fn`, whose closures compile to
         // out-of-line calls here.
-        let fallback = [0, 1, 2].map(|k| {
+        let needs_faces = |k: usize| {
             rule == MidEdgeRule::Faces
                 || cancelled[k]
                 || cancelled[(k + 1) % 3]
                 || !(len[k].is_finite() && len[k] > 2e-4)
-        });
+        };
+        let fallback = [needs_faces(0), needs_faces(1), needs_faces(2)];
         let mid_edge = |k: usize| {
             if fallback[k] {
                 return encode_normal(Vec3::ZERO);
