@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use lagrt::accel::bench::{self, BenchConfig, RayKind, RaySource};
+use lagrt::accel::bvh::Kernel;
 use lagrt::experiment::{self, Event, Shard};
 use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
@@ -131,6 +132,9 @@ enum Command {
         /// Print the measurements as one JSON object on stdout.
         #[arg(long)]
         stats: Option<StatsFormat>,
+        /// Traversal kernel: baseline, avx2 or avx512 (default: the widest this CPU runs).
+        #[arg(long)]
+        kernel: Option<Kernel>,
     },
     /// Run experiments: `experiment FILE.toml`, `experiment all` (every file in
     /// experiments/ into results/<stem>/), `experiment merge DIR... --out DIR`, or
@@ -327,6 +331,7 @@ fn run(command: Command) -> Result<()> {
             size,
             threads,
             stats,
+            kernel,
         } => {
             let mesh = mesh::load(&mesh)?;
             let cfg = BenchConfig {
@@ -334,6 +339,7 @@ fn run(command: Command) -> Result<()> {
                 width: size.0,
                 height: size.1,
                 threads,
+                kernel,
             };
             let r = bench::run(&mesh, &cfg)?;
             if stats.is_some() {

@@ -16,6 +16,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::bvh::Kernel;
 use super::packet::PACKET_RAYS;
 use super::{Bvh, Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
@@ -87,6 +88,8 @@ pub struct BenchConfig {
     pub height: u32,
     /// Worker threads; 0 means all cores.
     pub threads: usize,
+    /// The traversal kernel; `None`: the widest this CPU runs ([`Kernel::best`]).
+    pub kernel: Option<Kernel>,
 }
 
 impl Default for BenchConfig {
@@ -96,6 +99,7 @@ impl Default for BenchConfig {
             width: 1024,
             height: 1024,
             threads: 1,
+            kernel: None,
         }
     }
 }
@@ -130,7 +134,7 @@ pub struct BenchRecord {
     /// Median CPU time of a build summed over threads, milliseconds (0 when unknown).
     pub bvh_build_cpu_ms: f64,
     pub bvh_nodes: usize,
-    /// The traversal kernel the CPU runs (`baseline` or `avx2`).
+    /// The traversal kernel the CPU runs (`baseline`, `avx2` or `avx512`).
     pub kernel: String,
     /// Box and triangle tests per ray.
     pub box_tests_per_ray: f64,
@@ -369,6 +373,9 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
         let cpu0 = cpu_ns();
         let start = Instant::now();
         bvh = pool.install(|| Bvh::build(&tris));
+        if let Some(kernel) = cfg.kernel {
+            bvh.set_kernel(kernel)?;
+        }
         builds.push(start.elapsed().as_secs_f64() * 1e3);
         if let (Some(a), Some(b)) = (cpu0, cpu_ns()) {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
@@ -439,6 +446,7 @@ mod tests {
                 width: 32,
                 height: 16,
                 threads: 1,
+                kernel: None,
             };
             let a = run(&mesh, &cfg).unwrap();
             let b = run(&mesh, &cfg).unwrap();
@@ -535,6 +543,7 @@ mod tests {
             width: 16,
             height: 16,
             threads: 1,
+            kernel: None,
         };
         let from_file = run(&mesh, &cfg(RaySource::File(path.clone()))).unwrap();
         let generated = run(&mesh, &cfg(RaySource::Set(RayKind::Incoherent))).unwrap();

@@ -90,6 +90,36 @@ pub(super) struct Node {
     pub(super) child: [ChildRef; WIDTH],
 }
 
+/// Bytes of one plane (eight children's minima or maxima on one axis) of a [`Node`].
+const PLANE_BYTES: usize = std::mem::size_of::<[Vec4; 2]>();
+
+/// The byte offsets in a [`Node`] of each axis's near plane for a ray whose direction
+/// components have the signs `neg` (1 where negative); the far plane is at `offset ^
+/// PLANE_BYTES`. Offsets rather than indices, so a node visit adds them to the node's
+/// address with no arithmetic of its own.
+#[inline(always)]
+fn near_planes(neg: [usize; 3]) -> [usize; 3] {
+    // Masked to one bit, so every offset is that of a plane.
+    [0, 1, 2].map(|a| (2 * a + (neg[a] & 1)) * PLANE_BYTES)
+}
+
+impl Node {
+    /// The plane at byte offset `off`, one of [`near_planes`]'s or its far plane.
+    #[inline(always)]
+    fn plane(&self, off: usize) -> &[Vec4; 2] {
+        debug_assert!(off.is_multiple_of(PLANE_BYTES) && off < 6 * PLANE_BYTES);
+        // SAFETY: `near_planes` makes each offset that of one of `b`'s six planes (and `^
+        // PLANE_BYTES` flips between a near and a far plane of one axis); `b` is the first
+        // field of the `repr(C)` node.
+        unsafe {
+            &*(self as *const Node)
+                .cast::<u8>()
+                .add(off)
+                .cast::<[Vec4; 2]>()
+        }
+    }
+}
+
 /// A ray's slab test against a node's eight boxes, one implementation per kernel; each
 /// lane is computed by the same operations in the same order (pbrt's conservative test),
 /// so every kernel gives the same entry distances and hits bit for bit.
@@ -116,8 +146,7 @@ impl Slabs for Slabs4 {
         Slabs4 {
             o: [o.x, o.y, o.z].map(Vec4::splat),
             inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
-            // Masked to one bit, so the plane indices are provably in range.
-            near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+            near: near_planes(neg),
         }
     }
 
@@ -138,13 +167,14 @@ impl Slabs4 {
         let mut mask = 0;
         let mut t = [0.0; WIDTH];
         for h in 0..2 {
-            let t_near = ((n.b[nx][h] - o[0]) * inv[0])
-                .max((n.b[ny][h] - o[1]) * inv[1])
-                .max((n.b[nz][h] - o[2]) * inv[2])
+            let f = PLANE_BYTES;
+            let t_near = ((n.plane(nx)[h] - o[0]) * inv[0])
+                .max((n.plane(ny)[h] - o[1]) * inv[1])
+                .max((n.plane(nz)[h] - o[2]) * inv[2])
                 .max(Vec4::ZERO);
-            let t_far = ((n.b[nx ^ 1][h] - o[0]) * inv[0])
-                .min((n.b[ny ^ 1][h] - o[1]) * inv[1])
-                .min((n.b[nz ^ 1][h] - o[2]) * inv[2])
+            let t_far = ((n.plane(nx ^ f)[h] - o[0]) * inv[0])
+                .min((n.plane(ny ^ f)[h] - o[1]) * inv[1])
+                .min((n.plane(nz ^ f)[h] - o[2]) * inv[2])
                 .min(Vec4::splat(t_max))
                 * Vec4::splat(WIDEN);
             mask |= t_near.cmple(t_far).bitmask() << (4 * h);
@@ -171,7 +201,7 @@ impl Slabs8 {
         use std::arch::x86_64::*;
         let [nx, ny, nz] = self.near;
         let (o, inv) = (&self.o, &self.inv);
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2; the
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2; the
         // planes are 32-byte aligned (`Node` is, and each plane is 32 bytes).
         unsafe {
             // A macro, not a closure: a closure lacks AVX and could keep the intrinsics
@@ -179,7 +209,7 @@ impl Slabs8 {
             macro_rules! slab {
                 ($p:expr, $a:expr) => {
                     _mm256_mul_ps(
-                        _mm256_sub_ps(_mm256_load_ps(n.b[$p].as_ptr().cast::<f32>()), o[$a]),
+                        _mm256_sub_ps(_mm256_load_ps(n.plane($p).as_ptr().cast::<f32>()), o[$a]),
                         inv[$a],
                     )
                 };
@@ -191,8 +221,8 @@ impl Slabs8 {
             let far = _mm256_mul_ps(
                 _mm256_min_ps(
                     _mm256_min_ps(
-                        _mm256_min_ps(slab!(nx ^ 1, 0), slab!(ny ^ 1, 1)),
-                        slab!(nz ^ 1, 2),
+                        _mm256_min_ps(slab!(nx ^ PLANE_BYTES, 0), slab!(ny ^ PLANE_BYTES, 1)),
+                        slab!(nz ^ PLANE_BYTES, 2),
                     ),
                     _mm256_set1_ps(t_max),
                 ),
@@ -208,7 +238,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         use std::arch::x86_64::_mm256_set1_ps;
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2.
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2.
         unsafe {
             Slabs8 {
                 o: [
@@ -221,7 +251,7 @@ impl Slabs for Slabs8 {
                     _mm256_set1_ps(inv.y),
                     _mm256_set1_ps(inv.z),
                 ],
-                near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+                near: near_planes(neg),
             }
         }
     }
@@ -230,7 +260,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef> {
         use std::arch::x86_64::*;
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2;
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2;
         // `flatten` fills all eight child slots of every node.
         unsafe {
             let (near, hit) = self.slab(n, t_max);
@@ -253,6 +283,27 @@ impl Slabs for Slabs8 {
     }
 }
 
+/// Defines, inside `impl Bvh`, the methods `$avx2` and `$avx512`: the `#[inline(always)]`
+/// method `$body` compiled for [`Kernel::Avx2`] and [`Kernel::Avx512`] (the one place that
+/// names their target features). Callers must check [`Kernel::is_supported`].
+macro_rules! simd_kernels {
+    ($avx2:ident, $avx512:ident: [$($generics:tt)*]
+        $body:ident::<$($targs:ty),*>($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $avx2<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$body::<$($targs),*>($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,avx512f,avx512vl,avx512bw,avx512dq")]
+        unsafe fn $avx512<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$body::<$($targs),*>($($arg),*)
+        }
+    };
+}
+pub(super) use simd_kernels;
+
 /// The instruction set a traversal is compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
@@ -260,6 +311,11 @@ pub enum Kernel {
     Baseline,
     /// AVX2 (x86-64 only, detected at run time).
     Avx2,
+    /// The AVX2 traversal compiled with AVX-512 (F, VL, BW, DQ) enabled: the same 256-bit
+    /// operations, with 32 vector registers instead of 16 (no spills of the ray's
+    /// constants around a leaf) and compares into mask registers. Wider nodes would
+    /// not fill 16 lanes (x86-64 only, detected at run time).
+    Avx512,
 }
 
 impl Kernel {
@@ -267,13 +323,15 @@ impl Kernel {
     pub fn best() -> Kernel {
         static BEST: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
         *BEST.get_or_init(|| {
-            if Kernel::Avx2.is_supported() {
-                Kernel::Avx2
-            } else {
-                Kernel::Baseline
-            }
+            Kernel::ALL
+                .into_iter()
+                .rfind(|k| k.is_supported())
+                .unwrap_or(Kernel::Baseline)
         })
     }
+
+    /// Every kernel, narrowest first.
+    pub const ALL: [Kernel; 3] = [Kernel::Baseline, Kernel::Avx2, Kernel::Avx512];
 
     /// True when this CPU can run the kernel.
     pub fn is_supported(self) -> bool {
@@ -281,17 +339,41 @@ impl Kernel {
             Kernel::Baseline => true,
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                use std::arch::is_x86_feature_detected as has;
+                has!("avx2")
+                    && has!("avx512f")
+                    && has!("avx512vl")
+                    && has!("avx512bw")
+                    && has!("avx512dq")
+            }
             #[cfg(not(target_arch = "x86_64"))]
-            Kernel::Avx2 => false,
+            Kernel::Avx2 | Kernel::Avx512 => false,
         }
     }
 
-    /// Its name, as `lagrt bench` reports it.
+    /// Its name, as `lagrt bench` reports it and `--kernel` takes it.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Baseline => "baseline",
             Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
         }
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Kernel> {
+        Kernel::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                Error::new(format!(
+                    "unknown kernel '{s}' (expected baseline, avx2 or avx512)"
+                ))
+            })
     }
 }
 
@@ -535,21 +617,14 @@ impl Bvh {
             // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY>(ray, t_max, counters) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.traverse_avx512::<ANY>(ray, t_max, counters) },
             _ => self.traverse_body::<ANY, Slabs4>(ray, t_max, counters),
         }
     }
 
-    /// [`Self::traverse_body`] compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn traverse_avx2<const ANY: bool>(
-        &self,
-        ray: &Ray,
-        t_max: f32,
-        counters: &mut Counters,
-    ) -> Option<Hit> {
-        self.traverse_body::<ANY, Slabs8>(ray, t_max, counters)
-    }
+    simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool]
+        traverse_body::<ANY, Slabs8>(ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
@@ -673,8 +748,12 @@ impl Stack {
 
     #[inline(always)]
     fn push(&mut self, child: ChildRef, t: f32) {
-        self.refs[self.sp].write(child);
-        self.ts[self.sp].write(t);
+        debug_assert!(self.sp < STACK);
+        // SAFETY: no traversal pushes more than `STACK` entries (see its bound).
+        unsafe {
+            self.refs.get_unchecked_mut(self.sp).write(child);
+            self.ts.get_unchecked_mut(self.sp).write(t);
+        }
         self.sp += 1;
     }
 
@@ -713,7 +792,7 @@ impl Stack {
         }
         self.sp -= 1;
         // SAFETY: entry sp was written just above.
-        Some(unsafe { self.refs[self.sp].assume_init() })
+        Some(unsafe { self.refs.get_unchecked(self.sp).assume_init() })
     }
 
     /// [`Self::descend`] for two hit children, in slots `first < second`: visit the nearer
@@ -778,7 +857,7 @@ impl Stack {
         _mm256_storeu_si256(self.refs.as_mut_ptr().add(self.sp).cast(), refs);
         _mm256_storeu_ps(self.ts.as_mut_ptr().add(self.sp).cast(), ts);
         self.sp += count - 1;
-        self.refs[self.sp].assume_init()
+        self.refs.get_unchecked(self.sp).assume_init()
     }
 
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
@@ -787,9 +866,9 @@ impl Stack {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
-            let t_entry = unsafe { self.ts[self.sp].assume_init() };
+            let t_entry = unsafe { self.ts.get_unchecked(self.sp).assume_init() };
             if t_entry <= t_max {
-                return Some(unsafe { self.refs[self.sp].assume_init() });
+                return Some(unsafe { self.refs.get_unchecked(self.sp).assume_init() });
             }
         }
         None
@@ -1050,7 +1129,7 @@ mod tests {
         let b = mesh.view_bounds();
         let rays = crate::accel::bench::rays(crate::accel::bench::RayKind::Incoherent, &b, 64, 32);
         let mut bvh = Bvh::build(&tris);
-        let kernels: Vec<Kernel> = [Kernel::Baseline, Kernel::Avx2]
+        let kernels: Vec<Kernel> = Kernel::ALL
             .into_iter()
             .filter(|k| k.is_supported())
             .collect();

@@ -8,7 +8,7 @@
 
 use glam::{Vec3A, Vec4};
 
-use super::bvh::{leaf_packets, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN, WIDTH};
+use super::bvh::{leaf_packets, simd_kernels, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN, WIDTH};
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
@@ -69,23 +69,19 @@ impl Bvh {
             // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.packet_avx2(rays, &frame, t_max, hits, counters) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.packet_avx512(rays, &frame, t_max, hits, counters) },
             _ => self.packet_body(rays, &frame, t_max, hits, counters),
         }
     }
 
-    /// [`Self::packet_body`] compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn packet_avx2(
-        &self,
+    simd_kernels!(packet_avx2, packet_avx512: [] packet_body::<>(
         rays: &[Ray],
         frame: &Frame,
         t_max: f32,
         hits: &mut [Option<Hit>],
-        counters: &mut Counters,
-    ) {
-        self.packet_body(rays, frame, t_max, hits, counters)
-    }
+        counters: &mut Counters
+    ));
 
     /// The packet traversal. Counts one box test per child slot per node visit (the
     /// packet's interval test) and one triangle test per ray and triangle.
@@ -196,7 +192,7 @@ mod tests {
         let coherent = bench::rays(RayKind::Coherent, &mesh.view_bounds(), w, h);
         let incoherent = bench::rays(RayKind::Incoherent, &mesh.view_bounds(), 16, 16);
         let mut shared = 0;
-        for kernel in [Kernel::Baseline, Kernel::Avx2] {
+        for kernel in Kernel::ALL {
             if !kernel.is_supported() {
                 continue;
             }

@@ -55,8 +55,10 @@ impl Tri4 {
 /// [`RayPre`] splatted to four lanes, for [`intersect4`].
 #[derive(Debug, Clone, Copy)]
 pub struct RayPre4 {
-    /// The permutation (private: [`RayPre::new`] makes every index less than 3).
-    k: [usize; 3],
+    /// The permutation as byte offsets of the axes in a [`Tri4`], so a test adds them to
+    /// the packet's address with no arithmetic of its own (private: [`RayPre4::new`] makes
+    /// each the offset of an axis that exists).
+    off: [usize; 3],
     o: [Vec4; 3],
     s: [Vec4; 3],
 }
@@ -65,11 +67,23 @@ impl RayPre4 {
     #[inline]
     pub fn new(r: &RayPre) -> RayPre4 {
         RayPre4 {
-            k: r.k,
+            off: r.k.map(|k| k * AXIS_BYTES),
             o: r.o.map(|c| Vec4::splat(c.x)),
             s: r.s.map(|c| Vec4::splat(c.x)),
         }
     }
+}
+
+/// Bytes of one axis (three corners of four lanes) in a [`Tri4`].
+const AXIS_BYTES: usize = std::mem::size_of::<[Vec4; 3]>();
+
+/// The axis of `p` at byte offset `off`, one of [`RayPre4`]'s.
+#[inline(always)]
+fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
+    debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri4>());
+    // SAFETY: `RayPre4::new` makes every offset that of one of `p.p`'s three axes, each a
+    // `[Vec4; 3]` at a multiple of its size.
+    unsafe { &*(p as *const Tri4).cast::<u8>().add(off).cast::<[Vec4; 3]>() }
 }
 
 /// Per-ray constants of the test, computed once per ray: pbrt's permutation, which makes
@@ -104,10 +118,13 @@ impl RayPre {
         let kx = if kz == 2 { 0 } else { kz + 1 };
         let ky = if kx == 2 { 0 } else { kx + 1 };
         let (d, o) = (ray.d.to_array(), ray.o.to_array());
+        // pbrt's three divisions as one vector division (each lane rounds as the scalar
+        // division would).
+        let s = Vec3A::new(-d[kx], -d[ky], 1.0) / Vec3A::splat(d[kz]);
         RayPre {
             k: [kx, ky, kz],
             o: [o[kx], o[ky], o[kz]].map(Vec3A::splat),
-            s: [-d[kx] / d[kz], -d[ky] / d[kz], 1.0 / d[kz]].map(Vec3A::splat),
+            s: [s.x, s.y, s.z].map(Vec3A::splat),
         }
     }
 }
@@ -213,8 +230,8 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     let mut x = [Vec4::ZERO; 3];
     let mut y = [Vec4::ZERO; 3];
     let mut z = [Vec4::ZERO; 3];
-    let [kx, ky, kz] = r.k;
-    let (px, py, pz) = (axis(&p.p, kx), axis(&p.p, ky), axis(&p.p, kz));
+    let [kx, ky, kz] = r.off;
+    let (px, py, pz) = (axis_at(p, kx), axis_at(p, ky), axis_at(p, kz));
     for k in 0..3 {
         let (qx, qy, qz) = (px[k] - r.o[0], py[k] - r.o[1], pz[k] - r.o[2]);
         x[k] = qx + r.s[0] * qz;
