@@ -383,8 +383,6 @@ pub struct Bvh {
     pub(super) nodes: Vec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
-    /// Bounds of everything (tested before the root node).
-    pub(super) bounds: (Vec3A, Vec3A),
     /// Leaf packets in leaf order.
     pub(super) tris: Vec<Tri4>,
     /// The caller's index of each packet lane's triangle.
@@ -399,7 +397,6 @@ impl Default for Bvh {
         Bvh {
             nodes: Vec::new(),
             root: EMPTY,
-            bounds: (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
             tris: Vec::new(),
             ids: Vec::new(),
             kernel: Kernel::best(),
@@ -497,8 +494,6 @@ impl Bvh {
         if !refs.is_empty() {
             let (bounds, centroids) = extents(&refs);
             let tree = build_node(&mut refs, 0, 0, bounds, centroids);
-            let b = tree.bounds();
-            bvh.bounds = (b.lo, b.hi);
             bvh.nodes.reserve(tris.len() / 2 + 1);
             bvh.tris.reserve(refs.len() / 2 + 1);
             bvh.ids.reserve(refs.len() / 2 + 1);
@@ -565,10 +560,13 @@ impl Bvh {
             Build::Leaf { first, count, .. } => return self.emit_leaf(refs, tris, *first, *count),
             Build::Inner { children, .. } => children,
         };
-        // Gather up to eight children by opening the largest interior child.
-        let mut slots: Vec<&Build> = vec![&children[0], &children[1]];
-        while slots.len() < WIDTH {
-            let widest = slots
+        // Gather up to eight children by opening the largest interior child (in place, no
+        // allocation: a node's slots are a fixed array).
+        let mut slots: [&Build; WIDTH] = [&children[0]; WIDTH];
+        slots[1] = &children[1];
+        let mut len = 2;
+        while len < WIDTH {
+            let widest = slots[..len]
                 .iter()
                 .enumerate()
                 .filter(|(_, c)| matches!(c, Build::Inner { .. }))
@@ -578,9 +576,12 @@ impl Bvh {
             let Build::Inner { children, .. } = slots[i] else {
                 unreachable!()
             };
+            slots.copy_within(i + 1..len, i + 2);
             slots[i] = &children[0];
-            slots.insert(i + 1, &children[1]);
+            slots[i + 1] = &children[1];
+            len += 1;
         }
+        let slots = &slots[..len];
         let index = self.nodes.len();
         let mut node = Node {
             b: [0, 1, 2, 3, 4, 5].map(|i| {
@@ -648,19 +649,10 @@ impl Bvh {
         );
         let inv = Vec3A::ONE / d;
         let o = Vec3A::from(ray.o);
-        // pbrt's conservative slab test: widen the exit distance by its rounding error.
-        counters.box_tests += 1;
-        {
-            let (lo, hi) = self.bounds;
-            let t0 = (lo - o) * inv;
-            let t1 = (hi - o) * inv;
-            let near = t0.min(t1).max_element().max(0.0);
-            let far = t0.max(t1).min_element().min(t_max) * WIDEN;
-            if near > far {
-                return None;
-            }
-        }
-        let pre = RayPre4::new(&RayPre::new(ray));
+        // No test of the whole tree's box first: the root node's test answers for it, and
+        // most rays traced meet it. The triangle test's permutation and shear are made at
+        // the first leaf, so a ray that meets none never pays for them.
+        let mut pre: Option<RayPre4> = None;
         // The near plane per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
         let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
@@ -682,8 +674,9 @@ impl Bvh {
                         self.ids.get_unchecked(packets),
                     )
                 };
+                let pre = &*pre.get_or_insert_with(|| RayPre4::new(&RayPre::new(ray)));
                 for (tri4, id) in tris.iter().zip(ids) {
-                    if let Some((lane, t, b)) = triangle::intersect4(&pre, tri4, t_max) {
+                    if let Some((lane, t, b)) = triangle::intersect4(pre, tri4, t_max) {
                         let tri = id[lane];
                         if replaces(t, tri, t_max, best_tri) {
                             t_max = t;
@@ -1027,6 +1020,15 @@ struct Split {
     right: Box3,
 }
 
+/// The best split's axis, bin and cost while the sweeps run (its boxes are gathered once
+/// at the end, not copied at every improvement).
+#[derive(Clone, Copy)]
+struct Candidate {
+    axis: usize,
+    bin: usize,
+    cost: f32,
+}
+
 /// The best binned SAH split over all three axes.
 fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
     let nb = bins_for(refs.len());
@@ -1041,7 +1043,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             counts[axis][b] += 1;
         }
     }
-    let mut best: Option<Split> = None;
+    let mut best: Option<Candidate> = None;
     let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
     for axis in 0..3 {
         if scale[axis] == 0.0 {
@@ -1050,12 +1052,10 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
         let (bounds, counts) = (&bounds[axis], &counts[axis]);
         // Sweep from the right to get each suffix's area times count.
         let mut right = [0f32; BINS];
-        let mut right_box = [Box3::EMPTY; BINS];
         let (mut acc, mut count) = (Box3::EMPTY, 0u32);
         for i in (1..nb).rev() {
             acc = acc.union(bounds[i]);
             count += counts[i];
-            right_box[i] = acc;
             right[i] = if count == 0 {
                 f32::NAN
             } else {
@@ -1069,17 +1069,20 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             // NaN (an empty right side) never compares less.
             let cost = TRAVERSAL_COST + (acc.area() * packets(count) + right[i + 1]) * inv_area;
             if count > 0 && best.is_none_or(|b| cost < b.cost) {
-                best = Some(Split {
-                    axis,
-                    bin: i,
-                    cost,
-                    left: acc,
-                    right: right_box[i + 1],
-                });
+                best = Some(Candidate { axis, bin: i, cost });
             }
         }
     }
-    best
+    best.map(|Candidate { axis, bin, cost }| {
+        let side = |bins: &[Box3]| bins.iter().fold(Box3::EMPTY, |a, &b| a.union(b));
+        Split {
+            axis,
+            bin,
+            cost,
+            left: side(&bounds[axis][..=bin]),
+            right: side(&bounds[axis][bin + 1..nb]),
+        }
+    })
 }
 
 /// Move the elements satisfying `left` to the front; returns how many there are and the

@@ -44,11 +44,16 @@ pub struct Tri4 {
 impl Tri4 {
     /// Transpose up to four triangles; `tris` must not be empty.
     pub fn new(tris: &[[Vec3; 3]]) -> Tri4 {
-        let lane = |i: usize| tris[i.min(tris.len() - 1)];
-        let pick = |k: usize, axis: usize| Vec4::from_array([0, 1, 2, 3].map(|i| lane(i)[k][axis]));
-        Tri4 {
-            p: [0, 1, 2].map(|axis| [0, 1, 2].map(|k| pick(k, axis))),
+        let mut p = [[Vec4::ZERO; 3]; 3];
+        for lane in 0..4 {
+            let t = &tris[lane.min(tris.len() - 1)];
+            for (k, corner) in t.iter().enumerate() {
+                for (axis, plane) in p.iter_mut().enumerate() {
+                    plane[k][lane] = corner[axis];
+                }
+            }
         }
+        Tri4 { p }
     }
 }
 
