@@ -8,9 +8,10 @@
 //!
 //! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
 //! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
-//! traversal is compiled twice, for baseline x86-64 (SSE2) and for AVX2, and the BVH picks
-//! the widest the CPU runs ([`Kernel::best`]); both give the same answers bit for bit (no
-//! FMA: the operations and their rounding are the same, only the encoding differs).
+//! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
+//! (the AVX2 code with 32 registers), and the BVH picks the widest the CPU runs
+//! ([`Kernel::best`]); all give the same answers bit for bit (no FMA: the operations and
+//! their rounding are the same, only the encoding differs).
 
 use std::mem::MaybeUninit;
 
@@ -661,7 +662,8 @@ impl Bvh {
         let mut best_tri = u32::MAX;
         // Counted in registers, added to `counters` on the way out.
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        let mut stack = Stack::new();
+        let mut mem = StackMem::new();
+        let mut stack = Stack::new(&mut mem);
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
@@ -714,11 +716,29 @@ impl Bvh {
 
 /// The traversal stack: subtrees still to visit with the distance at which their box is
 /// entered, as two arrays so the AVX2 kernel pushes eight children with two stores.
-/// Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
-pub(super) struct Stack {
+/// Uninitialised: zeroing a kilobyte per ray costs more than a short traversal. The arrays
+/// live in a [`StackMem`] of their own, apart from `sp`: in one object with them, `sp` could
+/// be overwritten (as far as the compiler knows) by the vector stores of a push, so it was
+/// reloaded from memory after each.
+pub(super) struct Stack<'a> {
+    mem: &'a mut StackMem,
+    sp: usize,
+}
+
+/// The memory of a [`Stack`].
+pub(super) struct StackMem {
     refs: [MaybeUninit<ChildRef>; STACK],
     ts: [MaybeUninit<f32>; STACK],
-    sp: usize,
+}
+
+impl StackMem {
+    #[inline(always)]
+    pub(super) fn new() -> StackMem {
+        StackMem {
+            refs: [const { MaybeUninit::uninit() }; STACK],
+            ts: [const { MaybeUninit::uninit() }; STACK],
+        }
+    }
 }
 
 /// The sort key of a hit child entered at `t` (never negative) in slot `lane`: the
@@ -729,14 +749,10 @@ fn order_key(t: f32, lane: usize) -> u32 {
     (t.to_bits() & !7) | lane as u32
 }
 
-impl Stack {
+impl<'a> Stack<'a> {
     #[inline(always)]
-    pub(super) fn new() -> Stack {
-        Stack {
-            refs: [const { MaybeUninit::uninit() }; STACK],
-            ts: [const { MaybeUninit::uninit() }; STACK],
-            sp: 0,
-        }
+    pub(super) fn new(mem: &'a mut StackMem) -> Stack<'a> {
+        Stack { mem, sp: 0 }
     }
 
     #[inline(always)]
@@ -744,8 +760,8 @@ impl Stack {
         debug_assert!(self.sp < STACK);
         // SAFETY: no traversal pushes more than `STACK` entries (see its bound).
         unsafe {
-            self.refs.get_unchecked_mut(self.sp).write(child);
-            self.ts.get_unchecked_mut(self.sp).write(t);
+            self.mem.refs.get_unchecked_mut(self.sp).write(child);
+            self.mem.ts.get_unchecked_mut(self.sp).write(t);
         }
         self.sp += 1;
     }
@@ -785,7 +801,7 @@ impl Stack {
         }
         self.sp -= 1;
         // SAFETY: entry sp was written just above.
-        Some(unsafe { self.refs.get_unchecked(self.sp).assume_init() })
+        Some(unsafe { self.mem.refs.get_unchecked(self.sp).assume_init() })
     }
 
     /// [`Self::descend`] for two hit children, in slots `first < second`: visit the nearer
@@ -847,10 +863,10 @@ impl Stack {
         let ts = _mm256_permutevar8x32_ps(t, slot);
         // The stack has room for `WIDTH` entries above any reachable `sp` (see `STACK`).
         debug_assert!(self.sp + WIDTH <= STACK);
-        _mm256_storeu_si256(self.refs.as_mut_ptr().add(self.sp).cast(), refs);
-        _mm256_storeu_ps(self.ts.as_mut_ptr().add(self.sp).cast(), ts);
+        _mm256_storeu_si256(self.mem.refs.as_mut_ptr().add(self.sp).cast(), refs);
+        _mm256_storeu_ps(self.mem.ts.as_mut_ptr().add(self.sp).cast(), ts);
         self.sp += count - 1;
-        self.refs.get_unchecked(self.sp).assume_init()
+        self.mem.refs.get_unchecked(self.sp).assume_init()
     }
 
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
@@ -859,9 +875,9 @@ impl Stack {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
-            let t_entry = unsafe { self.ts.get_unchecked(self.sp).assume_init() };
+            let t_entry = unsafe { self.mem.ts.get_unchecked(self.sp).assume_init() };
             if t_entry <= t_max {
-                return Some(unsafe { self.refs.get_unchecked(self.sp).assume_init() });
+                return Some(unsafe { self.mem.refs.get_unchecked(self.sp).assume_init() });
             }
         }
         None
@@ -1185,7 +1201,8 @@ mod tests {
                     1 => f32::from_bits(1.0f32.to_bits() + (rng.next_u64() % 12) as u32),
                     _ => (rng.next_u64() % 3) as f32,
                 });
-                let (mut a, mut b) = (Stack::new(), Stack::new());
+                let (mut ma, mut mb) = (StackMem::new(), StackMem::new());
+                let (mut a, mut b) = (Stack::new(&mut ma), Stack::new(&mut mb));
                 let next_a = a.descend(&node, mask, t);
                 // SAFETY: AVX2 was detected above.
                 let next_b = unsafe {
@@ -1201,7 +1218,8 @@ mod tests {
                 assert_eq!(next_a, Some(next_b), "{mask:b} {t:?}");
                 assert_eq!(a.sp, b.sp);
                 while let Some(x) = a.pop(f32::INFINITY) {
-                    let (ta, tb) = unsafe { (a.ts[a.sp].assume_init(), b.ts[a.sp].assume_init()) };
+                    let (ta, tb) =
+                        unsafe { (a.mem.ts[a.sp].assume_init(), b.mem.ts[a.sp].assume_init()) };
                     assert_eq!(
                         (x, ta),
                         (b.pop(f32::INFINITY).unwrap(), tb),

@@ -8,7 +8,9 @@
 
 use glam::{Vec3A, Vec4};
 
-use super::bvh::{leaf_packets, simd_kernels, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN, WIDTH};
+use super::bvh::{
+    leaf_packets, simd_kernels, Bvh, Kernel, Stack, StackMem, EMPTY, LEAF_BIT, WIDEN, WIDTH,
+};
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
@@ -114,7 +116,8 @@ impl Bvh {
         let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
         let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        let mut stack = Stack::new();
+        let mut mem = StackMem::new();
+        let mut stack = Stack::new(&mut mem);
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
