@@ -1045,12 +1045,24 @@ struct Candidate {
     cost: f32,
 }
 
-/// The best binned SAH split over all three axes.
+/// The best binned SAH split over all three axes, in bin arrays no larger than the node's
+/// bin count needs: setting up sixteen empty bins per axis cost a small node more than
+/// binning its triangles.
 fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
+    match bins_for(refs.len()) {
+        ..=4 => best_split_in::<4>(refs, centroids, area),
+        5..=8 => best_split_in::<8>(refs, centroids, area),
+        _ => best_split_in::<BINS>(refs, centroids, area),
+    }
+}
+
+/// [`best_split`] with arrays of `N` bins, at least [`bins_for`] the node.
+fn best_split_in<const N: usize>(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
     let nb = bins_for(refs.len());
+    debug_assert!(nb <= N);
     let (lo, scale) = bin_params(centroids, nb);
-    let mut bounds = [[Box3::EMPTY; BINS]; 3];
-    let mut counts = [[0u32; BINS]; 3];
+    let mut bounds = [[Box3::EMPTY; N]; 3];
+    let mut counts = [[0u32; N]; 3];
     for r in refs {
         let k = bins_of(r.centroid2(), lo, scale, nb);
         for axis in 0..3 {
@@ -1067,7 +1079,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
         }
         let (bounds, counts) = (&bounds[axis], &counts[axis]);
         // Sweep from the right to get each suffix's area times count.
-        let mut right = [0f32; BINS];
+        let mut right = [0f32; N];
         let (mut acc, mut count) = (Box3::EMPTY, 0u32);
         for i in (1..nb).rev() {
             acc = acc.union(bounds[i]);
