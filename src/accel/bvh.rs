@@ -8,9 +8,10 @@
 //!
 //! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
 //! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
-//! traversal is compiled twice, for baseline x86-64 (SSE2) and for AVX2, and the BVH picks
-//! the widest the CPU runs ([`Kernel::best`]); both give the same answers bit for bit (no
-//! FMA: the operations and their rounding are the same, only the encoding differs).
+//! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
+//! (the AVX2 code with 32 registers), and the BVH picks the widest the CPU runs
+//! ([`Kernel::best`]); all give the same answers bit for bit (no FMA: the operations and
+//! their rounding are the same, only the encoding differs).
 
 use std::mem::MaybeUninit;
 
@@ -90,6 +91,36 @@ pub(super) struct Node {
     pub(super) child: [ChildRef; WIDTH],
 }
 
+/// Bytes of one plane (eight children's minima or maxima on one axis) of a [`Node`].
+const PLANE_BYTES: usize = std::mem::size_of::<[Vec4; 2]>();
+
+/// The byte offsets in a [`Node`] of each axis's near plane for a ray whose direction
+/// components have the signs `neg` (1 where negative); the far plane is at `offset ^
+/// PLANE_BYTES`. Offsets rather than indices, so a node visit adds them to the node's
+/// address with no arithmetic of its own.
+#[inline(always)]
+fn near_planes(neg: [usize; 3]) -> [usize; 3] {
+    // Masked to one bit, so every offset is that of a plane.
+    [0, 1, 2].map(|a| (2 * a + (neg[a] & 1)) * PLANE_BYTES)
+}
+
+impl Node {
+    /// The plane at byte offset `off`, one of [`near_planes`]'s or its far plane.
+    #[inline(always)]
+    fn plane(&self, off: usize) -> &[Vec4; 2] {
+        debug_assert!(off.is_multiple_of(PLANE_BYTES) && off < 6 * PLANE_BYTES);
+        // SAFETY: `near_planes` makes each offset that of one of `b`'s six planes (and `^
+        // PLANE_BYTES` flips between a near and a far plane of one axis); `b` is the first
+        // field of the `repr(C)` node.
+        unsafe {
+            &*(self as *const Node)
+                .cast::<u8>()
+                .add(off)
+                .cast::<[Vec4; 2]>()
+        }
+    }
+}
+
 /// A ray's slab test against a node's eight boxes, one implementation per kernel; each
 /// lane is computed by the same operations in the same order (pbrt's conservative test),
 /// so every kernel gives the same entry distances and hits bit for bit.
@@ -116,8 +147,7 @@ impl Slabs for Slabs4 {
         Slabs4 {
             o: [o.x, o.y, o.z].map(Vec4::splat),
             inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
-            // Masked to one bit, so the plane indices are provably in range.
-            near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+            near: near_planes(neg),
         }
     }
 
@@ -138,13 +168,14 @@ impl Slabs4 {
         let mut mask = 0;
         let mut t = [0.0; WIDTH];
         for h in 0..2 {
-            let t_near = ((n.b[nx][h] - o[0]) * inv[0])
-                .max((n.b[ny][h] - o[1]) * inv[1])
-                .max((n.b[nz][h] - o[2]) * inv[2])
+            let f = PLANE_BYTES;
+            let t_near = ((n.plane(nx)[h] - o[0]) * inv[0])
+                .max((n.plane(ny)[h] - o[1]) * inv[1])
+                .max((n.plane(nz)[h] - o[2]) * inv[2])
                 .max(Vec4::ZERO);
-            let t_far = ((n.b[nx ^ 1][h] - o[0]) * inv[0])
-                .min((n.b[ny ^ 1][h] - o[1]) * inv[1])
-                .min((n.b[nz ^ 1][h] - o[2]) * inv[2])
+            let t_far = ((n.plane(nx ^ f)[h] - o[0]) * inv[0])
+                .min((n.plane(ny ^ f)[h] - o[1]) * inv[1])
+                .min((n.plane(nz ^ f)[h] - o[2]) * inv[2])
                 .min(Vec4::splat(t_max))
                 * Vec4::splat(WIDEN);
             mask |= t_near.cmple(t_far).bitmask() << (4 * h);
@@ -171,7 +202,7 @@ impl Slabs8 {
         use std::arch::x86_64::*;
         let [nx, ny, nz] = self.near;
         let (o, inv) = (&self.o, &self.inv);
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2; the
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2; the
         // planes are 32-byte aligned (`Node` is, and each plane is 32 bytes).
         unsafe {
             // A macro, not a closure: a closure lacks AVX and could keep the intrinsics
@@ -179,7 +210,7 @@ impl Slabs8 {
             macro_rules! slab {
                 ($p:expr, $a:expr) => {
                     _mm256_mul_ps(
-                        _mm256_sub_ps(_mm256_load_ps(n.b[$p].as_ptr().cast::<f32>()), o[$a]),
+                        _mm256_sub_ps(_mm256_load_ps(n.plane($p).as_ptr().cast::<f32>()), o[$a]),
                         inv[$a],
                     )
                 };
@@ -191,8 +222,8 @@ impl Slabs8 {
             let far = _mm256_mul_ps(
                 _mm256_min_ps(
                     _mm256_min_ps(
-                        _mm256_min_ps(slab!(nx ^ 1, 0), slab!(ny ^ 1, 1)),
-                        slab!(nz ^ 1, 2),
+                        _mm256_min_ps(slab!(nx ^ PLANE_BYTES, 0), slab!(ny ^ PLANE_BYTES, 1)),
+                        slab!(nz ^ PLANE_BYTES, 2),
                     ),
                     _mm256_set1_ps(t_max),
                 ),
@@ -208,7 +239,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         use std::arch::x86_64::_mm256_set1_ps;
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2.
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2.
         unsafe {
             Slabs8 {
                 o: [
@@ -221,7 +252,7 @@ impl Slabs for Slabs8 {
                     _mm256_set1_ps(inv.y),
                     _mm256_set1_ps(inv.z),
                 ],
-                near: [0, 1, 2].map(|a| 2 * a + (neg[a] & 1)),
+                near: near_planes(neg),
             }
         }
     }
@@ -230,7 +261,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef> {
         use std::arch::x86_64::*;
-        // SAFETY: only called from `traverse_avx2`, which runs where the CPU has AVX2;
+        // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2;
         // `flatten` fills all eight child slots of every node.
         unsafe {
             let (near, hit) = self.slab(n, t_max);
@@ -253,6 +284,27 @@ impl Slabs for Slabs8 {
     }
 }
 
+/// Defines, inside `impl Bvh`, the methods `$avx2` and `$avx512`: the `#[inline(always)]`
+/// method `$body` compiled for [`Kernel::Avx2`] and [`Kernel::Avx512`] (the one place that
+/// names their target features). Callers must check [`Kernel::is_supported`].
+macro_rules! simd_kernels {
+    ($avx2:ident, $avx512:ident: [$($generics:tt)*]
+        $body:ident::<$($targs:ty),*>($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $avx2<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$body::<$($targs),*>($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,avx512f,avx512vl,avx512bw,avx512dq")]
+        unsafe fn $avx512<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$body::<$($targs),*>($($arg),*)
+        }
+    };
+}
+pub(super) use simd_kernels;
+
 /// The instruction set a traversal is compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
@@ -260,6 +312,11 @@ pub enum Kernel {
     Baseline,
     /// AVX2 (x86-64 only, detected at run time).
     Avx2,
+    /// The AVX2 traversal compiled with AVX-512 (F, VL, BW, DQ) enabled: the same 256-bit
+    /// operations, with 32 vector registers instead of 16 (no spills of the ray's
+    /// constants around a leaf) and compares into mask registers. Wider nodes would
+    /// not fill 16 lanes (x86-64 only, detected at run time).
+    Avx512,
 }
 
 impl Kernel {
@@ -267,13 +324,15 @@ impl Kernel {
     pub fn best() -> Kernel {
         static BEST: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
         *BEST.get_or_init(|| {
-            if Kernel::Avx2.is_supported() {
-                Kernel::Avx2
-            } else {
-                Kernel::Baseline
-            }
+            Kernel::ALL
+                .into_iter()
+                .rfind(|k| k.is_supported())
+                .unwrap_or(Kernel::Baseline)
         })
     }
+
+    /// Every kernel, narrowest first.
+    pub const ALL: [Kernel; 3] = [Kernel::Baseline, Kernel::Avx2, Kernel::Avx512];
 
     /// True when this CPU can run the kernel.
     pub fn is_supported(self) -> bool {
@@ -281,17 +340,41 @@ impl Kernel {
             Kernel::Baseline => true,
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                use std::arch::is_x86_feature_detected as has;
+                has!("avx2")
+                    && has!("avx512f")
+                    && has!("avx512vl")
+                    && has!("avx512bw")
+                    && has!("avx512dq")
+            }
             #[cfg(not(target_arch = "x86_64"))]
-            Kernel::Avx2 => false,
+            Kernel::Avx2 | Kernel::Avx512 => false,
         }
     }
 
-    /// Its name, as `lagrt bench` reports it.
+    /// Its name, as `lagrt bench` reports it and `--kernel` takes it.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Baseline => "baseline",
             Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
         }
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Kernel> {
+        Kernel::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                Error::new(format!(
+                    "unknown kernel '{s}' (expected baseline, avx2 or avx512)"
+                ))
+            })
     }
 }
 
@@ -301,8 +384,6 @@ pub struct Bvh {
     pub(super) nodes: Vec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
-    /// Bounds of everything (tested before the root node).
-    pub(super) bounds: (Vec3A, Vec3A),
     /// Leaf packets in leaf order.
     pub(super) tris: Vec<Tri4>,
     /// The caller's index of each packet lane's triangle.
@@ -317,7 +398,6 @@ impl Default for Bvh {
         Bvh {
             nodes: Vec::new(),
             root: EMPTY,
-            bounds: (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
             tris: Vec::new(),
             ids: Vec::new(),
             kernel: Kernel::best(),
@@ -415,8 +495,6 @@ impl Bvh {
         if !refs.is_empty() {
             let (bounds, centroids) = extents(&refs);
             let tree = build_node(&mut refs, 0, 0, bounds, centroids);
-            let b = tree.bounds();
-            bvh.bounds = (b.lo, b.hi);
             bvh.nodes.reserve(tris.len() / 2 + 1);
             bvh.tris.reserve(refs.len() / 2 + 1);
             bvh.ids.reserve(refs.len() / 2 + 1);
@@ -483,10 +561,13 @@ impl Bvh {
             Build::Leaf { first, count, .. } => return self.emit_leaf(refs, tris, *first, *count),
             Build::Inner { children, .. } => children,
         };
-        // Gather up to eight children by opening the largest interior child.
-        let mut slots: Vec<&Build> = vec![&children[0], &children[1]];
-        while slots.len() < WIDTH {
-            let widest = slots
+        // Gather up to eight children by opening the largest interior child (in place, no
+        // allocation: a node's slots are a fixed array).
+        let mut slots: [&Build; WIDTH] = [&children[0]; WIDTH];
+        slots[1] = &children[1];
+        let mut len = 2;
+        while len < WIDTH {
+            let widest = slots[..len]
                 .iter()
                 .enumerate()
                 .filter(|(_, c)| matches!(c, Build::Inner { .. }))
@@ -496,9 +577,12 @@ impl Bvh {
             let Build::Inner { children, .. } = slots[i] else {
                 unreachable!()
             };
+            slots.copy_within(i + 1..len, i + 2);
             slots[i] = &children[0];
-            slots.insert(i + 1, &children[1]);
+            slots[i + 1] = &children[1];
+            len += 1;
         }
+        let slots = &slots[..len];
         let index = self.nodes.len();
         let mut node = Node {
             b: [0, 1, 2, 3, 4, 5].map(|i| {
@@ -535,21 +619,14 @@ impl Bvh {
             // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY>(ray, t_max, counters) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.traverse_avx512::<ANY>(ray, t_max, counters) },
             _ => self.traverse_body::<ANY, Slabs4>(ray, t_max, counters),
         }
     }
 
-    /// [`Self::traverse_body`] compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn traverse_avx2<const ANY: bool>(
-        &self,
-        ray: &Ray,
-        t_max: f32,
-        counters: &mut Counters,
-    ) -> Option<Hit> {
-        self.traverse_body::<ANY, Slabs8>(ray, t_max, counters)
-    }
+    simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool]
+        traverse_body::<ANY, Slabs8>(ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
@@ -573,19 +650,10 @@ impl Bvh {
         );
         let inv = Vec3A::ONE / d;
         let o = Vec3A::from(ray.o);
-        // pbrt's conservative slab test: widen the exit distance by its rounding error.
-        counters.box_tests += 1;
-        {
-            let (lo, hi) = self.bounds;
-            let t0 = (lo - o) * inv;
-            let t1 = (hi - o) * inv;
-            let near = t0.min(t1).max_element().max(0.0);
-            let far = t0.max(t1).min_element().min(t_max) * WIDEN;
-            if near > far {
-                return None;
-            }
-        }
-        let pre = RayPre4::new(&RayPre::new(ray));
+        // No test of the whole tree's box first: the root node's test answers for it, and
+        // most rays traced meet it. The triangle test's permutation and shear are made at
+        // the first leaf, so a ray that meets none never pays for them.
+        let mut pre: Option<RayPre4> = None;
         // The near plane per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
         let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
@@ -594,7 +662,8 @@ impl Bvh {
         let mut best_tri = u32::MAX;
         // Counted in registers, added to `counters` on the way out.
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        let mut stack = Stack::new();
+        let mut mem = StackMem::new();
+        let mut stack = Stack::new(&mut mem);
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
@@ -607,8 +676,9 @@ impl Bvh {
                         self.ids.get_unchecked(packets),
                     )
                 };
+                let pre = &*pre.get_or_insert_with(|| RayPre4::new(&RayPre::new(ray)));
                 for (tri4, id) in tris.iter().zip(ids) {
-                    if let Some((lane, t, b)) = triangle::intersect4(&pre, tri4, t_max) {
+                    if let Some((lane, t, b)) = triangle::intersect4(pre, tri4, t_max) {
                         let tri = id[lane];
                         if replaces(t, tri, t_max, best_tri) {
                             t_max = t;
@@ -646,11 +716,29 @@ impl Bvh {
 
 /// The traversal stack: subtrees still to visit with the distance at which their box is
 /// entered, as two arrays so the AVX2 kernel pushes eight children with two stores.
-/// Uninitialised: zeroing a kilobyte per ray costs more than a short traversal.
-pub(super) struct Stack {
+/// Uninitialised: zeroing a kilobyte per ray costs more than a short traversal. The arrays
+/// live in a [`StackMem`] of their own, apart from `sp`: in one object with them, `sp` could
+/// be overwritten (as far as the compiler knows) by the vector stores of a push, so it was
+/// reloaded from memory after each.
+pub(super) struct Stack<'a> {
+    mem: &'a mut StackMem,
+    sp: usize,
+}
+
+/// The memory of a [`Stack`].
+pub(super) struct StackMem {
     refs: [MaybeUninit<ChildRef>; STACK],
     ts: [MaybeUninit<f32>; STACK],
-    sp: usize,
+}
+
+impl StackMem {
+    #[inline(always)]
+    pub(super) fn new() -> StackMem {
+        StackMem {
+            refs: [const { MaybeUninit::uninit() }; STACK],
+            ts: [const { MaybeUninit::uninit() }; STACK],
+        }
+    }
 }
 
 /// The sort key of a hit child entered at `t` (never negative) in slot `lane`: the
@@ -661,20 +749,20 @@ fn order_key(t: f32, lane: usize) -> u32 {
     (t.to_bits() & !7) | lane as u32
 }
 
-impl Stack {
+impl<'a> Stack<'a> {
     #[inline(always)]
-    pub(super) fn new() -> Stack {
-        Stack {
-            refs: [const { MaybeUninit::uninit() }; STACK],
-            ts: [const { MaybeUninit::uninit() }; STACK],
-            sp: 0,
-        }
+    pub(super) fn new(mem: &'a mut StackMem) -> Stack<'a> {
+        Stack { mem, sp: 0 }
     }
 
     #[inline(always)]
     fn push(&mut self, child: ChildRef, t: f32) {
-        self.refs[self.sp].write(child);
-        self.ts[self.sp].write(t);
+        debug_assert!(self.sp < STACK);
+        // SAFETY: no traversal pushes more than `STACK` entries (see its bound).
+        unsafe {
+            self.mem.refs.get_unchecked_mut(self.sp).write(child);
+            self.mem.ts.get_unchecked_mut(self.sp).write(t);
+        }
         self.sp += 1;
     }
 
@@ -713,7 +801,7 @@ impl Stack {
         }
         self.sp -= 1;
         // SAFETY: entry sp was written just above.
-        Some(unsafe { self.refs[self.sp].assume_init() })
+        Some(unsafe { self.mem.refs.get_unchecked(self.sp).assume_init() })
     }
 
     /// [`Self::descend`] for two hit children, in slots `first < second`: visit the nearer
@@ -775,10 +863,10 @@ impl Stack {
         let ts = _mm256_permutevar8x32_ps(t, slot);
         // The stack has room for `WIDTH` entries above any reachable `sp` (see `STACK`).
         debug_assert!(self.sp + WIDTH <= STACK);
-        _mm256_storeu_si256(self.refs.as_mut_ptr().add(self.sp).cast(), refs);
-        _mm256_storeu_ps(self.ts.as_mut_ptr().add(self.sp).cast(), ts);
+        _mm256_storeu_si256(self.mem.refs.as_mut_ptr().add(self.sp).cast(), refs);
+        _mm256_storeu_ps(self.mem.ts.as_mut_ptr().add(self.sp).cast(), ts);
         self.sp += count - 1;
-        self.refs[self.sp].assume_init()
+        self.mem.refs.get_unchecked(self.sp).assume_init()
     }
 
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
@@ -787,9 +875,9 @@ impl Stack {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
-            let t_entry = unsafe { self.ts[self.sp].assume_init() };
+            let t_entry = unsafe { self.mem.ts.get_unchecked(self.sp).assume_init() };
             if t_entry <= t_max {
-                return Some(unsafe { self.refs[self.sp].assume_init() });
+                return Some(unsafe { self.mem.refs.get_unchecked(self.sp).assume_init() });
             }
         }
         None
@@ -948,12 +1036,33 @@ struct Split {
     right: Box3,
 }
 
-/// The best binned SAH split over all three axes.
+/// The best split's axis, bin and cost while the sweeps run (its boxes are gathered once
+/// at the end, not copied at every improvement).
+#[derive(Clone, Copy)]
+struct Candidate {
+    axis: usize,
+    bin: usize,
+    cost: f32,
+}
+
+/// The best binned SAH split over all three axes, in bin arrays no larger than the node's
+/// bin count needs: setting up sixteen empty bins per axis cost a small node more than
+/// binning its triangles.
 fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
+    match bins_for(refs.len()) {
+        ..=4 => best_split_in::<4>(refs, centroids, area),
+        5..=8 => best_split_in::<8>(refs, centroids, area),
+        _ => best_split_in::<BINS>(refs, centroids, area),
+    }
+}
+
+/// [`best_split`] with arrays of `N` bins, at least [`bins_for`] the node.
+fn best_split_in<const N: usize>(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
     let nb = bins_for(refs.len());
+    debug_assert!(nb <= N);
     let (lo, scale) = bin_params(centroids, nb);
-    let mut bounds = [[Box3::EMPTY; BINS]; 3];
-    let mut counts = [[0u32; BINS]; 3];
+    let mut bounds = [[Box3::EMPTY; N]; 3];
+    let mut counts = [[0u32; N]; 3];
     for r in refs {
         let k = bins_of(r.centroid2(), lo, scale, nb);
         for axis in 0..3 {
@@ -962,7 +1071,7 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             counts[axis][b] += 1;
         }
     }
-    let mut best: Option<Split> = None;
+    let mut best: Option<Candidate> = None;
     let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
     for axis in 0..3 {
         if scale[axis] == 0.0 {
@@ -970,13 +1079,11 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
         }
         let (bounds, counts) = (&bounds[axis], &counts[axis]);
         // Sweep from the right to get each suffix's area times count.
-        let mut right = [0f32; BINS];
-        let mut right_box = [Box3::EMPTY; BINS];
+        let mut right = [0f32; N];
         let (mut acc, mut count) = (Box3::EMPTY, 0u32);
         for i in (1..nb).rev() {
             acc = acc.union(bounds[i]);
             count += counts[i];
-            right_box[i] = acc;
             right[i] = if count == 0 {
                 f32::NAN
             } else {
@@ -990,17 +1097,20 @@ fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
             // NaN (an empty right side) never compares less.
             let cost = TRAVERSAL_COST + (acc.area() * packets(count) + right[i + 1]) * inv_area;
             if count > 0 && best.is_none_or(|b| cost < b.cost) {
-                best = Some(Split {
-                    axis,
-                    bin: i,
-                    cost,
-                    left: acc,
-                    right: right_box[i + 1],
-                });
+                best = Some(Candidate { axis, bin: i, cost });
             }
         }
     }
-    best
+    best.map(|Candidate { axis, bin, cost }| {
+        let side = |bins: &[Box3]| bins.iter().fold(Box3::EMPTY, |a, &b| a.union(b));
+        Split {
+            axis,
+            bin,
+            cost,
+            left: side(&bounds[axis][..=bin]),
+            right: side(&bounds[axis][bin + 1..nb]),
+        }
+    })
 }
 
 /// Move the elements satisfying `left` to the front; returns how many there are and the
@@ -1050,7 +1160,7 @@ mod tests {
         let b = mesh.view_bounds();
         let rays = crate::accel::bench::rays(crate::accel::bench::RayKind::Incoherent, &b, 64, 32);
         let mut bvh = Bvh::build(&tris);
-        let kernels: Vec<Kernel> = [Kernel::Baseline, Kernel::Avx2]
+        let kernels: Vec<Kernel> = Kernel::ALL
             .into_iter()
             .filter(|k| k.is_supported())
             .collect();
@@ -1103,7 +1213,8 @@ mod tests {
                     1 => f32::from_bits(1.0f32.to_bits() + (rng.next_u64() % 12) as u32),
                     _ => (rng.next_u64() % 3) as f32,
                 });
-                let (mut a, mut b) = (Stack::new(), Stack::new());
+                let (mut ma, mut mb) = (StackMem::new(), StackMem::new());
+                let (mut a, mut b) = (Stack::new(&mut ma), Stack::new(&mut mb));
                 let next_a = a.descend(&node, mask, t);
                 // SAFETY: AVX2 was detected above.
                 let next_b = unsafe {
@@ -1119,7 +1230,8 @@ mod tests {
                 assert_eq!(next_a, Some(next_b), "{mask:b} {t:?}");
                 assert_eq!(a.sp, b.sp);
                 while let Some(x) = a.pop(f32::INFINITY) {
-                    let (ta, tb) = unsafe { (a.ts[a.sp].assume_init(), b.ts[a.sp].assume_init()) };
+                    let (ta, tb) =
+                        unsafe { (a.mem.ts[a.sp].assume_init(), b.mem.ts[a.sp].assume_init()) };
                     assert_eq!(
                         (x, ta),
                         (b.pop(f32::INFINITY).unwrap(), tb),

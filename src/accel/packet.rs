@@ -8,7 +8,9 @@
 
 use glam::{Vec3A, Vec4};
 
-use super::bvh::{leaf_packets, Bvh, Kernel, Stack, EMPTY, LEAF_BIT, WIDEN, WIDTH};
+use super::bvh::{
+    leaf_packets, simd_kernels, Bvh, Kernel, Stack, StackMem, EMPTY, LEAF_BIT, WIDEN, WIDTH,
+};
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
@@ -69,23 +71,19 @@ impl Bvh {
             // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.packet_avx2(rays, &frame, t_max, hits, counters) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.packet_avx512(rays, &frame, t_max, hits, counters) },
             _ => self.packet_body(rays, &frame, t_max, hits, counters),
         }
     }
 
-    /// [`Self::packet_body`] compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn packet_avx2(
-        &self,
+    simd_kernels!(packet_avx2, packet_avx512: [] packet_body::<>(
         rays: &[Ray],
         frame: &Frame,
         t_max: f32,
         hits: &mut [Option<Hit>],
-        counters: &mut Counters,
-    ) {
-        self.packet_body(rays, frame, t_max, hits, counters)
-    }
+        counters: &mut Counters
+    ));
 
     /// The packet traversal. Counts one box test per child slot per node visit (the
     /// packet's interval test) and one triangle test per ray and triangle.
@@ -118,7 +116,8 @@ impl Bvh {
         let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
         let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        let mut stack = Stack::new();
+        let mut mem = StackMem::new();
+        let mut stack = Stack::new(&mut mem);
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
@@ -196,7 +195,7 @@ mod tests {
         let coherent = bench::rays(RayKind::Coherent, &mesh.view_bounds(), w, h);
         let incoherent = bench::rays(RayKind::Incoherent, &mesh.view_bounds(), 16, 16);
         let mut shared = 0;
-        for kernel in [Kernel::Baseline, Kernel::Avx2] {
+        for kernel in Kernel::ALL {
             if !kernel.is_supported() {
                 continue;
             }
