@@ -9,6 +9,7 @@ pub mod bvh;
 pub mod offset;
 pub mod packet;
 pub mod patch;
+pub mod patch_bvh;
 pub mod patch_conic;
 pub mod triangle;
 

@@ -35,7 +35,7 @@
 //! touching a patch twice finds both roots (in different cells, or on the two lines of the
 //! pencil) and keeps the closer. Both paths accept a root by the same residual bound in
 //! `(x, y)`, so [`hit_error`] bounds the hit point of either for the ray offsets. The
-//! BVH over the patches bounds each by its exact box ([`patch_bounds`]: corners, the
+//! BVH over the patches ([`super::patch_bvh`]) bounds each by its exact box ([`patch_bounds`]: corners, the
 //! extremes of the edge curves and the interior critical point), tighter than the net's.
 //!
 //! Watertightness: a root is accepted a little outside the patch ([`DOMAIN_MARGIN`], then
@@ -52,6 +52,7 @@ use std::mem::MaybeUninit;
 
 use glam::{Mat3A, Vec2, Vec3, Vec3A};
 
+pub use super::patch_bvh::PatchBvh;
 use super::patch_conic::{self, Roots};
 use super::{Counters, Ray};
 use crate::geometry::{gamma, Aabb};
@@ -72,10 +73,6 @@ const DOMAIN_MARGIN: f32 = 8.0;
 const NEWTON_STEPS: usize = 8;
 /// Residual of Newton's method, relative to the net's distance from the ray origin.
 const RELATIVE_TOLERANCE: f32 = 2e-6;
-/// Most patches a BVH leaf holds.
-const MAX_LEAF: usize = 4;
-/// Centroid bins the BVH build weighs its splits over.
-const SAH_BINS: usize = 12;
 
 /// The point of the patch at barycentrics `w`.
 #[inline]
@@ -211,7 +208,6 @@ pub struct RayFrame {
     ez_length: f32,
     /// The origin's largest coordinate magnitude.
     o_max: f32,
-    inv_d: Vec3A,
     o_a: Vec3A,
 }
 
@@ -224,7 +220,6 @@ impl RayFrame {
             to_frame: Mat3A::from_cols(ex.into(), ey.into(), ez.into()).transpose(),
             ez_length: ez.length(),
             o_max: ray.o.abs().max_element(),
-            inv_d: Vec3A::from(ray.d).recip(),
             o_a: Vec3A::from(ray.o),
         }
     }
@@ -242,16 +237,6 @@ impl RayFrame {
             *o = (self.to_frame * q).into();
         }
         (out, r.max_element())
-    }
-
-    /// The entry distance of the ray into the box `lo..hi` if it enters before `t_max`.
-    #[inline]
-    fn slab(&self, lo: Vec3A, hi: Vec3A, t_max: f32) -> Option<f32> {
-        let t0 = (lo - self.o_a) * self.inv_d;
-        let t1 = (hi - self.o_a) * self.inv_d;
-        let near = t0.min(t1).max_element().max(0.0);
-        let far = t0.max(t1).min_element() * (1.0 + 2.0 * gamma(3));
-        (near <= far && near < t_max).then_some(near)
     }
 }
 
@@ -621,261 +606,6 @@ pub fn hit_error(net: &Net, w: Vec3) -> Vec3 {
     let b = bounds(net);
     let scale = b.min.abs().max(b.max.abs()).max(b.extent()).max_element();
     eval_error(net, w) + Vec3::splat(4.0 * RELATIVE_TOLERANCE * scale)
-}
-
-/// A BVH node: interior nodes have `count == 0`, the left child next in the array and the
-/// right child at `index`; leaves hold `count` patches from `index` in the id list.
-#[derive(Debug, Clone, Copy)]
-struct Node {
-    lo: Vec3A,
-    hi: Vec3A,
-    index: u32,
-    count: u32,
-}
-
-/// A BVH over patches, split by the surface area heuristic over [`SAH_BINS`] bins of the
-/// widest centroid axis (at the median where the centroids share one bin). It holds node
-/// boxes, patch ids and each patch's own box (in id-list order: a leaf tests them before
-/// moving a net into the ray's frame, which costs several box tests); the nets stay with
-/// their owner and are passed to each query.
-#[derive(Debug, Clone, Default)]
-pub struct PatchBvh {
-    nodes: Vec<Node>,
-    ids: Vec<u32>,
-    boxes: Vec<(Vec3A, Vec3A)>,
-}
-
-/// Half the surface area of a box (0 for an empty one).
-#[inline]
-fn half_area((lo, hi): (Vec3A, Vec3A)) -> f32 {
-    let e = (hi - lo).max(Vec3A::ZERO);
-    e.x * e.y + e.y * e.z + e.z * e.x
-}
-
-/// Partition `ids` at the bin boundary of least surface area heuristic cost along `axis`,
-/// whose doubled centroids span `c0..c1`: the left part first, its length returned.
-/// `None` when every centroid falls in one bin.
-fn sah_partition(
-    boxes: &[(Vec3A, Vec3A)],
-    ids: &mut [u32],
-    axis: usize,
-    c0: f32,
-    c1: f32,
-) -> Option<usize> {
-    let width = c1 - c0;
-    if width.is_nan() || width <= 0.0 {
-        return None;
-    }
-    let bin = |i: u32| {
-        let (a, b) = boxes[i as usize];
-        ((((a + b)[axis] - c0) / width * SAH_BINS as f32) as usize).min(SAH_BINS - 1)
-    };
-    let empty = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-    let union = |x: (Vec3A, Vec3A), y: (Vec3A, Vec3A)| (x.0.min(y.0), x.1.max(y.1));
-    let mut count = [0usize; SAH_BINS];
-    let mut bins = [empty; SAH_BINS];
-    for &i in ids.iter() {
-        let k = bin(i);
-        count[k] += 1;
-        bins[k] = union(bins[k], boxes[i as usize]);
-    }
-    // The right side of each boundary k (bins k..), swept from the right.
-    let mut right = [(0f32, 0usize); SAH_BINS];
-    let (mut acc, mut n) = (empty, 0);
-    for k in (1..SAH_BINS).rev() {
-        acc = union(acc, bins[k]);
-        n += count[k];
-        right[k] = (half_area(acc), n);
-    }
-    let (mut acc, mut n) = (empty, 0);
-    let mut best: Option<(f32, usize)> = None;
-    for k in 1..SAH_BINS {
-        acc = union(acc, bins[k - 1]);
-        n += count[k - 1];
-        let (right_area, right_n) = right[k];
-        if n == 0 || right_n == 0 {
-            continue;
-        }
-        let cost = half_area(acc) * n as f32 + right_area * right_n as f32;
-        if best.is_none_or(|(c, _)| cost < c) {
-            best = Some((cost, k));
-        }
-    }
-    let (_, split) = best?;
-    let mut left = 0;
-    for j in 0..ids.len() {
-        if bin(ids[j]) < split {
-            ids.swap(left, j);
-            left += 1;
-        }
-    }
-    Some(left)
-}
-
-impl PatchBvh {
-    /// The BVH of `nets`.
-    pub fn build(nets: &[Net]) -> PatchBvh {
-        Self::build_with_leaf(nets, MAX_LEAF)
-    }
-
-    /// One leaf holding every patch: each ray is tested against every patch, as the
-    /// paper's brute-force renderer does with triangles.
-    pub fn brute_force(nets: &[Net]) -> PatchBvh {
-        Self::build_with_leaf(nets, nets.len().max(1))
-    }
-
-    fn build_with_leaf(nets: &[Net], leaf: usize) -> PatchBvh {
-        let boxes: Vec<(Vec3A, Vec3A)> = nets
-            .iter()
-            .map(|n| {
-                let b = patch_bounds(n);
-                // Padded by the rounding of the box test.
-                let pad = Vec3A::from((b.min.abs().max(b.max.abs())) * gamma(4));
-                (Vec3A::from(b.min) - pad, Vec3A::from(b.max) + pad)
-            })
-            .collect();
-        let mut bvh = PatchBvh {
-            nodes: Vec::with_capacity(2 * nets.len() / leaf.max(1) + 1),
-            ids: (0..nets.len() as u32).collect(),
-            boxes: Vec::new(),
-        };
-        if !nets.is_empty() {
-            let mut ids = std::mem::take(&mut bvh.ids);
-            bvh.split(&boxes, &mut ids, 0, leaf);
-            bvh.ids = ids;
-        }
-        bvh.boxes = bvh.ids.iter().map(|&i| boxes[i as usize]).collect();
-        bvh
-    }
-
-    /// Build the subtree of `ids` (which start at `first` in the id list).
-    fn split(&mut self, boxes: &[(Vec3A, Vec3A)], ids: &mut [u32], first: usize, leaf: usize) {
-        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-        let (mut clo, mut chi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-        for &i in ids.iter() {
-            let (a, b) = boxes[i as usize];
-            lo = lo.min(a);
-            hi = hi.max(b);
-            clo = clo.min(a + b);
-            chi = chi.max(a + b);
-        }
-        let node = self.nodes.len();
-        self.nodes.push(Node {
-            lo,
-            hi,
-            index: first as u32,
-            count: ids.len() as u32,
-        });
-        if ids.len() <= leaf {
-            return;
-        }
-        let e = chi - clo;
-        let axis = if e.x >= e.y && e.x >= e.z {
-            0
-        } else if e.y >= e.z {
-            1
-        } else {
-            2
-        };
-        let mid = sah_partition(boxes, ids, axis, clo[axis], chi[axis]).unwrap_or_else(|| {
-            let mid = ids.len() / 2;
-            ids.select_nth_unstable_by(mid, |&a, &b| {
-                let (a, b) = (boxes[a as usize], boxes[b as usize]);
-                (a.0 + a.1)[axis].total_cmp(&(b.0 + b.1)[axis])
-            });
-            mid
-        });
-        let (left, right) = ids.split_at_mut(mid);
-        self.split(boxes, left, first, leaf);
-        let right_node = self.nodes.len() as u32;
-        self.split(boxes, right, first + mid, leaf);
-        self.nodes[node].index = right_node;
-        self.nodes[node].count = 0;
-    }
-
-    /// The closest hit with `0 < t < t_max` on the patches `nets` (the ones the BVH was
-    /// built over).
-    pub fn intersect(
-        &self,
-        nets: &[Net],
-        ray: &Ray,
-        t_max: f32,
-        c: &mut Counters,
-    ) -> Option<PatchHit> {
-        let mut best = None;
-        self.traverse(ray, t_max, c, |frame, id, t_max, c| {
-            let (t, b) = intersect_patch(frame, &nets[id as usize], t_max, false, c)?;
-            best = Some(PatchHit { t, patch: id, b });
-            Some(t)
-        });
-        best
-    }
-
-    /// True when any of `nets` is hit with `0 < t < t_max`.
-    pub fn occluded(&self, nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
-        let mut hit = false;
-        self.traverse(ray, t_max, c, |frame, id, t_max, c| {
-            intersect_patch(frame, &nets[id as usize], t_max, true, c)?;
-            hit = true;
-            Some(0.0)
-        });
-        hit
-    }
-
-    /// Visit the patches whose boxes the ray enters before `t_max`, nearest node first.
-    /// `test` returns the new `t_max` on a hit (0 ends the walk).
-    fn traverse(
-        &self,
-        ray: &Ray,
-        mut t_max: f32,
-        c: &mut Counters,
-        mut test: impl FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32>,
-    ) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        let frame = RayFrame::new(ray);
-        let mut stack = [0u32; 64];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            c.box_tests += 1;
-            if frame.slab(node.lo, node.hi, t_max).is_none() {
-                continue;
-            }
-            if node.count > 0 {
-                let leaf = node.index as usize..(node.index + node.count) as usize;
-                for (&id, &(lo, hi)) in self.ids[leaf.clone()].iter().zip(&self.boxes[leaf]) {
-                    c.box_tests += 1;
-                    if frame.slab(lo, hi, t_max).is_none() {
-                        continue;
-                    }
-                    if let Some(t) = test(&frame, id, t_max, c) {
-                        t_max = t;
-                        if t_max <= 0.0 {
-                            return;
-                        }
-                    }
-                }
-                continue;
-            }
-            // Nearest child first: push the far one below it.
-            let (left, right) = (stack[top] + 1, node.index);
-            let dl = self.nodes[left as usize];
-            let dr = self.nodes[right as usize];
-            let near_left = (dl.lo + dl.hi - 2.0 * frame.o_a).dot(Vec3A::from(ray.d))
-                <= (dr.lo + dr.hi - 2.0 * frame.o_a).dot(Vec3A::from(ray.d));
-            let (first, second) = if near_left {
-                (left, right)
-            } else {
-                (right, left)
-            };
-            stack[top] = second;
-            stack[top + 1] = first;
-            top += 2;
-        }
-    }
 }
 
 #[cfg(test)]
