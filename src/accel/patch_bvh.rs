@@ -165,7 +165,8 @@ fn build_binary(
     } else {
         2
     };
-    let sah = (depth < SAH_DEPTH)
+    // A node of at most `WIDTH` patches becomes one 4-wide node whatever its split.
+    let sah = (depth < SAH_DEPTH && ids.len() > WIDTH)
         .then(|| sah_partition(boxes, ids, axis, clo[axis], chi[axis]))
         .flatten();
     let mid = sah.unwrap_or_else(|| {
@@ -270,9 +271,10 @@ impl PatchBvh {
             return PATCH_BIT | arena[at].patch;
         };
         // Gather up to four children by opening the largest inner child.
-        let mut slots: Vec<usize> = kids.to_vec();
-        while slots.len() < WIDTH {
-            let widest = slots
+        let mut slots = [kids[0], kids[1], 0, 0];
+        let mut len = 2;
+        while len < WIDTH {
+            let widest = slots[..len]
                 .iter()
                 .enumerate()
                 .filter(|(_, &s)| arena[s].kids.is_some())
@@ -283,9 +285,12 @@ impl PatchBvh {
                 .map(|(i, _)| i);
             let Some(i) = widest else { break };
             let [l, r] = arena[slots[i]].kids.expect("an inner node");
+            slots.copy_within(i + 1..len, i + 2);
             slots[i] = l;
-            slots.insert(i + 1, r);
+            slots[i + 1] = r;
+            len += 1;
         }
+        let slots = &slots[..len];
         let index = self.nodes.len();
         let mut node = Node {
             b: [0, 1, 2, 3, 4, 5].map(|i| {

@@ -263,21 +263,23 @@ fn residual(x: &DMat3, y: &DMat3, uv: DVec2) -> (DVec2, DVec2, DVec2) {
 /// the root is within [`POLISH_REACH`] of the start.
 fn polish(x: &DMat3, y: &DMat3, w: DVec3, tol: f64) -> Option<DVec2> {
     let start = DVec2::new(w.y, w.z);
+    let accept = |f: DVec2, uv: DVec2| {
+        let ok = f.x.abs() <= tol && f.y.abs() <= tol && (uv - start).length() <= POLISH_REACH;
+        ok.then_some(uv)
+    };
     let mut uv = start;
     for _ in 0..POLISH_STEPS {
         let (f, du, dv) = residual(x, y, uv);
-        if f.x.abs() <= tol * 1e-3 && f.y.abs() <= tol * 1e-3 {
-            break;
-        }
         let det = du.x * dv.y - du.y * dv.x;
-        if det == 0.0 || !det.is_finite() {
-            break;
+        let converged = f.x.abs() <= tol * 1e-3 && f.y.abs() <= tol * 1e-3;
+        if converged || det == 0.0 || !det.is_finite() {
+            // The residual at `uv` is `f`: no need to evaluate it again.
+            return accept(f, uv);
         }
         uv -= DVec2::new(f.x * dv.y - f.y * dv.x, du.x * f.y - du.y * f.x) / det;
     }
     let (f, _, _) = residual(x, y, uv);
-    let ok = f.x.abs() <= tol && f.y.abs() <= tol && (uv - start).length() <= POLISH_REACH;
-    ok.then_some(uv)
+    accept(f, uv)
 }
 
 /// Every root of the ray (the frame's `z` axis) with the patch `local` (its net in the
