@@ -32,6 +32,8 @@ const SAH_DEPTH: usize = 48;
 const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 33) + 1;
 /// pbrt's conservative slab test: the exit distance is widened by its rounding error.
 const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+/// Patches an any-hit query puts off at most (see [`PatchBvh::traverse`]).
+const DEFERRED: usize = 8;
 /// A child reference with this bit set is a patch (its index in the low bits), else a node.
 const PATCH_BIT: u32 = 1 << 31;
 
@@ -346,6 +348,12 @@ impl PatchBvh {
     /// Visit the patches whose boxes the ray enters before `t_max` (closest-hit: nearest
     /// first; `ANY`: in tree order). `test` returns the new `t_max` on a hit (0 ends the
     /// walk).
+    ///
+    /// Any-hit puts off the patches whose box holds the ray's origin (entered at 0) until
+    /// the rest are tested: a shadow ray starts on the patch it leaves, whose only root near
+    /// the origin is the point left (rejected, but only after the whole patch test), so an
+    /// occluded ray usually ends at a farther patch first. The answer is the same: every
+    /// patch is still tested unless a hit ends the walk.
     #[inline(always)]
     fn traverse<const ANY: bool>(
         &self,
@@ -367,6 +375,10 @@ impl PatchBvh {
             return;
         }
         let Some(mut cur) = self.root else { return };
+        // The distance at which the ray enters `cur`'s box.
+        let mut cur_t = 0.0;
+        let mut deferred = [0u32; DEFERRED];
+        let mut deferred_len = 0;
         let slabs = Slabs::new(ray);
         // Uninitialised: entries below `sp` were written.
         let mut stack = [const { MaybeUninit::<(u32, f32)>::uninit() }; STACK];
@@ -374,7 +386,11 @@ impl PatchBvh {
         let mut box_tests = 0;
         loop {
             if cur & PATCH_BIT != 0 {
-                if let Some(t) = test(&frame, cur & !PATCH_BIT, t_max, c) {
+                let id = cur & !PATCH_BIT;
+                if ANY && cur_t == 0.0 && deferred_len < DEFERRED {
+                    deferred[deferred_len] = id;
+                    deferred_len += 1;
+                } else if let Some(t) = test(&frame, id, t_max, c) {
                     t_max = t;
                     if t_max <= 0.0 {
                         break;
@@ -387,7 +403,8 @@ impl PatchBvh {
                 if mask != 0 {
                     let t = t.to_array();
                     if mask & (mask - 1) == 0 {
-                        cur = n.child[mask.trailing_zeros() as usize];
+                        let k = mask.trailing_zeros() as usize;
+                        (cur, cur_t) = (n.child[k], t[k]);
                         continue;
                     }
                     if ANY {
@@ -400,7 +417,7 @@ impl PatchBvh {
                             stack[sp].write((n.child[k], t[k]));
                             sp += 1;
                         }
-                        cur = n.child[first];
+                        (cur, cur_t) = (n.child[first], t[first]);
                         continue;
                     }
                     // Two to four hit children, sorted farthest first (ties: the later
@@ -422,7 +439,7 @@ impl PatchBvh {
                         stack[sp].write(h);
                         sp += 1;
                     }
-                    cur = hits[count - 1].0;
+                    (cur, cur_t) = hits[count - 1];
                     continue;
                 }
             }
@@ -433,16 +450,24 @@ impl PatchBvh {
                 // SAFETY: entries below the old `sp` were written.
                 let (r, t) = unsafe { stack[sp].assume_init() };
                 if t <= t_max * WIDEN {
-                    next = Some(r);
+                    next = Some((r, t));
                     break;
                 }
             }
             match next {
-                Some(r) => cur = r,
+                Some(r) => (cur, cur_t) = r,
                 None => break,
             }
         }
         c.box_tests += box_tests;
+        // No hit yet (a hit sets `t_max` to 0): the patches put off.
+        if ANY && t_max > 0.0 {
+            for &id in &deferred[..deferred_len] {
+                if test(&frame, id, t_max, c).is_some() {
+                    break;
+                }
+            }
+        }
     }
 }
 
@@ -500,5 +525,42 @@ mod tests {
             assert!(bvh.occluded(&nets, &ray, f32::INFINITY, &mut c));
             assert!(!bvh.occluded(&nets, &ray, 0.99, &mut c));
         }
+    }
+
+    /// Any-hit tests the patch whose box holds the ray's origin last, and still finds a hit
+    /// on it when nothing else is hit.
+    #[test]
+    fn any_hit_puts_off_the_patch_the_ray_starts_in() {
+        // A dome over the unit triangle (0.2 high at the middle), and a flat patch far
+        // above it.
+        let dome = [
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            Vec3::new(0.5, 0.0, 0.2),
+            Vec3::new(0.5, 0.5, 0.2),
+            Vec3::new(0.0, 0.5, 0.2),
+        ];
+        let lid = dome.map(|p| Vec3::new(p.x - 0.1, p.y - 0.1, 5.0));
+        let up = |o: Vec3| Ray { o, d: Vec3::Z };
+        let inside = Vec3::new(0.25, 0.25, 0.01);
+        // Both: the lid ends the walk, the dome is never tested.
+        let both = [dome, lid];
+        let bvh = PatchBvh::build(&both);
+        let mut c = Counters::default();
+        assert!(bvh.occluded(&both, &up(inside), f32::INFINITY, &mut c));
+        assert_eq!(c.triangle_tests, 1);
+        // The dome alone: put off, then tested, and hit from below.
+        let alone = [dome];
+        let bvh = PatchBvh::build(&alone);
+        let mut c = Counters::default();
+        assert!(bvh.occluded(&alone, &up(inside), f32::INFINITY, &mut c));
+        assert_eq!(c.triangle_tests, 1);
+        // Stopped short of the dome, or starting above it: no hit.
+        assert!(!bvh.occluded(&alone, &up(inside), 0.05, &mut c));
+        assert!(!bvh.occluded(&alone, &up(Vec3::new(0.25, 0.25, 0.19)), 1.0, &mut c));
+        // Closest-hit agrees.
+        let hit = bvh.intersect(&alone, &up(inside), f32::INFINITY, &mut c);
+        assert!(hit.is_some_and(|h| h.t > 0.05 && h.t < 0.2));
     }
 }
