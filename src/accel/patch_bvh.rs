@@ -476,22 +476,33 @@ mod tests {
     use super::*;
     use glam::Vec3;
 
+    /// The net of the right triangle at `o` with legs `s` along x and y, its edge points
+    /// lifted by `lift` along z (a dome; flat at 0).
+    fn lifted(o: Vec3, s: f32, lift: f32) -> Net {
+        let [a, b, c] = [o, o + Vec3::X * s, o + Vec3::Y * s];
+        let up = Vec3::Z * lift;
+        [
+            a,
+            b,
+            c,
+            (a + b) * 0.5 + up,
+            (b + c) * 0.5 + up,
+            (c + a) * 0.5 + up,
+        ]
+    }
+
     /// Every patch is reached from the root exactly once, and found by a ray through it,
     /// on patches along a line at geometrically growing distances (an unbalanced tree).
     #[test]
     fn the_tree_holds_every_patch_once() {
-        let flat = |o: Vec3, s: f32| {
-            [
-                o,
-                o + Vec3::X * s,
-                o + Vec3::Y * s,
-                o + Vec3::X * (0.5 * s),
-                o + (Vec3::X + Vec3::Y) * (0.5 * s),
-                o + Vec3::Y * (0.5 * s),
-            ]
-        };
         let nets: Vec<Net> = (0..200)
-            .map(|k| flat(Vec3::new(1.2f32.powi(k % 60), (k / 60) as f32, 0.0), 0.5))
+            .map(|k| {
+                lifted(
+                    Vec3::new(1.2f32.powi(k % 60), (k / 60) as f32, 0.0),
+                    0.5,
+                    0.0,
+                )
+            })
             .collect();
         let bvh = PatchBvh::build(&nets);
         let mut seen = vec![0; nets.len()];
@@ -531,17 +542,10 @@ mod tests {
     /// on it when nothing else is hit.
     #[test]
     fn any_hit_puts_off_the_patch_the_ray_starts_in() {
-        // A dome over the unit triangle (0.2 high at the middle), and a flat patch far
+        // A dome over the unit triangle (0.125 high where the ray rises), and a flat patch far
         // above it.
-        let dome = [
-            Vec3::ZERO,
-            Vec3::X,
-            Vec3::Y,
-            Vec3::new(0.5, 0.0, 0.2),
-            Vec3::new(0.5, 0.5, 0.2),
-            Vec3::new(0.0, 0.5, 0.2),
-        ];
-        let lid = dome.map(|p| Vec3::new(p.x - 0.1, p.y - 0.1, 5.0));
+        let dome = lifted(Vec3::ZERO, 1.0, 0.2);
+        let lid = lifted(Vec3::new(-0.1, -0.1, 5.0), 1.0, 0.0);
         let up = |o: Vec3| Ray { o, d: Vec3::Z };
         let inside = Vec3::new(0.25, 0.25, 0.01);
         // Both: the lid ends the walk, the dome is never tested.
