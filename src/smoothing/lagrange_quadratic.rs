@@ -24,22 +24,16 @@
 //!   back along `pn` -> `average` -> `faces`, and where even the face normals cancel each
 //!   triangle on the edge uses its own face normal there. An interpolated normal that
 //!   vanishes falls back to the face normal. Results are always unit and finite.
-//! - Memory and speed: everything a hit reads sits in one 96-byte record per triangle
-//!   ([`TriangleNormals`]), so a hit makes one indexed load and takes no fallback branch:
-//!   the three corner normals (a cancelled vertex normal already replaced by the face
-//!   normal), the three mid-edge normals quantised to 16-bit snorm components
-//!   ([`encode_normal`]: angular error under 0.002 degrees, far below the method's
-//!   accuracy), and each corner's heights of the other two over its tangent plane, for the
-//!   shadow-terminator point. Decoding is an integer-to-float conversion: the snorm scale
-//!   is folded into the P2 mid-edge weights, and the normalisation of the interpolated
-//!   normal absorbs the quantised normals' length error (under 3e-5). O(1) per hit, no
-//!   search.
-//! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's
-//!   ([`terminator_point`](super::phong::terminator_point)), computed from the stored
-//!   heights: the flat hit point is `sum_j b_j c_j`, so its height over corner k's tangent
-//!   plane is `sum_j b_j (c_j - c_k).n_k`, two products instead of loading the corners.
+//! - Memory and speed: the mid-edge normals are computed once per edge and copied into
+//!   each triangle, quantised to three 16-bit snorm components each ([`encode_normal`]:
+//!   18 bytes per triangle beyond phong's vertex normals, angular error under 0.002 degrees,
+//!   far below the method's accuracy), so a hit reads them in one place with no
+//!   indirection or branch. Decoding is an integer-to-float conversion: the snorm scale is
+//!   folded into the P2 mid-edge weights, and the normalisation of the interpolated normal
+//!   absorbs the quantised normals' length error (under 3e-5). O(1) per hit, no search.
+//! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's.
 
-use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4, Vec4Swizzles};
+use glam::Vec3;
 
 use super::phong::{normalize_or_else, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
@@ -47,111 +41,15 @@ use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
 use crate::method::{MidEdgeRule, NormalWeight};
 
-/// Vertex normals, and per triangle what a hit on it reads.
+/// Vertex normals, one mid-edge normal per edge and each triangle's three edges.
 #[derive(Debug, Clone)]
 pub struct LagrangeQuadraticField {
     /// The vertex normals (and the phong corner-normal fallback).
     pub phong: PhongField,
-    /// One record per triangle of the mesh.
-    pub triangles: Vec<TriangleNormals>,
-}
-
-/// The P2 nodes of one triangle and its terminator heights: everything a hit reads, in one
-/// place.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TriangleNormals {
-    /// Unit corner normals ([`PhongField::corner_normals`]: a cancelled vertex normal is
-    /// the face normal here), in SIMD registers' layout for the per-hit sums.
-    pub corners: [Vec3A; 3],
-    /// The unit mid-edge normals of the edges from corner 0 to 1, 1 to 2 and 2 to 0,
-    /// [`encode_normal`]d: the same value in every triangle on an edge, except where the
-    /// face normals across it cancel and each triangle keeps its own.
-    pub mid_edges: [QNormal; 3],
-    /// `to_next[k] = (c_{k+1} - c_k).n_k` and `to_previous[k] = (c_{k+2} - c_k).n_k`:
-    /// the other two corners' heights over corner `k`'s tangent plane (corner indices
-    /// mod 3).
-    pub to_next: [f32; 3],
-    pub to_previous: [f32; 3],
-}
-
-// The size the module documentation states.
-const _: () = assert!(std::mem::size_of::<TriangleNormals>() == 96);
-
-impl TriangleNormals {
-    /// The record of the triangle with corners `p`, vertex normals `n` (zero where they
-    /// cancel) and face normal `face`, and which of its mid-edge normals need the faces
-    /// on the edge (they are left as `+Z` for the caller to fill in).
-    ///
-    /// The three edges are computed side by side in the lanes of [`Lanes`], by the
-    /// operations of [`from_end_points`] in the same order, so each mid-edge normal has
-    /// its bits. Both triangles on an edge get them too, though they walk it in opposite
-    /// directions: the edge vector is negated exactly, and the PN rule's `v d` and every
-    /// other use of it are even in it.
-    #[inline(always)]
-    fn new(p: [Vec3; 3], n: [Vec3; 3], face: Vec3, rule: MidEdgeRule) -> (Self, [bool; 3]) {
-        let next = |v: [Vec3; 3]| [v[1], v[2], v[0]];
-        let e = Lanes::of(next(p)) - Lanes::of(p);
-        let s = Lanes::of(n) + Lanes::of(next(n));
-        let len = s.dot(s).sqrt();
-        let mean = s / len;
-        let m = match rule {
-            MidEdgeRule::Pn => {
-                let v = Vec4::splat(2.0) * e.dot(s) / e.dot(e);
-                (s - e * v) / len
-            }
-            MidEdgeRule::Average | MidEdgeRule::Faces => mean,
-        };
-        let cancelled = [n[0] == Vec3::ZERO, n[1] == Vec3::ZERO, n[2] == Vec3::ZERO];
-        // Written out rather than with `std::array::from_fn`, whose closures compile to
-        // out-of-line calls here.
-        let needs_faces = |k: usize| {
-            rule == MidEdgeRule::Faces
-                || cancelled[k]
-                || cancelled[(k + 1) % 3]
-                || !(len[k].is_finite() && len[k] > 2e-4)
-        };
-        let fallback = [needs_faces(0), needs_faces(1), needs_faces(2)];
-        let mid_edge = |k: usize| {
-            if fallback[k] {
-                return encode_normal(Vec3::ZERO);
-            }
-            // A zero-length edge leaves no plane to reflect in: the mean.
-            let m = m.lane(k);
-            encode_normal(if m.is_finite() { m } else { mean.lane(k) })
-        };
-        let mid_edges = [mid_edge(0), mid_edge(1), mid_edge(2)];
-        let corner = |k: usize| if cancelled[k] { face } else { n[k] };
-        let c = Lanes::of([corner(0), corner(1), corner(2)]);
-        let corners = [corner(0).into(), corner(1).into(), corner(2).into()];
-        let to_next = e.dot(c);
-        let to_previous = -e.rotated().dot(c);
-        (
-            TriangleNormals {
-                corners,
-                mid_edges,
-                to_next: [to_next.x, to_next.y, to_next.z],
-                to_previous: [to_previous.x, to_previous.y, to_previous.z],
-            },
-            fallback,
-        )
-    }
-
-    /// Hanika's terminator point for the flat hit point `p` at barycentrics `b`, the
-    /// normals negated when `back_facing`:
-    /// [`terminator_point`](super::phong::terminator_point) from the stored heights.
-    #[inline(always)]
-    fn terminator_point(&self, b: Vec3, p: Vec3, back_facing: bool) -> Vec3 {
-        let side = if back_facing { -1.0 } else { 1.0 };
-        let b = Vec3A::from(b);
-        // Lane k: the flat point's height over corner k's tangent plane, on the viewer's
-        // side, and the weight of its projection onto that plane where it is below it.
-        let height = (b.yzx() * Vec3A::from_array(self.to_next)
-            + b.zxy() * Vec3A::from_array(self.to_previous))
-            * side;
-        let w = b * height.min(Vec3A::ZERO);
-        let [c0, c1, c2] = self.corners;
-        p - Vec3::from((c0 * w.x + c1 * w.y + c2 * w.z) * side)
-    }
+    /// Per triangle, the unit mid-edge normals of its edges from corner 0 to 1, 1 to 2 and
+    /// 2 to 0, [`encode_normal`]d: the same value in every triangle on an edge, except where
+    /// the face normals across it cancel and each triangle keeps its own.
+    pub mid_edge_normals: Vec<[QNormal; 3]>,
 }
 
 /// A unit normal quantised to three 16-bit snorm components (`i16::MAX` is 1).
@@ -191,106 +89,15 @@ fn snorm16(c: f32) -> i16 {
 
 /// The quantised components of `q` as floats, not yet scaled by `1 / i16::MAX`.
 #[inline(always)]
-fn raw(q: QNormal) -> Vec3A {
-    Vec3A::new(q[0] as f32, q[1] as f32, q[2] as f32)
+fn raw(q: QNormal) -> Vec3 {
+    Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32)
 }
 
 /// Decode a [`QNormal`]: unit to within 3e-5 and within 0.002 degrees of the encoded
 /// direction.
 #[inline]
 pub fn decode_normal(q: QNormal) -> Vec3 {
-    Vec3::from(raw(q) * Q_SCALE.recip())
-}
-
-/// Three vectors side by side, one per lane (structure of arrays): lane `k` of `x`, `y`
-/// and `z` holds vector `k`, and lane 3 a copy of vector 0, computed and dropped. Every
-/// operation is the scalar one lane by lane, so a lane has the bits [`Vec3`] arithmetic in
-/// the same order would give.
-#[derive(Debug, Clone, Copy)]
-struct Lanes {
-    x: Vec4,
-    y: Vec4,
-    z: Vec4,
-}
-
-impl Lanes {
-    #[inline(always)]
-    fn of(v: [Vec3; 3]) -> Self {
-        Lanes {
-            x: Vec4::new(v[0].x, v[1].x, v[2].x, v[0].x),
-            y: Vec4::new(v[0].y, v[1].y, v[2].y, v[0].y),
-            z: Vec4::new(v[0].z, v[1].z, v[2].z, v[0].z),
-        }
-    }
-
-    #[inline(always)]
-    fn lane(self, k: usize) -> Vec3 {
-        Vec3::new(self.x[k], self.y[k], self.z[k])
-    }
-
-    /// `(x x' + y y') + z z'`, as [`Vec3::dot`].
-    #[inline(always)]
-    fn dot(self, o: Self) -> Vec4 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-
-    /// Vector `k` moved to lane `k + 1` (mod 3).
-    #[inline(always)]
-    fn rotated(self) -> Self {
-        Lanes {
-            x: self.x.zxyz(),
-            y: self.y.zxyz(),
-            z: self.z.zxyz(),
-        }
-    }
-}
-
-impl std::ops::Add for Lanes {
-    type Output = Self;
-    #[inline(always)]
-    fn add(self, o: Self) -> Self {
-        Lanes {
-            x: self.x + o.x,
-            y: self.y + o.y,
-            z: self.z + o.z,
-        }
-    }
-}
-
-impl std::ops::Sub for Lanes {
-    type Output = Self;
-    #[inline(always)]
-    fn sub(self, o: Self) -> Self {
-        Lanes {
-            x: self.x - o.x,
-            y: self.y - o.y,
-            z: self.z - o.z,
-        }
-    }
-}
-
-impl std::ops::Mul<Vec4> for Lanes {
-    type Output = Self;
-    #[inline(always)]
-    fn mul(self, f: Vec4) -> Self {
-        Lanes {
-            x: self.x * f,
-            y: self.y * f,
-            z: self.z * f,
-        }
-    }
-}
-
-impl std::ops::Div<Vec4> for Lanes {
-    type Output = Self;
-    #[inline(always)]
-    fn div(self, f: Vec4) -> Self {
-        Lanes {
-            x: self.x / f,
-            y: self.y / f,
-            z: self.z / f,
-        }
-    }
+    raw(q) * Q_SCALE.recip()
 }
 
 impl LagrangeQuadraticField {
@@ -306,18 +113,22 @@ impl LagrangeQuadraticField {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
         let vn = &phong.vertex_normals;
         let mut needs_faces = Vec::new();
-        let mut triangles: Vec<TriangleNormals> = tri
+        let mut mid_edge_normals: Vec<[QNormal; 3]> = tri
             .tris
             .iter()
             .enumerate()
-            .map(|(t, &[a, b, c])| {
-                let n = [vn[a as usize], vn[b as usize], vn[c as usize]];
-                let (record, fallback) =
-                    TriangleNormals::new(tri.corners(t as u32), n, tri.face_normal(t as u32), rule);
-                for (k, _) in fallback.iter().enumerate().filter(|(_, &f)| f) {
-                    needs_faces.push(3 * t + k);
-                }
-                record
+            .map(|(t, c)| {
+                let mut corner = |k: usize| {
+                    let (a, b) = (c[k], c[(k + 1) % 3]);
+                    let [lo, hi] = [a.min(b) as usize, a.max(b) as usize];
+                    let d = tri.positions[hi] - tri.positions[lo];
+                    let m = from_end_points(vn[lo], vn[hi], d, rule);
+                    if m == Vec3::ZERO {
+                        needs_faces.push(3 * t + k);
+                    }
+                    encode_normal(m)
+                };
+                [corner(0), corner(1), corner(2)]
             })
             .collect();
         if !needs_faces.is_empty() {
@@ -326,14 +137,17 @@ impl LagrangeQuadraticField {
                 let e = edges.corner_edges[corner] as usize;
                 let m = mid_edge_normal(tri, vn, &edges, e, rule);
                 let t = corner / 3;
-                triangles[t].mid_edges[corner % 3] = encode_normal(if m == Vec3::ZERO {
+                mid_edge_normals[t][corner % 3] = encode_normal(if m == Vec3::ZERO {
                     tri.face_normal(t as u32)
                 } else {
                     m
                 });
             }
         }
-        LagrangeQuadraticField { phong, triangles }
+        LagrangeQuadraticField {
+            phong,
+            mid_edge_normals,
+        }
     }
 }
 
@@ -342,10 +156,17 @@ impl LagrangeQuadraticField {
 /// normalisation.
 #[inline]
 pub fn p2_interpolate(w: Vec3, n: [Vec3; 3], m: [Vec3; 3]) -> Vec3 {
+    p2_scaled(w, n, m, 4.0)
+}
+
+/// [`p2_interpolate`] with the mid-edge normals scaled by `mid / 4`, so quantised normals
+/// are decoded by the weight itself.
+#[inline(always)]
+fn p2_scaled(w: Vec3, n: [Vec3; 3], m: [Vec3; 3], mid: f32) -> Vec3 {
     n[0] * (w.x * (2.0 * w.x - 1.0))
         + n[1] * (w.y * (2.0 * w.y - 1.0))
         + n[2] * (w.z * (2.0 * w.z - 1.0))
-        + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * 4.0
+        + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * mid
 }
 
 /// `v / |v|` when `v` is not negligible against `mass` (the summed lengths that made it);
@@ -421,25 +242,18 @@ fn mid_edge_normal(
 impl ShadingField for LagrangeQuadraticField {
     #[inline(always)]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        let t = &self.triangles[hit.tri as usize];
-        let [m0, m1, m2] = t.mid_edges;
-        // The six P2 weights as two SIMD products: w_i (2 w_i - 1) at the corners and
-        // 4 w_i w_j (with the snorm scale) at the mid-edges.
-        let w = Vec3A::from(hit.b);
-        let at_corners = w * (w * 2.0 - 1.0);
-        let at_mid_edges = w * w.yzx() * (4.0 / Q_SCALE);
-        let [n0, n1, n2] = t.corners;
-        let n = n0 * at_corners.x
-            + n1 * at_corners.y
-            + n2 * at_corners.z
-            + (raw(m0) * at_mid_edges.x + raw(m1) * at_mid_edges.y + raw(m2) * at_mid_edges.z);
-        normalize_or_else(n, || mesh.face_normal(hit.tri))
+        let n = self.phong.corner_normals(mesh, hit.tri);
+        let [m0, m1, m2] = &self.mid_edge_normals[hit.tri as usize];
+        let m = [raw(*m0), raw(*m1), raw(*m2)];
+        normalize_or_else(p2_scaled(hit.b, n, m, 4.0 / Q_SCALE).into(), || {
+            mesh.face_normal(hit.tri)
+        })
     }
 
-    /// The curved surface the vertex normals imply is phong's.
     #[inline(always)]
-    fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        self.triangles[hit.tri as usize].terminator_point(hit.b, hit.p, back_facing)
+    fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
+        // The curved surface the vertex normals imply is phong's.
+        self.phong.shadow_point(mesh, hit, back_facing)
     }
 }
 
@@ -450,15 +264,18 @@ mod tests {
     use crate::smoothing::prepare;
     use crate::smoothing::Field;
 
-    /// The six P2 basis functions at `w` (corners 0, 1, 2 then mid-edges 01, 12, 20):
-    /// [`p2_interpolate`] of the data that is 1 at one node and 0 at the others. The
-    /// per-hit path is checked against it in `hit_normal_matches_unquantised_p2_field`.
+    /// The six P2 basis functions at `w` as the production code evaluates them (corners 0,
+    /// 1, 2 then mid-edges 01, 12, 20): [`p2_interpolate`] of the data that is 1 at one
+    /// node and 0 at the others, on the unquantised and on the quantised-scale path.
     fn basis(w: Vec3) -> [f32; 6] {
         std::array::from_fn(|k| {
             let mut v = [Vec3::ZERO; 6];
             v[k] = Vec3::ONE;
             let (n, m) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
-            p2_interpolate(w, n, m).x
+            let plain = p2_interpolate(w, n, m).x;
+            let scaled = p2_scaled(w, n, m.map(|m| m * Q_SCALE), 4.0 / Q_SCALE).x;
+            assert!((plain - scaled).abs() < 1e-5, "{w}, basis {k}");
+            plain
         })
     }
 
@@ -551,9 +368,7 @@ mod tests {
                 let held: Vec<Vec3> = edges
                     .uses(e)
                     .iter()
-                    .map(|u| {
-                        decode_normal(f.triangles[u.face as usize].mid_edges[u.corner as usize])
-                    })
+                    .map(|u| decode_normal(f.mid_edge_normals[u.face as usize][u.corner as usize]))
                     .collect();
                 assert_eq!(held.len(), 2);
                 assert_eq!(held[0], held[1], "edge {e}");
@@ -614,8 +429,7 @@ mod tests {
                 let tri = TriMesh::from_poly(&mesh);
                 let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
                 let want = by_edge_map(&tri, &f.phong.vertex_normals, rule);
-                let got: Vec<[QNormal; 3]> = f.triangles.iter().map(|t| t.mid_edges).collect();
-                assert_eq!(got, want, "{} {rule:?}", mesh.name);
+                assert_eq!(f.mid_edge_normals, want, "{} {rule:?}", mesh.name);
             }
         }
     }
@@ -753,7 +567,7 @@ mod tests {
                     MidEdgeRule::Pn,
                 )
             });
-            let decoded = f.triangles[t as usize].mid_edges.map(decode_normal);
+            let decoded = f.mid_edge_normals[t as usize].map(decode_normal);
             let n = f.phong.corner_normals(&p.mesh, t);
             for w in barycentrics() {
                 let hit = SurfacePoint {
@@ -767,48 +581,6 @@ mod tests {
                 assert!(angle_deg(got, want) < 1e-3, "tri {t} {w}");
                 let exact = p2_interpolate(w, n, exact).normalize();
                 assert!(angle_deg(got, exact) < 0.003, "tri {t} {w}");
-            }
-        }
-    }
-
-    /// The stored corner normals are phong's, and the terminator point from the stored
-    /// heights is phong's terminator point from the corners, on both sides of a closed
-    /// mesh, an open one and a double-sided sheet (whose corner normals are face normals).
-    #[test]
-    fn terminator_point_from_heights_is_phongs() {
-        let sheet = PolyMesh::from_faces(
-            "sheet",
-            vec![Vec3::ZERO, Vec3::X, Vec3::Z],
-            &[vec![0, 1, 2], vec![0, 2, 1]],
-        );
-        for mesh in [
-            primitives::torus(12, 8),
-            primitives::cylinder(12),
-            primitives::uv_sphere(6, 4, Vec3::new(1.0, 2.0, 0.5)),
-            sheet,
-        ] {
-            let tri = TriMesh::from_poly(&mesh);
-            let f = LagrangeQuadraticField::new(&mesh, &tri, MidEdgeRule::Pn);
-            for t in 0..tri.tris.len() as u32 {
-                let record = &f.triangles[t as usize];
-                let corners = f.phong.corner_normals(&tri, t).map(Vec3A::from);
-                assert_eq!(record.corners, corners);
-                let corners = tri.corners(t);
-                let scale = corners.iter().map(|c| c.length()).fold(1.0, f32::max);
-                for b in barycentrics() {
-                    let p = corners[0] * b.x + corners[1] * b.y + corners[2] * b.z;
-                    let hit = SurfacePoint { tri: t, b, p };
-                    for back_facing in [false, true] {
-                        let got = f.shadow_point(&tri, &hit, back_facing);
-                        let want = f.phong.shadow_point(&tri, &hit, back_facing);
-                        assert!(got.is_finite());
-                        assert!(
-                            (got - want).length() < 1e-5 * scale,
-                            "{} tri {t} {b} {back_facing}: {got} vs {want}",
-                            mesh.name
-                        );
-                    }
-                }
             }
         }
     }
