@@ -108,29 +108,37 @@ impl LagrangeQuadraticField {
     /// normal itself, from the end points in index order, so every triangle on the edge
     /// gets the same bits without an edge map. The edge map is built only when some edge
     /// needs the faces on it: the `faces` rule, a cancelled vertex normal, or a rule that
-    /// degenerates.
+    /// degenerates. Triangles go eight at a time through [`EdgeLanes`], with the scalar
+    /// [`corner_normal`] for the rest and for any corner off the common path.
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
         let vn = &phong.vertex_normals;
+        let mut mid_edge_normals = vec![[[0i16; 3]; 3]; tri.tris.len()];
         let mut needs_faces = Vec::new();
-        let mut mid_edge_normals: Vec<[QNormal; 3]> = tri
-            .tris
-            .iter()
-            .enumerate()
-            .map(|(t, c)| {
-                let mut corner = |k: usize| {
-                    let (a, b) = (c[k], c[(k + 1) % 3]);
-                    let [lo, hi] = [a.min(b) as usize, a.max(b) as usize];
-                    let d = tri.positions[hi] - tri.positions[lo];
-                    let m = from_end_points(vn[lo], vn[hi], d, rule);
-                    if m == Vec3::ZERO {
-                        needs_faces.push(3 * t + k);
-                    }
-                    encode_normal(m)
-                };
-                [corner(0), corner(1), corner(2)]
-            })
-            .collect();
+        // The `faces` rule needs the edge map for every edge: no batches.
+        let batched = match rule {
+            MidEdgeRule::Faces => 0,
+            _ => tri.tris.len() / BATCH_TRIS * BATCH_TRIS,
+        };
+        for (t0, out) in (0..batched)
+            .step_by(BATCH_TRIS)
+            .zip(mid_edge_normals.chunks_exact_mut(BATCH_TRIS))
+        {
+            let lanes = EdgeLanes::gather(tri, vn, t0);
+            for k in 0..3 {
+                let (q, fast) = lanes.encoded(k, rule);
+                for (t, out) in out.iter_mut().enumerate() {
+                    out[k] = if fast[t] {
+                        [q[0][t], q[1][t], q[2][t]]
+                    } else {
+                        corner_normal(tri, vn, t0 + t, k, rule, &mut needs_faces)
+                    };
+                }
+            }
+        }
+        for (t, out) in mid_edge_normals.iter_mut().enumerate().skip(batched) {
+            *out = std::array::from_fn(|k| corner_normal(tri, vn, t, k, rule, &mut needs_faces));
+        }
         if !needs_faces.is_empty() {
             let edges = tri.edge_map();
             for corner in needs_faces {
@@ -148,6 +156,109 @@ impl LagrangeQuadraticField {
             phong,
             mid_edge_normals,
         }
+    }
+}
+
+/// The encoded mid-edge normal of corner `k` of triangle `t` (the edge from corner `k` to
+/// `k + 1`) from the edge's end points in index order; where they are not enough, the
+/// corner is pushed onto `needs_faces` and a placeholder returned.
+fn corner_normal(
+    tri: &TriMesh,
+    vn: &[Vec3],
+    t: usize,
+    k: usize,
+    rule: MidEdgeRule,
+    needs_faces: &mut Vec<usize>,
+) -> QNormal {
+    let c = tri.tris[t];
+    let (a, b) = (c[k], c[(k + 1) % 3]);
+    let [lo, hi] = [a.min(b) as usize, a.max(b) as usize];
+    let m = from_end_points(vn[lo], vn[hi], tri.positions[hi] - tri.positions[lo], rule);
+    if m == Vec3::ZERO {
+        needs_faces.push(3 * t + k);
+    }
+    encode_normal(m)
+}
+
+/// Triangles per [`EdgeLanes`] batch: two SSE vectors a component.
+const BATCH_TRIS: usize = 8;
+
+/// One value per triangle of an [`EdgeLanes`] batch.
+type Lanes<T> = [T; BATCH_TRIS];
+
+/// The corners of [`BATCH_TRIS`] consecutive triangles, one array a corner and
+/// component (`n[c][axis][t]` is the vertex normal at corner `c` of triangle `t`), so that
+/// [`from_end_points`] and [`encode_normal`] of each corner's edge run as branch-free
+/// loops the compiler vectorises: about a third of the scalar instructions.
+///
+/// The lanes take an edge's end points in corner order, where the scalar code orders them
+/// by vertex index so that both triangles on the edge compute the same bits. Swapping the
+/// end points changes no bit of the encoded normal: `N_i + N_j` commutes; the edge vector
+/// `d` changes sign exactly, so `d.s` does too and `d.d` does not, so `v d` is unchanged;
+/// only the sign of a zero component can differ, and [`snorm16`] maps both zeros to one
+/// step. The other operations are the scalar ones in the same order, so every lane has the
+/// scalar bits (a test compares them).
+struct EdgeLanes {
+    /// The corners' vertex normals.
+    n: [[Lanes<f32>; 3]; 3],
+    /// The corners' positions.
+    p: [[Lanes<f32>; 3]; 3],
+}
+
+impl EdgeLanes {
+    /// The corners of triangles `t0 .. t0 + BATCH_TRIS`.
+    #[inline(always)]
+    fn gather(tri: &TriMesh, vn: &[Vec3], t0: usize) -> Self {
+        let mut l = EdgeLanes {
+            n: [[[0.0; BATCH_TRIS]; 3]; 3],
+            p: [[[0.0; BATCH_TRIS]; 3]; 3],
+        };
+        for (t, c) in tri.tris[t0..t0 + BATCH_TRIS].iter().enumerate() {
+            for (corner, &v) in c.iter().enumerate() {
+                let (n, p) = (vn[v as usize], tri.positions[v as usize]);
+                for axis in 0..3 {
+                    l.n[corner][axis][t] = n[axis];
+                    l.p[corner][axis][t] = p[axis];
+                }
+            }
+        }
+        l
+    }
+
+    /// Every triangle's [`encode_normal`]`(`[`from_end_points`]`(..))` by `rule` (`Average`
+    /// or `Pn`) for its edge from corner `k` to `k + 1`, and whether the lane took the
+    /// common path: both vertex normals present, the mean not cancelled, the result unit
+    /// to within [`encode_normal`]'s tolerance. A lane that did not is left to the scalar
+    /// code.
+    #[inline(always)]
+    fn encoded(&self, k: usize, rule: MidEdgeRule) -> ([Lanes<i16>; 3], Lanes<bool>) {
+        let (a, b) = (k, (k + 1) % 3);
+        let (ni, nj, pi, pj) = (&self.n[a], &self.n[b], &self.p[a], &self.p[b]);
+        let mut q = [[0i16; BATCH_TRIS]; 3];
+        let mut fast = [false; BATCH_TRIS];
+        for i in 0..BATCH_TRIS {
+            let present = |n: &[Lanes<f32>; 3]| n[0][i] != 0.0 || n[1][i] != 0.0 || n[2][i] != 0.0;
+            let d = [0, 1, 2].map(|c| pj[c][i] - pi[c][i]);
+            let s = [0, 1, 2].map(|c| ni[c][i] + nj[c][i]);
+            let len = ((s[0] * s[0] + s[1] * s[1]) + s[2] * s[2]).sqrt();
+            let dd = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2];
+            let ds = (d[0] * s[0] + d[1] * s[1]) + d[2] * s[2];
+            let v = 2.0 * ds / dd;
+            let pn = [0, 1, 2].map(|c| (s[c] - v * d[c]) / len);
+            let mean = [0, 1, 2].map(|c| s[c] / len);
+            let pn_finite = pn[0].is_finite() && pn[1].is_finite() && pn[2].is_finite();
+            let m = if rule == MidEdgeRule::Pn && pn_finite {
+                pn
+            } else {
+                mean
+            };
+            let unit = (((m[0] * m[0] + m[1] * m[1]) + m[2] * m[2]) - 1.0).abs() < 1e-6;
+            fast[i] = present(ni) && present(nj) && len.is_finite() && len > 2e-4 && unit;
+            for c in 0..3 {
+                q[c][i] = snorm16(m[c]);
+            }
+        }
+        (q, fast)
     }
 }
 
@@ -396,6 +507,92 @@ mod tests {
             .collect()
     }
 
+    /// The meshes side by side as one, their vertices renumbered.
+    fn concat(meshes: &[&PolyMesh]) -> PolyMesh {
+        let (mut positions, mut faces) = (Vec::new(), Vec::new());
+        for m in meshes {
+            let base = positions.len() as u32;
+            positions.extend_from_slice(&m.positions);
+            faces.extend((0..m.face_count()).map(|f| m.face(f).iter().map(|v| v + base).collect()));
+        }
+        PolyMesh::from_faces("hard", positions, &faces)
+    }
+
+    #[test]
+    fn simd_lanes_have_the_scalar_bits() {
+        // Random triangles over few vertices (so edges repeat in both orders), with vertex
+        // normals that are random, zero, negative zero, opposite (a cancelled mean), equal
+        // along an edge (a degenerate PN rule), and vertices at one position (a zero-length
+        // edge).
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let vertices = 1 << 14;
+        let mut positions: Vec<Vec3> = (0..vertices)
+            .map(|_| Vec3::new(next(), next(), next()))
+            .collect();
+        positions[1] = positions[0];
+        let mut vn: Vec<Vec3> = (0..vertices)
+            .map(|_| Vec3::new(next(), next(), next()).normalize())
+            .collect();
+        vn[2] = Vec3::ZERO;
+        vn[3] = Vec3::new(-0.0, 0.0, -0.0);
+        vn[5] = -vn[4];
+        vn[7] = vn[6];
+        positions[7] = positions[6] + vn[6] * 0.5;
+        vn[9] = Vec3::new(0.0, -0.0, 1.0);
+        vn[10] = Vec3::new(-0.0, 0.0, 1.0);
+        // The first batches draw from the special vertices only; the rest from all, for
+        // enough distinct edges that a one-ulp difference shows through the quantisation.
+        let mut vertex = |special: bool| {
+            let n = if special { 12 } else { vertices };
+            ((next() + 1.0) * 0.5 * n as f32) as usize % n
+        };
+        let tris: Vec<[u32; 3]> = (0..BATCH_TRIS * 2048)
+            .map(|t| std::array::from_fn(|_| vertex(t < 128) as u32))
+            .collect();
+        let tri = TriMesh {
+            positions,
+            tri_face: (0..tris.len() as u32).collect(),
+            face_normals: vec![Vec3::Z; tris.len()],
+            face_materials: Vec::new(),
+            tris,
+        };
+        let mut fast_lanes = 0;
+        for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
+            for t0 in (0..tri.tris.len()).step_by(BATCH_TRIS) {
+                let lanes = EdgeLanes::gather(&tri, &vn, t0);
+                for k in 0..3 {
+                    let (q, fast) = lanes.encoded(k, rule);
+                    for t in 0..BATCH_TRIS {
+                        let mut needs_faces = Vec::new();
+                        let want = corner_normal(&tri, &vn, t0 + t, k, rule, &mut needs_faces);
+                        if fast[t] {
+                            fast_lanes += 1;
+                            assert!(needs_faces.is_empty(), "triangle {} corner {k}", t0 + t);
+                            assert_eq!(
+                                [q[0][t], q[1][t], q[2][t]],
+                                want,
+                                "triangle {} corner {k} {rule:?}",
+                                t0 + t
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        // Most lanes take the SIMD path; the special vertices send some to the scalar one.
+        let lanes = 2 * 3 * tri.tris.len();
+        assert!(
+            fast_lanes > lanes / 2 && fast_lanes < lanes,
+            "{fast_lanes} of {lanes}"
+        );
+    }
+
     #[test]
     fn per_triangle_construction_equals_the_edge_map_one() {
         // Closed meshes (no fallback), an open one (boundary edges), a double-sided sheet
@@ -416,6 +613,11 @@ mod tests {
             vec![Vec3::ZERO, Vec3::X, Vec3::new(2.0, 0.0, 1e-3), Vec3::Y],
             &[vec![0, 1, 3], vec![1, 2, 3]],
         );
+        // The hard cases again, four times over in one mesh, so that they land in the
+        // SIMD batches of eight triangles too, not only in the scalar tail.
+        let hard = concat(&[
+            &sheet, &fin, &along, &sheet, &fin, &along, &sheet, &fin, &along, &along,
+        ]);
         for mesh in [
             primitives::torus(12, 8),
             primitives::uv_sphere(8, 6, Vec3::ONE),
@@ -424,6 +626,7 @@ mod tests {
             sheet,
             fin,
             along,
+            hard,
         ] {
             for rule in [MidEdgeRule::Average, MidEdgeRule::Pn, MidEdgeRule::Faces] {
                 let tri = TriMesh::from_poly(&mesh);
