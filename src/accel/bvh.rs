@@ -6,9 +6,8 @@
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
 //! subtrees that start beyond the closest hit so far.
 //!
-//! A leaf holds up to eight triangles transposed across SIMD lanes ([`Tri8`]), tested
-//! together by one vectorised watertight test (one 256-bit operation per step with AVX2);
-//! the SAH counts a leaf's cost as one test. The
+//! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
+//! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
 //! (the AVX2 code with 32 registers), and the BVH picks the widest the CPU runs
 //! ([`Kernel::best`]); all give the same answers bit for bit (no FMA: the operations and
@@ -18,16 +17,19 @@ use std::mem::MaybeUninit;
 
 use glam::{Vec3, Vec3A, Vec4};
 
-use super::lanes::{self, Lanes};
-use super::triangle::{self, RayPre, RayPre8, Tri8, PACKET};
+use super::triangle::{self, RayPre, RayPre4, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::gamma;
 
-/// Most triangles a leaf holds: one packet (at most 15: the count is packed in four bits).
-const MAX_LEAF: usize = PACKET;
+/// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
+const MAX_LEAF: usize = 8;
+/// Subsets this small always become a leaf (one packet).
+const MIN_LEAF: usize = 4;
+/// Triangles per leaf packet.
+pub(super) const PACKET: usize = 4;
 
-/// Packets of `n` triangles: the SAH's cost of testing them.
+/// Packets a leaf of `n` triangles needs: the SAH's leaf cost.
 #[inline]
 fn packets(n: u32) -> f32 {
     n.div_ceil(PACKET as u32) as f32
@@ -55,22 +57,24 @@ const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
 /// pbrt's conservative slab test: the exit distance is widened by its rounding error.
 pub(super) const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
 
-/// A child reference: an interior node's index, or (top bit set) a leaf's packet (bits
-/// 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
+/// A child reference: an interior node's index, or (top bit set) a leaf's first packet
+/// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
 pub(super) type ChildRef = u32;
 pub(super) const LEAF_BIT: u32 = 1 << 31;
 pub(super) const EMPTY: ChildRef = LEAF_BIT;
 
 #[inline]
-fn leaf_ref(packet: usize, count: usize) -> ChildRef {
-    debug_assert!(count <= MAX_LEAF && packet < (1 << 27));
-    LEAF_BIT | ((packet as u32) << 4) | count as u32
+fn leaf_ref(first: usize, count: usize) -> ChildRef {
+    debug_assert!(count <= 15 && first < (1 << 27));
+    LEAF_BIT | ((first as u32) << 4) | count as u32
 }
 
-/// A leaf ref's packet index and triangle count.
+/// A leaf ref's packet indices and triangle count.
 #[inline(always)]
-pub(super) fn leaf_packet(leaf: ChildRef) -> (usize, usize) {
-    (((leaf & !LEAF_BIT) >> 4) as usize, (leaf & 15) as usize)
+pub(super) fn leaf_packets(leaf: ChildRef) -> (std::ops::Range<usize>, usize) {
+    let start = ((leaf & !LEAF_BIT) >> 4) as usize;
+    let count = (leaf & 15) as usize;
+    (start..start + count.div_ceil(PACKET), count)
 }
 
 /// Children per node: eight, so AVX2 tests all their boxes with one 256-bit operation per
@@ -121,8 +125,6 @@ impl Node {
 /// lane is computed by the same operations in the same order (pbrt's conservative test),
 /// so every kernel gives the same entry distances and hits bit for bit.
 trait Slabs {
-    /// The lanes of the kernel's triangle test.
-    type Lanes: Lanes;
     /// The ray's origin and inverse direction; `neg` holds the signs of the direction
     /// (1 where negative), which pick each axis's near plane.
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self;
@@ -140,7 +142,6 @@ struct Slabs4 {
 }
 
 impl Slabs for Slabs4 {
-    type Lanes = lanes::Pair;
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         Slabs4 {
@@ -235,7 +236,6 @@ impl Slabs8 {
 
 #[cfg(target_arch = "x86_64")]
 impl Slabs for Slabs8 {
-    type Lanes = lanes::Avx;
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         use std::arch::x86_64::_mm256_set1_ps;
@@ -384,8 +384,8 @@ pub struct Bvh {
     pub(super) nodes: Vec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
-    /// Leaf packets in leaf order, one a leaf.
-    pub(super) tris: Vec<Tri8>,
+    /// Leaf packets in leaf order.
+    pub(super) tris: Vec<Tri4>,
     /// The caller's index of each packet lane's triangle.
     pub(super) ids: Vec<[u32; PACKET]>,
     /// The traversal this BVH runs.
@@ -495,9 +495,9 @@ impl Bvh {
         if !refs.is_empty() {
             let (bounds, centroids) = extents(&refs);
             let tree = build_node(&mut refs, 0, 0, bounds, centroids);
-            bvh.nodes.reserve(tris.len() / 16 + 1);
-            bvh.tris.reserve(refs.len() / 4 + 1);
-            bvh.ids.reserve(refs.len() / 4 + 1);
+            bvh.nodes.reserve(tris.len() / 2 + 1);
+            bvh.tris.reserve(refs.len() / 2 + 1);
+            bvh.ids.reserve(refs.len() / 2 + 1);
             bvh.root = bvh.flatten(&tree, &refs, tris);
         }
         bvh
@@ -520,7 +520,7 @@ impl Bvh {
         self.kernel
     }
 
-    /// Emit the leaf `refs[first..first + count]` as a packet; returns its ref.
+    /// Emit the leaf `refs[first..first + count]` as packets; returns its ref.
     fn emit_leaf(
         &mut self,
         refs: &[PrimRef],
@@ -536,14 +536,16 @@ impl Bvh {
             *id = r.id;
         }
         ids.sort_unstable();
-        let mut corners = [[Vec3::ZERO; 3]; PACKET];
-        for (c, &id) in corners.iter_mut().zip(ids.iter()) {
-            *c = tris[id as usize];
+        for chunk in ids.chunks(PACKET) {
+            let mut corners = [[Vec3::ZERO; 3]; PACKET];
+            for (c, &id) in corners.iter_mut().zip(chunk) {
+                *c = tris[id as usize];
+            }
+            self.tris.push(Tri4::new(&corners[..chunk.len()]));
+            // Spare lanes repeat the last triangle (see `Tri4`).
+            self.ids
+                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)]));
         }
-        self.tris.push(Tri8::new(&corners[..count]));
-        // Spare lanes repeat the last triangle (see `Tri8`).
-        self.ids
-            .push(std::array::from_fn(|i| ids[i.min(count - 1)]));
         leaf_ref(packet, count)
     }
 
@@ -651,7 +653,7 @@ impl Bvh {
         // No test of the whole tree's box first: the root node's test answers for it, and
         // most rays traced meet it. The triangle test's permutation and shear are made at
         // the first leaf, so a ray that meets none never pays for them.
-        let mut pre: Option<RayPre8<S::Lanes>> = None;
+        let mut pre: Option<RayPre4> = None;
         // The near plane per axis, chosen once by the direction's signs.
         let neg = inv.cmplt(Vec3A::ZERO);
         let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
@@ -665,26 +667,28 @@ impl Bvh {
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
-                let (packet, count) = leaf_packet(cur);
+                let (packets, count) = leaf_packets(cur);
                 tri_tests += count as u64;
-                // SAFETY: `flatten` made every leaf ref of a packet it had pushed.
-                let (tri8, ids) = unsafe {
+                // SAFETY: `flatten` made every leaf ref of packets it had pushed.
+                let (tris, ids) = unsafe {
                     (
-                        self.tris.get_unchecked(packet),
-                        self.ids.get_unchecked(packet),
+                        self.tris.get_unchecked(packets.clone()),
+                        self.ids.get_unchecked(packets),
                     )
                 };
-                let pre = &*pre.get_or_insert_with(|| RayPre8::new(&RayPre::new(ray)));
-                if let Some((lane, t, b)) = triangle::intersect8(pre, tri8, t_max) {
-                    let tri = ids[lane];
-                    if replaces(t, tri, t_max, best_tri) {
-                        t_max = t;
-                        best_tri = tri;
-                        hit = Some(Hit { t, tri, b });
-                        if ANY {
-                            counters.box_tests += box_tests;
-                            counters.triangle_tests += tri_tests;
-                            return hit;
+                let pre = &*pre.get_or_insert_with(|| RayPre4::new(&RayPre::new(ray)));
+                for (tri4, id) in tris.iter().zip(ids) {
+                    if let Some((lane, t, b)) = triangle::intersect4(pre, tri4, t_max) {
+                        let tri = id[lane];
+                        if replaces(t, tri, t_max, best_tri) {
+                            t_max = t;
+                            best_tri = tri;
+                            hit = Some(Hit { t, tri, b });
+                            if ANY {
+                                counters.box_tests += box_tests;
+                                counters.triangle_tests += tri_tests;
+                                return hit;
+                            }
                         }
                     }
                 }
@@ -941,8 +945,7 @@ fn build_node(
         first,
         count,
     };
-    if refs.len() <= MAX_LEAF {
-        // One packet tests them all: no split can cost less.
+    if refs.len() <= MIN_LEAF {
         return leaf(refs.len());
     }
     let split = if depth < SAH_DEPTH {
@@ -952,6 +955,9 @@ fn build_node(
     };
     let mut sides = None;
     if let Some(s) = split {
+        if s.cost >= packets(refs.len() as u32) && refs.len() <= MAX_LEAF {
+            return leaf(refs.len());
+        }
         let nb = bins_for(refs.len());
         let (lo, scale) = bin_params(&centroids, nb);
         let (mid, cl, cr) = partition(refs, |r| {
@@ -964,6 +970,9 @@ fn build_node(
     let (mid, (lb, lc), (rb, rc)) = match sides {
         Some(sides) => sides,
         None => {
+            if refs.len() <= MAX_LEAF {
+                return leaf(refs.len());
+            }
             // No useful SAH split (coincident centroids): halve along the widest axis.
             let axis = (centroids.hi - centroids.lo).max_position();
             let half = refs.len() / 2;
@@ -1020,6 +1029,8 @@ fn bins_of(c2: Vec3A, lo: Vec3A, scale: Vec3A, nb: usize) -> [usize; 3] {
 struct Split {
     axis: usize,
     bin: usize,
+    /// SAH cost in units of one triangle test.
+    cost: f32,
     /// Bounds of the two sides.
     left: Box3,
     right: Box3,
@@ -1090,11 +1101,12 @@ fn best_split_in<const N: usize>(refs: &[PrimRef], centroids: &Box3, area: f32) 
             }
         }
     }
-    best.map(|Candidate { axis, bin, .. }| {
+    best.map(|Candidate { axis, bin, cost }| {
         let side = |bins: &[Box3]| bins.iter().fold(Box3::EMPTY, |a, &b| a.union(b));
         Split {
             axis,
             bin,
+            cost,
             left: side(&bounds[axis][..=bin]),
             right: side(&bounds[axis][bin + 1..nb]),
         }

@@ -6,7 +6,6 @@
 pub mod bench;
 pub mod brute;
 pub mod bvh;
-mod lanes;
 pub mod offset;
 pub mod packet;
 pub mod patch;

@@ -9,10 +9,9 @@
 use glam::{Vec3A, Vec4};
 
 use super::bvh::{
-    leaf_packet, simd_kernels, Bvh, Kernel, Stack, StackMem, EMPTY, LEAF_BIT, WIDEN, WIDTH,
+    leaf_packets, simd_kernels, Bvh, Kernel, Stack, StackMem, EMPTY, LEAF_BIT, WIDEN, WIDTH,
 };
-use super::lanes::{self, Lanes};
-use super::triangle::{self, RayPre, RayPre8};
+use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
 /// Most rays in a packet: a 4x4 tile.
@@ -74,11 +73,11 @@ impl Bvh {
             Kernel::Avx2 => unsafe { self.packet_avx2(rays, &frame, t_max, hits, counters) },
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => unsafe { self.packet_avx512(rays, &frame, t_max, hits, counters) },
-            _ => self.packet_body::<lanes::Pair>(rays, &frame, t_max, hits, counters),
+            _ => self.packet_body(rays, &frame, t_max, hits, counters),
         }
     }
 
-    simd_kernels!(packet_avx2, packet_avx512: [] packet_body::<lanes::Avx>(
+    simd_kernels!(packet_avx2, packet_avx512: [] packet_body::<>(
         rays: &[Ray],
         frame: &Frame,
         t_max: f32,
@@ -89,7 +88,7 @@ impl Bvh {
     /// The packet traversal. Counts one box test per child slot per node visit (the
     /// packet's interval test) and one triangle test per ray and triangle.
     #[inline(always)]
-    fn packet_body<L: Lanes>(
+    fn packet_body(
         &self,
         rays: &[Ray],
         frame: &Frame,
@@ -102,8 +101,8 @@ impl Bvh {
             return;
         }
         let n = rays.len();
-        let pre: [RayPre8<L>; PACKET_RAYS] =
-            std::array::from_fn(|i| RayPre8::new(&RayPre::new(&rays[i.min(n - 1)])));
+        let pre: [RayPre4; PACKET_RAYS] =
+            std::array::from_fn(|i| RayPre4::new(&RayPre::new(&rays[i.min(n - 1)])));
         let mut ray_t = [t_max; PACKET_RAYS];
         let mut ray_tri = [u32::MAX; PACKET_RAYS];
         // The farthest any ray of the packet may still hit.
@@ -122,17 +121,19 @@ impl Bvh {
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
-                let (packet, count) = leaf_packet(cur);
+                let (packets, count) = leaf_packets(cur);
                 tri_tests += (count * n) as u64;
                 for r in 0..n {
-                    if let Some((lane, t, b)) =
-                        triangle::intersect8(&pre[r], &self.tris[packet], ray_t[r])
-                    {
-                        let tri = self.ids[packet][lane];
-                        if super::bvh::replaces(t, tri, ray_t[r], ray_tri[r]) {
-                            ray_t[r] = t;
-                            ray_tri[r] = tri;
-                            hits[r] = Some(Hit { t, tri, b });
+                    for i in packets.clone() {
+                        if let Some((lane, t, b)) =
+                            triangle::intersect4(&pre[r], &self.tris[i], ray_t[r])
+                        {
+                            let tri = self.ids[i][lane];
+                            if super::bvh::replaces(t, tri, ray_t[r], ray_tri[r]) {
+                                ray_t[r] = t;
+                                ray_tri[r] = tri;
+                                hits[r] = Some(Hit { t, tri, b });
+                            }
                         }
                     }
                 }

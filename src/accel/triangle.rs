@@ -5,9 +5,7 @@
 //! that share it, because neighbours evaluate the same edge function with the same
 //! operands (exactly negated); exact zeros are recomputed in f64.
 
-use glam::{Vec3, Vec3A, Vec3Swizzles};
-
-use super::lanes::Lanes;
+use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 
 use super::Ray;
 use crate::geometry::gamma;
@@ -33,25 +31,21 @@ impl TriSoa {
     }
 }
 
-/// Eight triangles transposed across SIMD lanes, a leaf's packet for [`intersect8`]:
-/// `p[axis][k]` holds corner `k`'s coordinate on `axis` of the eight triangles (lanes 0..8),
-/// so a ray's permutation picks an axis by one offset. A leaf of fewer than eight fills the
-/// spare lanes with copies of its last triangle, which can only repeat that triangle's
-/// answer.
+/// Four triangles transposed across SIMD lanes, for [`intersect4`]: `p[axis][k]` holds
+/// corner `k`'s coordinate on `axis` of the four triangles (lanes 0..4), so a ray's
+/// permutation picks an axis by one offset. A leaf of fewer than four fills the spare lanes
+/// with copies of its last triangle, which can only repeat that triangle's answer.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
-pub struct Tri8 {
-    pub p: [[[f32; PACKET]; 3]; 3],
+#[repr(C, align(16))]
+pub struct Tri4 {
+    pub p: [[Vec4; 3]; 3],
 }
 
-/// Triangles in a [`Tri8`].
-pub const PACKET: usize = 8;
-
-impl Tri8 {
-    /// Transpose up to eight triangles; `tris` must not be empty.
-    pub fn new(tris: &[[Vec3; 3]]) -> Tri8 {
-        let mut p = [[[0.0; PACKET]; 3]; 3];
-        for lane in 0..PACKET {
+impl Tri4 {
+    /// Transpose up to four triangles; `tris` must not be empty.
+    pub fn new(tris: &[[Vec3; 3]]) -> Tri4 {
+        let mut p = [[Vec4::ZERO; 3]; 3];
+        for lane in 0..4 {
             let t = &tris[lane.min(tris.len() - 1)];
             for (k, corner) in t.iter().enumerate() {
                 for (axis, plane) in p.iter_mut().enumerate() {
@@ -59,54 +53,42 @@ impl Tri8 {
                 }
             }
         }
-        Tri8 { p }
+        Tri4 { p }
     }
 }
 
-/// [`RayPre`] splatted to the lanes of `L`, for [`intersect8`].
+/// [`RayPre`] splatted to four lanes, for [`intersect4`].
 #[derive(Debug, Clone, Copy)]
-pub(super) struct RayPre8<L> {
-    /// The permutation as byte offsets of the axes in a [`Tri8`], so a test adds them to
-    /// the packet's address with no arithmetic of its own (private: [`RayPre8::new`] makes
+pub struct RayPre4 {
+    /// The permutation as byte offsets of the axes in a [`Tri4`], so a test adds them to
+    /// the packet's address with no arithmetic of its own (private: [`RayPre4::new`] makes
     /// each the offset of an axis that exists).
     off: [usize; 3],
-    o: [L; 3],
-    s: [L; 3],
+    o: [Vec4; 3],
+    s: [Vec4; 3],
 }
 
-impl<L: Lanes> RayPre8<L> {
-    #[inline(always)]
-    pub(super) fn new(r: &RayPre) -> RayPre8<L> {
-        // No closures here or in the test: a closure lacks the kernel's target features,
-        // so the AVX operations in it would not be inlined.
-        let (o, s) = (&r.o, &r.s);
-        RayPre8 {
-            off: [
-                r.k[0] * AXIS_BYTES,
-                r.k[1] * AXIS_BYTES,
-                r.k[2] * AXIS_BYTES,
-            ],
-            o: [L::splat(o[0].x), L::splat(o[1].x), L::splat(o[2].x)],
-            s: [L::splat(s[0].x), L::splat(s[1].x), L::splat(s[2].x)],
+impl RayPre4 {
+    #[inline]
+    pub fn new(r: &RayPre) -> RayPre4 {
+        RayPre4 {
+            off: r.k.map(|k| k * AXIS_BYTES),
+            o: r.o.map(|c| Vec4::splat(c.x)),
+            s: r.s.map(|c| Vec4::splat(c.x)),
         }
     }
 }
 
-/// Bytes of one axis (three corners of eight lanes) in a [`Tri8`].
-const AXIS_BYTES: usize = std::mem::size_of::<[[f32; PACKET]; 3]>();
+/// Bytes of one axis (three corners of four lanes) in a [`Tri4`].
+const AXIS_BYTES: usize = std::mem::size_of::<[Vec4; 3]>();
 
-/// The axis of `p` at byte offset `off`, one of [`RayPre8`]'s.
+/// The axis of `p` at byte offset `off`, one of [`RayPre4`]'s.
 #[inline(always)]
-fn axis_at(p: &Tri8, off: usize) -> &[[f32; PACKET]; 3] {
-    debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri8>());
-    // SAFETY: `RayPre8::new` makes every offset that of one of `p.p`'s three axes, each a
-    // `[[f32; 8]; 3]` at a multiple of its size.
-    unsafe {
-        &*(p as *const Tri8)
-            .cast::<u8>()
-            .add(off)
-            .cast::<[[f32; PACKET]; 3]>()
-    }
+fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
+    debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri4>());
+    // SAFETY: `RayPre4::new` makes every offset that of one of `p.p`'s three axes, each a
+    // `[Vec4; 3]` at a multiple of its size.
+    unsafe { &*(p as *const Tri4).cast::<u8>().add(off).cast::<[Vec4; 3]>() }
 }
 
 /// Per-ray constants of the test, computed once per ray: pbrt's permutation, which makes
@@ -244,29 +226,19 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
 }
 
-/// [`intersect_soa`] on eight triangles at once, one per lane: the same operations in the
-/// same order, so each lane's answer is bit for bit the one-triangle answer, whichever
-/// [`Lanes`] computes it. Returns the lane of the nearest hit with `0 < t < t_max` (the
-/// lowest such lane on a tie), its `t` and barycentrics.
+/// [`intersect_soa`] on four triangles at once, one per lane: the same operations in the
+/// same order, so each lane's answer is bit for bit the one-triangle answer. Returns the
+/// lane of the nearest hit with `0 < t < t_max` (the lowest such lane on a tie), its `t`
+/// and barycentrics.
 #[inline(always)]
-pub(super) fn intersect8<L: Lanes>(
-    r: &RayPre8<L>,
-    p: &Tri8,
-    t_max: f32,
-) -> Option<(usize, f32, Vec3)> {
-    const ALL: u32 = (1 << PACKET) - 1;
-    let zero = L::splat(0.0);
+pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3)> {
+    let mut x = [Vec4::ZERO; 3];
+    let mut y = [Vec4::ZERO; 3];
+    let mut z = [Vec4::ZERO; 3];
     let [kx, ky, kz] = r.off;
     let (px, py, pz) = (axis_at(p, kx), axis_at(p, ky), axis_at(p, kz));
-    let mut x = [zero; 3];
-    let mut y = [zero; 3];
-    let mut z = [zero; 3];
     for k in 0..3 {
-        let (qx, qy, qz) = (
-            L::load(&px[k]) - r.o[0],
-            L::load(&py[k]) - r.o[1],
-            L::load(&pz[k]) - r.o[2],
-        );
+        let (qx, qy, qz) = (px[k] - r.o[0], py[k] - r.o[1], pz[k] - r.o[2]);
         x[k] = qx + r.s[0] * qz;
         y[k] = qy + r.s[1] * qz;
         z[k] = r.s[2] * qz;
@@ -276,17 +248,21 @@ pub(super) fn intersect8<L: Lanes>(
         x[2] * y[0] - y[2] * x[0],
         x[0] * y[1] - y[0] * x[1],
     ];
-    let zeros = L::bits(e[0].eq(zero) | e[1].eq(zero) | e[2].eq(zero));
-    if zeros == 0 && mixed_signs(&e) == ALL {
+    let signs = |e: &[Vec4; 3]| {
+        let neg = e[0].cmplt(Vec4::ZERO) | e[1].cmplt(Vec4::ZERO) | e[2].cmplt(Vec4::ZERO);
+        let pos = e[0].cmpgt(Vec4::ZERO) | e[1].cmpgt(Vec4::ZERO) | e[2].cmpgt(Vec4::ZERO);
+        (neg & pos).bitmask()
+    };
+    let zero = (e[0].cmpeq(Vec4::ZERO) | e[1].cmpeq(Vec4::ZERO) | e[2].cmpeq(Vec4::ZERO)).bitmask();
+    if zero == 0 && signs(&e) == 15 {
         // Every lane has edges of both signs and no zero to reconsider: the common miss.
         return None;
     }
-    if zeros != 0 {
+    if zero != 0 {
         // Exact zeros may be rounding: decide those lanes in f64, as the one-triangle test.
-        let mut ea = [e[0].to_array(), e[1].to_array(), e[2].to_array()];
-        let xa = [x[0].to_array(), x[1].to_array(), x[2].to_array()];
-        let ya = [y[0].to_array(), y[1].to_array(), y[2].to_array()];
-        let mut m = zeros;
+        let mut ea = e.map(|v| v.to_array());
+        let (xa, ya) = (x.map(|v| v.to_array()), y.map(|v| v.to_array()));
+        let mut m = zero;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
@@ -296,35 +272,36 @@ pub(super) fn intersect8<L: Lanes>(
             ea[1][i] = (xd[2] * yd[0] - yd[2] * xd[0]) as f32;
             ea[2][i] = (xd[0] * yd[1] - yd[0] * xd[1]) as f32;
         }
-        let ea = [Aligned(ea[0]), Aligned(ea[1]), Aligned(ea[2])];
-        e = [L::load(&ea[0].0), L::load(&ea[1].0), L::load(&ea[2].0)];
+        e = ea.map(Vec4::from_array);
     }
-    let mut miss = mixed_signs(&e);
+    let mut miss = signs(&e);
     let det = e[0] + e[1] + e[2];
-    miss |= L::bits(det.eq(zero));
+    miss |= det.cmpeq(Vec4::ZERO).bitmask();
     let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
-    let range = L::splat(t_max) * det;
-    miss |= L::bits(det.lt(zero) & (t_scaled.ge(zero) | t_scaled.lt(range)));
-    miss |= L::bits(det.gt(zero) & (t_scaled.le(zero) | t_scaled.gt(range)));
-    if miss == ALL {
+    let range = Vec4::splat(t_max) * det;
+    let zero4 = Vec4::ZERO;
+    miss |= (det.cmplt(zero4) & (t_scaled.cmpge(zero4) | t_scaled.cmplt(range))).bitmask();
+    miss |= (det.cmpgt(zero4) & (t_scaled.cmple(zero4) | t_scaled.cmpgt(range))).bitmask();
+    if miss == 15 {
         return None;
     }
-    let inv_det = L::splat(1.0) / det;
+    let inv_det = Vec4::ONE / det;
     let t = t_scaled * inv_det;
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
     let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
     let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
     let max_y = y[0].abs().max(y[1].abs()).max(y[2].abs());
-    let (g2, g3, g5) = (L::splat(gamma(2)), L::splat(gamma(3)), L::splat(gamma(5)));
-    let delta_z = g3 * max_z;
-    let delta_x = g5 * (max_x + max_z);
-    let delta_y = g5 * (max_y + max_z);
-    let delta_e = L::splat(2.0) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let g = |n: i32| Vec4::splat(gamma(n));
+    let delta_z = g(3) * max_z;
+    let delta_x = g(5) * (max_x + max_z);
+    let delta_y = g(5) * (max_y + max_z);
+    let delta_e = Vec4::splat(2.0) * (g(2) * max_x * max_y + delta_y * max_x + delta_x * max_y);
     let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
-    let delta_t =
-        L::splat(3.0) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e) * inv_det.abs();
-    miss |= L::bits(t.le(delta_t));
-    let mut hits = !miss & ALL;
+    let delta_t = Vec4::splat(3.0)
+        * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e)
+        * inv_det.abs();
+    miss |= t.cmple(delta_t).bitmask();
+    let mut hits = !miss & 15;
     if hits == 0 {
         return None;
     }
@@ -339,85 +316,67 @@ pub(super) fn intersect8<L: Lanes>(
         }
     }
     let inv = inv_det.to_array()[best];
-    let (e0, e1, e2) = (e[0].to_array(), e[1].to_array(), e[2].to_array());
-    let b = Vec3::new(e0[best] * inv, e1[best] * inv, e2[best] * inv);
+    let b = Vec3::new(e[0][best] * inv, e[1][best] * inv, e[2][best] * inv);
     Some((best, ta[best], b))
 }
-
-/// The lanes whose edge functions have both signs: a miss.
-#[inline(always)]
-fn mixed_signs<L: Lanes>(e: &[L; 3]) -> u32 {
-    let zero = L::splat(0.0);
-    let neg = e[0].lt(zero) | e[1].lt(zero) | e[2].lt(zero);
-    let pos = e[0].gt(zero) | e[1].gt(zero) | e[2].gt(zero);
-    L::bits(neg & pos)
-}
-
-/// Eight lanes on a 32-byte boundary, as [`Lanes::load`] takes them.
-#[repr(C, align(32))]
-struct Aligned([f32; PACKET]);
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::accel::bench::SplitMix64;
-    #[cfg(target_arch = "x86_64")]
-    use crate::accel::lanes::Avx;
-    use crate::accel::lanes::Pair;
 
-    /// Each lane of the eight-wide test answers exactly as the one-triangle test, on both
-    /// lane types this CPU runs, including rays through shared vertices and edges (exact
-    /// zeros) and a finite range.
+    /// Each lane of the four-wide test answers exactly as the one-triangle test, including
+    /// rays through shared vertices and edges (exact zeros) and a finite range.
     #[test]
-    fn eight_lanes_answer_bit_for_bit_as_one_triangle() {
+    fn four_lanes_answer_bit_for_bit_as_one_triangle() {
         let mut rng = SplitMix64(7);
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
         let (mut hits, mut cases) = (0, 0);
-        for round in 0..2000 {
-            // A fan of up to eight triangles about one vertex, so rays through it hit exact
-            // zeros; fewer in some rounds, so the spare lanes repeat the last.
+        for _ in 0..4000 {
+            // A fan of four triangles about one vertex, so rays through it hit exact zeros.
             let c = v();
-            let ring: Vec<Vec3> = (0..9).map(|_| v()).collect();
-            let n = 1 + round % PACKET;
-            let tris: Vec<[Vec3; 3]> = (0..n).map(|i| [c, ring[i], ring[i + 1]]).collect();
-            if tris.iter().any(is_degenerate) {
-                continue;
-            }
+            let ring = [v(), v(), v(), v(), v()];
+            let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
             let o = v() * 3.0;
-            let last = &tris[n - 1];
             let targets = [
                 c,
                 (c + ring[1]) * 0.5,
                 v(),
-                last[0] * 0.2 + last[1] * 0.3 + last[2] * 0.5,
+                tris[2][0] * 0.2 + tris[2][1] * 0.3 + tris[2][2] * 0.5,
             ];
-            let packet = Tri8::new(&tris);
             for target in targets {
                 let ray = Ray { o, d: target - o };
                 if ray.d == Vec3::ZERO {
                     continue;
                 }
                 let pre = RayPre::new(&ray);
+                let pre4 = RayPre4::new(&pre);
+                let packet = Tri4::new(&tris);
                 for t_max in [f32::INFINITY, 1.0, 0.5] {
                     cases += 1;
-                    let nearest = tris
+                    let one: Vec<_> = tris
                         .iter()
-                        .enumerate()
-                        .filter_map(|(i, t)| {
-                            intersect_soa(&pre, &TriSoa::new(t), t_max).map(|(t, b)| (i, t, b))
+                        .map(|t| {
+                            if is_degenerate(t) {
+                                None
+                            } else {
+                                intersect_soa(&pre, &TriSoa::new(t), t_max)
+                            }
                         })
-                        .fold(None, |best: Option<(usize, f32, Vec3)>, h| match best {
+                        .collect();
+                    if tris.iter().any(is_degenerate) {
+                        continue;
+                    }
+                    let nearest = (0..4).filter_map(|i| one[i].map(|(t, b)| (i, t, b))).fold(
+                        None,
+                        |best: Option<(usize, f32, Vec3)>, h| match best {
                             Some(b) if b.1 <= h.1 => Some(b),
                             _ => Some(h),
-                        });
-                    let pair = intersect8(&RayPre8::<Pair>::new(&pre), &packet, t_max);
-                    assert_eq!(pair, nearest, "{ray:?} {tris:?} t_max {t_max}");
-                    #[cfg(target_arch = "x86_64")]
-                    if crate::accel::bvh::Kernel::Avx2.is_supported() {
-                        let avx = intersect8(&RayPre8::<Avx>::new(&pre), &packet, t_max);
-                        assert_eq!(avx, nearest, "{ray:?} {tris:?} t_max {t_max}");
-                    }
-                    hits += pair.is_some() as usize;
+                        },
+                    );
+                    let four = intersect4(&pre4, &packet, t_max);
+                    assert_eq!(four, nearest, "{ray:?} {tris:?} t_max {t_max}");
+                    hits += four.is_some() as usize;
                 }
             }
         }
