@@ -325,6 +325,28 @@ mod tests {
     use super::*;
     use crate::accel::bench::SplitMix64;
 
+    /// The permutation makes z the axis of the direction's largest magnitude, with pbrt's
+    /// tie rule (x before y before z only when strictly larger), and x, y follow cyclically.
+    #[test]
+    fn the_permutation_picks_pbrts_axis() {
+        let cases = [
+            (Vec3::new(3.0, -1.0, 2.0), 0),
+            (Vec3::new(1.0, -3.0, 2.0), 1),
+            (Vec3::new(1.0, 2.0, -3.0), 2),
+            (Vec3::new(2.0, 2.0, 1.0), 1),
+            (Vec3::new(2.0, 1.0, 2.0), 2),
+            (Vec3::new(1.0, 2.0, 2.0), 2),
+            (Vec3::new(1.0, 1.0, 1.0), 2),
+            (Vec3::new(0.0, 0.0, 1.0), 2),
+            (Vec3::new(-1.0, 0.0, 0.0), 0),
+            (Vec3::new(0.0, 1.0, 0.0), 1),
+        ];
+        for (d, kz) in cases {
+            let r = RayPre::new(&Ray { o: Vec3::ZERO, d });
+            assert_eq!(r.k, [(kz + 1) % 3, (kz + 2) % 3, kz], "{d}");
+        }
+    }
+
     /// Each lane of the four-wide test answers exactly as the one-triangle test, including
     /// rays through shared vertices and edges (exact zeros) and a finite range.
     #[test]
