@@ -22,7 +22,45 @@ pub fn linear_to_srgb(x: f32) -> f32 {
 /// 8-bit sRGB of a linear colour.
 #[inline]
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
-    [c.x, c.y, c.z].map(|v| (linear_to_srgb(v) * 255.0 + 0.5) as u8)
+    [c.x, c.y, c.z].map(srgb8)
+}
+
+/// The 8-bit sRGB code of a linear value: `linear_to_srgb(x) * 255 + 0.5` truncated, the
+/// rounding of the transfer function to the nearest step, with the same result for every
+/// input (a test compares them). Looked up rather than computed: a PNG of a frame takes
+/// three of these a pixel, and `powf` was most of the time of writing it.
+#[inline]
+pub fn srgb8(x: f32) -> u8 {
+    // The number of codes whose threshold `x` reaches; NaN reaches none, as the formula
+    // gives 0 for it.
+    srgb8_thresholds().partition_point(|&t| t <= x) as u8
+}
+
+/// The formula [`srgb8`] looks up.
+fn srgb8_by_formula(x: f32) -> u8 {
+    (linear_to_srgb(x) * 255.0 + 0.5) as u8
+}
+
+/// For each code `k` in 1..=255, the least `x` in (0, 1] whose [`srgb8_by_formula`] is at
+/// least `k`: the formula is non-decreasing in `x`, so a bisection over the bit patterns of
+/// the floats in [0, 1] (which order as the floats do) finds it exactly.
+fn srgb8_thresholds() -> &'static [f32; 255] {
+    static THRESHOLDS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    THRESHOLDS.get_or_init(|| {
+        std::array::from_fn(|k| {
+            let code = k as u8 + 1;
+            let (mut lo, mut hi) = (0u32, 1f32.to_bits());
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb8_by_formula(f32::from_bits(mid)) >= code {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            f32::from_bits(lo)
+        })
+    })
 }
 
 /// A stable, distinct display colour for a polygon id.
@@ -115,4 +153,44 @@ pub fn write(frame: &Frame, pass: Pass, path: &Path) -> Result<()> {
         return Err(e);
     }
     std::fs::rename(&tmp, path).map_err(|e| Error::new(format!("{shown}: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb8_lookup_is_the_formula() {
+        let same = |x: f32| assert_eq!(srgb8(x), srgb8_by_formula(x), "{x:e} ({:#x})", x.to_bits());
+        // Every code's threshold and the floats around it, where a wrong table would differ.
+        for &t in srgb8_thresholds() {
+            let mut x = t;
+            for _ in 0..4 {
+                x = x.next_down();
+            }
+            for _ in 0..9 {
+                same(x);
+                x = x.next_up();
+            }
+        }
+        // A dense sample of [0, 1] by bit pattern (every 64th float), and what lies outside.
+        for bits in (0..=1f32.to_bits()).step_by(64) {
+            same(f32::from_bits(bits));
+        }
+        for x in [
+            -0.0,
+            -1e-30,
+            -1.0,
+            1.0,
+            1.5,
+            1e30,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ] {
+            same(x);
+        }
+        assert_eq!(srgb8(f32::NAN), 0);
+        assert_eq!((srgb8(0.0), srgb8(0.5), srgb8(1.0)), (0, 188, 255));
+    }
 }
