@@ -534,24 +534,31 @@ fn beyond_an_edge(n: &Net, pad: f32) -> bool {
 }
 
 /// True when the net, seen along the ray, is so close to its corner triangle that the map
-/// `(u, v) -> (x, y)` is one-to-one on the cell: the edge points' deviation from the
-/// chords' midpoints is small against the triangle's least height.
+/// `(u, v) -> (x, y)` is one-to-one on the cell, with room for Newton's method: the
+/// quadratic part's Jacobian is at most half the affine part's least stretch.
+///
+/// The map is the corner triangle's affine map `A` plus `Q(w) = sum_{a<b} w_a w_b d_ab`
+/// with `d_ab = 2 c_ab - c_a - c_b`. `dQ/du = (w_0 - w_1) d_01 + w_2 (d_12 - d_20)` and
+/// `dQ/dv = (w_0 - w_2) d_20 + w_1 (d_12 - d_01)` are affine in `w`, so their lengths on
+/// the cell are at most their largest at its corners, and the Frobenius norm of the
+/// two bounds `|dQ|`. The least singular value of the 2x2 `dA` is exact. Where
+/// `|dQ| < s_min(dA)`, `F(p) - F(q) = dA (p - q) + (integral of dQ) (p - q)` vanishes only
+/// at `p = q`: one root at most.
 #[inline]
 fn nearly_affine(n: &Net) -> bool {
     let p = n.map(|p| Vec2::new(p.x, p.y));
-    let dev = (p[3] - (p[0] + p[1]) * 0.5)
-        .abs()
-        .max((p[4] - (p[1] + p[2]) * 0.5).abs())
-        .max((p[5] - (p[2] + p[0]) * 0.5).abs())
-        .max_element();
-    let area2 = (p[1] - p[0]).perp_dot(p[2] - p[0]).abs();
-    let longest = (p[1] - p[0])
-        .length()
-        .max((p[2] - p[1]).length())
-        .max((p[0] - p[2]).length());
-    // The deviation's derivative is a few times `dev`; against a sixth of the least height
-    // it stays well below the affine part's smallest stretch.
-    12.0 * dev * longest < area2
+    let d01 = p[3] * 2.0 - p[0] - p[1];
+    let d12 = p[4] * 2.0 - p[1] - p[2];
+    let d20 = p[5] * 2.0 - p[2] - p[0];
+    let qu = d01.length_squared().max((d12 - d20).length_squared());
+    let qv = d20.length_squared().max((d12 - d01).length_squared());
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let det = e1.perp_dot(e2);
+    let frob = e1.length_squared() + e2.length_squared();
+    // s_min^2 = (F - sqrt(F^2 - 4 det^2)) / 2 = 2 det^2 / (F + sqrt(F^2 - 4 det^2)).
+    let s_min2 = 2.0 * det * det / (frob + (frob * frob - 4.0 * det * det).max(0.0).sqrt());
+    // Half the least stretch, squared: a quarter; padded by the rounding of the bound.
+    4.0 * (qu + qv) * (1.0 + 1e-5) < s_min2
 }
 
 /// True when `uv` lies in the triangle `d`, up to `margin` of its barycentrics.

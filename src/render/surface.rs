@@ -144,12 +144,13 @@ impl Surface for PatchSurface<'_> {
             b: h.b,
             p: patch::eval(net, h.b),
         };
+        let (ng, ns) = self.field.normals(self.mesh, &sp);
         Some(SurfaceHit {
             t: h.t,
             p: sp.p,
             p_error: patch::hit_error(net, h.b),
-            ng: self.field.patch_normal(self.mesh, h.patch, h.b),
-            ns: self.field.shading_normal(self.mesh, &sp),
+            ng,
+            ns,
             tri: h.patch,
             b: h.b,
             face: self.mesh.tri_face[h.patch as usize],

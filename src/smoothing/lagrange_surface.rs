@@ -123,6 +123,18 @@ impl LagrangeSurfaceField {
         normalize_or(du.cross(dv), mesh.face_normal(tri))
     }
 
+    /// The geometric and the shading normal of a hit, the patch normal computed once when
+    /// it is both (the default shading).
+    #[inline]
+    pub fn normals(&self, mesh: &TriMesh, hit: &SurfacePoint) -> (Vec3, Vec3) {
+        let ng = self.patch_normal(mesh, hit.tri, hit.b);
+        let ns = match &self.quadratic {
+            Some(q) => q.shading_normal(mesh, hit),
+            None => ng,
+        };
+        (ng, ns)
+    }
+
     /// The point of patch `tri` at barycentrics `b`.
     #[inline]
     pub fn point(&self, tri: u32, b: Vec3) -> Vec3 {
