@@ -1,6 +1,6 @@
 //! Vertex normals: the average of the normals of the faces around a vertex.
 
-use glam::{Vec3, Vec4};
+use glam::Vec3;
 
 use crate::mesh::validate::traced_area_normal;
 use crate::mesh::PolyMesh;
@@ -48,43 +48,42 @@ pub fn vertex_normals_from(
 
 /// The normalised sum of the unit face normals around each vertex, the corner `k` of face
 /// `f` weighted by `weights(f, face)(k)`. Generic over the weights so that the paper's
-/// plain mean (a weight of one) compiles to a loop of additions with no per-corner branch;
-/// the weighted normal and its weight are summed together, as one `Vec4` (`xyz` the
-/// normal, `w` the weight), one SIMD addition a corner.
+/// plain mean (a weight of one) compiles to a loop of additions with no per-corner branch.
+/// The sums are normalised where they are, so the only other allocation is the weights
+/// (fresh pages cost as much as the sums on a large mesh).
 #[inline(always)]
 fn weighted_sum<'m, C: Fn(usize) -> f32>(
     mesh: &'m PolyMesh,
     face_normals: &[Vec3],
     weights: impl Fn(usize, &'m [u32]) -> C,
 ) -> Vec<Vec3> {
-    let mut sum = vec![Vec4::ZERO; mesh.positions.len()];
+    let mut sum = vec![Vec3::ZERO; mesh.positions.len()];
+    let mut mass = vec![0f32; mesh.positions.len()];
     for (f, &unit) in face_normals.iter().enumerate() {
         if unit == Vec3::ZERO {
             continue;
         }
-        let unit = unit.extend(1.0);
         let face = mesh.face(f);
         let weight = weights(f, face);
         for (k, &v) in face.iter().enumerate() {
             let w = weight(k);
             if w.is_finite() {
                 sum[v as usize] += unit * w;
+                mass[v as usize] += w;
             }
         }
     }
-    sum.iter()
-        .map(|&s| {
-            // A sum much shorter than the weights that made it means the normals cancel:
-            // its direction is rounding noise.
-            let (s, m) = (s.truncate(), s.w);
-            let len = s.length();
-            if m > 0.0 && len > 1e-4 * m {
-                s * len.recip()
-            } else {
-                Vec3::ZERO
-            }
-        })
-        .collect()
+    for (s, &m) in sum.iter_mut().zip(&mass) {
+        // A sum much shorter than the weights that made it means the normals cancel: its
+        // direction is rounding noise.
+        let len = s.length();
+        *s = if m > 0.0 && len > 1e-4 * m {
+            *s * len.recip()
+        } else {
+            Vec3::ZERO
+        };
+    }
+    sum
 }
 
 #[cfg(test)]
