@@ -19,24 +19,26 @@ pub fn linear_to_srgb(x: f32) -> f32 {
     }
 }
 
-/// 8-bit sRGB of a linear colour.
+/// 8-bit sRGB of a linear colour: per channel `linear_to_srgb(x) * 255 + 0.5` truncated,
+/// the rounding of the transfer function to the nearest step, with the same result for
+/// every input (a test compares them). Looked up rather than computed: a PNG of a frame
+/// takes three of these a pixel, and `powf` was most of the time of writing it.
 #[inline]
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
-    [c.x, c.y, c.z].map(srgb8)
+    // Written out: a `map` whose closure searches (and so indexes) compiles to an
+    // out-of-line `try_map` call a pixel.
+    let t = srgb8_thresholds();
+    [code_of(t, c.x), code_of(t, c.y), code_of(t, c.z)]
 }
 
-/// The 8-bit sRGB code of a linear value: `linear_to_srgb(x) * 255 + 0.5` truncated, the
-/// rounding of the transfer function to the nearest step, with the same result for every
-/// input (a test compares them). Looked up rather than computed: a PNG of a frame takes
-/// three of these a pixel, and `powf` was most of the time of writing it.
-#[inline]
-pub fn srgb8(x: f32) -> u8 {
-    // The number of codes whose threshold `x` reaches; NaN reaches none, as the formula
-    // gives 0 for it.
-    srgb8_thresholds().partition_point(|&t| t <= x) as u8
+/// The number of codes whose threshold `x` reaches; NaN reaches none, as the formula gives
+/// 0 for it.
+#[inline(always)]
+fn code_of(thresholds: &[f32; 255], x: f32) -> u8 {
+    thresholds.partition_point(|&t| t <= x) as u8
 }
 
-/// The formula [`srgb8`] looks up.
+/// The formula [`to_srgb8`] looks up.
 fn srgb8_by_formula(x: f32) -> u8 {
     (linear_to_srgb(x) * 255.0 + 0.5) as u8
 }
@@ -161,7 +163,15 @@ mod tests {
 
     #[test]
     fn srgb8_lookup_is_the_formula() {
-        let same = |x: f32| assert_eq!(srgb8(x), srgb8_by_formula(x), "{x:e} ({:#x})", x.to_bits());
+        let same = |x: f32| {
+            let want = srgb8_by_formula(x);
+            assert_eq!(
+                to_srgb8(Vec3::splat(x)),
+                [want; 3],
+                "{x:e} ({:#x})",
+                x.to_bits()
+            );
+        };
         // Every code's threshold and the floats around it, where a wrong table would differ.
         for &t in srgb8_thresholds() {
             let mut x = t;
@@ -190,7 +200,7 @@ mod tests {
         ] {
             same(x);
         }
-        assert_eq!(srgb8(f32::NAN), 0);
-        assert_eq!((srgb8(0.0), srgb8(0.5), srgb8(1.0)), (0, 188, 255));
+        assert_eq!(to_srgb8(Vec3::new(0.0, 0.5, 1.0)), [0, 188, 255]);
+        assert_eq!(to_srgb8(Vec3::new(f32::NAN, -1.0, 2.0)), [0, 0, 255]);
     }
 }

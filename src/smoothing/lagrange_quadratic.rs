@@ -193,11 +193,11 @@ type Lanes<T> = [T; BATCH_TRIS];
 ///
 /// The lanes take an edge's end points in corner order, where the scalar code orders them
 /// by vertex index so that both triangles on the edge compute the same bits. Swapping the
-/// end points changes no bit of the encoded normal: `N_i + N_j` commutes; the edge vector
-/// `d` changes sign exactly, so `d.s` does too and `d.d` does not, so `v d` is unchanged;
-/// only the sign of a zero component can differ, and [`snorm16`] maps both zeros to one
-/// step. The other operations are the scalar ones in the same order, so every lane has the
-/// scalar bits (a test compares them).
+/// end points changes no bit of the result: `N_i + N_j` commutes; the edge vector `d`
+/// changes sign exactly (rounding to nearest is symmetric), so `d.s` and `v` do too and
+/// `d.d` does not, and `v d` keeps its bits, zeros' signs included. The other operations
+/// are the scalar ones in the same order, so every lane has the scalar bits (a test
+/// compares them).
 struct EdgeLanes {
     /// The corners' vertex normals.
     n: [[Lanes<f32>; 3]; 3],
