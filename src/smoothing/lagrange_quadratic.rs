@@ -189,7 +189,7 @@ type Lanes<T> = [T; BATCH_TRIS];
 /// The corners of [`BATCH_TRIS`] consecutive triangles, one array a corner and
 /// component (`n[c][axis][t]` is the vertex normal at corner `c` of triangle `t`), so that
 /// [`from_end_points`] and [`encode_normal`] of each corner's edge run as branch-free
-/// loops the compiler vectorises: about a third of the scalar instructions.
+/// loops the compiler vectorises: less than half the scalar instructions a corner.
 ///
 /// The lanes take an edge's end points in corner order, where the scalar code orders them
 /// by vertex index so that both triangles on the edge compute the same bits. Swapping the
@@ -520,10 +520,10 @@ mod tests {
 
     #[test]
     fn simd_lanes_have_the_scalar_bits() {
-        // Random triangles over few vertices (so edges repeat in both orders), with vertex
-        // normals that are random, zero, negative zero, opposite (a cancelled mean), equal
-        // along an edge (a degenerate PN rule), and vertices at one position (a zero-length
-        // edge).
+        // Random triangles, the first 128 over twelve special vertices only (so their
+        // edges repeat, in both orders): vertex normals that are zero, negative zero,
+        // opposite (a cancelled mean), equal along an edge (a degenerate PN rule), and
+        // vertices at one position (a zero-length edge).
         let mut seed = 0x2545_f491_4f6c_dd1d_u64;
         let mut next = move || {
             seed ^= seed << 13;
