@@ -49,8 +49,7 @@ pub fn vertex_normals_from(
 /// The normalised sum of the unit face normals around each vertex, the corner `k` of face
 /// `f` weighted by `weights(f, face)(k)`. Generic over the weights so that the paper's
 /// plain mean (a weight of one) compiles to a loop of additions with no per-corner branch.
-/// The sums are normalised where they are, so the only other allocation is the weights
-/// (fresh pages cost as much as the sums on a large mesh).
+/// The sums are normalised where they are, so the only other allocation is the weights.
 #[inline(always)]
 fn weighted_sum<'m, C: Fn(usize) -> f32>(
     mesh: &'m PolyMesh,
