@@ -13,7 +13,11 @@
 //! algebraically ([`super::patch_conic`]: `x = 0` and `y = 0` are two conics in the
 //! barycentrics, and the pencil of conics gives all their common points without
 //! subdividing, whatever the patch's size on screen or shape); where that pencil is
-//! degenerate or a step of it is not trusted, the subdivision search decides.
+//! degenerate or a step of it is not trusted, the subdivision search decides. Before
+//! either, a curved patch whose net spans the ray's origin is let go at once where a root
+//! behind the origin bounds every other root ([`PatchSearch::left_behind`]): a shadow or
+//! mirror ray leaving the patch it starts on, which otherwise costs a whole solve to find
+//! only the point it left.
 //!
 //! The subdivision search (after Nishita's Bezier clipping and the subdivision ray tracers
 //! of triangular Bezier patches): a sub-triangle is culled when a separating axis puts the
@@ -71,6 +75,9 @@ pub const MAX_DEPTH: u32 = 10;
 const DOMAIN_MARGIN: f32 = 8.0;
 /// Newton iterations at most.
 const NEWTON_STEPS: usize = 8;
+/// Newton steps at most of [`PatchSearch::left_behind`]: from the affine start, a ray
+/// leaving the patch converges in a few; one that does not is left to the full solve.
+const LEFT_BEHIND_STEPS: usize = 4;
 /// Residual of Newton's method, relative to the net's distance from the ray origin.
 const RELATIVE_TOLERANCE: f32 = 2e-6;
 
@@ -276,6 +283,9 @@ impl PatchSearch {
         let t_near = self.visible(&self.net, t_max, c)?;
         // A curved patch: solved algebraically unless the pencil is degenerate.
         if self.edge_cull && !nearly_affine(&self.net) {
+            if t_near <= self.t_min && self.left_behind() {
+                return None;
+            }
             if let Some(roots) = patch_conic::roots(&self.net, self.tol) {
                 return self.closest_root(&roots, t_max, any);
             }
@@ -372,7 +382,7 @@ impl PatchSearch {
     /// Solve or split one cell that passed the cull.
     fn cell(&self, cell: &Cell, t_max: f32) -> CellResult {
         let n = &cell.net;
-        let start = self.start(cell);
+        let start = self.start(&cell.net, &cell.domain);
         if cell.depth >= MAX_DEPTH {
             // Too small to split further: the cell holds the ray, so the patch passes
             // within the cell's size of it. Newton's root if it finds one, else the start
@@ -405,13 +415,12 @@ impl PatchSearch {
     /// (the affine part's root), clamped into the cell, as `(u, v)` of the patch; the
     /// centroid in the exhaustive reference or where the triangle is degenerate.
     #[inline]
-    fn start(&self, cell: &Cell) -> Vec2 {
-        let d = &cell.domain;
+    fn start(&self, net: &Net, d: &[Vec2; 3]) -> Vec2 {
         let centroid = (d[0] + d[1] + d[2]) / 3.0;
         if !self.edge_cull {
             return centroid;
         }
-        let p = cell.net.map(|p| Vec2::new(p.x, p.y));
+        let p = net.map(|p| Vec2::new(p.x, p.y));
         let l = Vec3::new(
             p[1].perp_dot(p[2]),
             p[2].perp_dot(p[0]),
@@ -424,6 +433,124 @@ impl PatchSearch {
             return centroid;
         }
         (d[0] * l.x + d[1] * l.y + d[2] * l.z) / total
+    }
+
+    /// True when the patch has no root beyond `t_min`, shown at a root behind it: the case
+    /// of a ray leaving the patch (a shadow or reflection ray spawned on it), whose only
+    /// root is the point it left, just behind its origin. Then neither the conic solve nor
+    /// the search is needed.
+    ///
+    /// Newton's method finds a root `w*` with `t* <= t_min`, at
+    /// `P* = P(w*)`, where the patch has unit normal `n` (in the ray's frame, turned to the
+    /// ray's side: `n_z > 0`) and Jacobian `J` (least singular value `sigma`). Since `P`
+    /// is quadratic, `P(w* + d) = P* + J d + Q(d)` exactly, with `Q` half its constant
+    /// second derivatives, and the height over the tangent plane is the quadratic form
+    /// `n . Q(d) = d^T A d <= lambda |d|^2` (`lambda`, the largest eigenvalue of `A` or 0).
+    /// A root the search accepts is `P* + s e_z + eps` (`s = t - t*`, `|eps| <= e`: its
+    /// and `w*`'s residuals across the ray), so
+    /// - along `n`: `s n_z <= lambda |d|^2 + e`;
+    /// - across `n`: `sigma |d| <= |J d| <= s tau + q |d|^2 + e`, with `tau = |e_z - n_z n|`
+    ///   and `q` the most `Q` moves a unit `d` in the tangent plane.
+    ///
+    /// Together `sigma |d| - k |d|^2 <= c` with `k = lambda tau / n_z + q` and
+    /// `c = e (1 + tau / n_z)`. The left side is concave in `|d|`, so where it exceeds `c`
+    /// at both `r = 2 c / sigma` and the domain's reach `D` from `w*`, every root lies
+    /// within `r` of `w*` (else within `D`), and its `t` is at most
+    /// `t* + (lambda r^2 + e_n) / n_z` (`e_n` the part of `eps` along `n`). On a patch
+    /// curving away from the ray (`lambda = 0`: the outside of a convex surface) that holds
+    /// whatever `r`. Where the bound is not beyond `t_min`, no root is. Padded by the
+    /// rounding of `n` (it is normal to `J` only up to that) and of `A`, and by a margin
+    /// on `D` for the roots accepted just outside the domain.
+    fn left_behind(&self) -> bool {
+        let n = &self.net;
+        // Newton's method, to a residual well inside the tolerance (it widens the bound),
+        // from the corner triangle's point nearest the ray's origin: the point the ray
+        // leaves is near it whatever the ray's direction (the affine start, along the ray,
+        // is far from it on grazing rays).
+        let (e1, e2) = (n[1] - n[0], n[2] - n[0]);
+        let (g11, g12, g22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+        let (b1, b2) = (-e1.dot(n[0]), -e2.dot(n[0]));
+        let gram = g11 * g22 - g12 * g12;
+        let mut uv = Vec2::new(b1 * g22 - b2 * g12, g11 * b2 - g12 * b1) / gram;
+        if !uv.is_finite() {
+            return false;
+        }
+        let mut steps = 0;
+        let (w, p, du, dv) = loop {
+            let w = Vec3::new(1.0 - uv.x - uv.y, uv.x, uv.y);
+            let p = eval(n, w);
+            let (du, dv) = partials(n, w);
+            if p.x.abs().max(p.y.abs()) <= self.tol * 0.25 {
+                break (w, p, du, dv);
+            }
+            let det = du.x * dv.y - du.y * dv.x;
+            steps += 1;
+            if steps > LEFT_BEHIND_STEPS || det == 0.0 || !det.is_finite() {
+                return false;
+            }
+            uv -= Vec2::new(p.x * dv.y - p.y * dv.x, du.x * p.y - du.y * p.x) / det;
+        };
+        if p.z > self.t_min {
+            return false;
+        }
+        let cross = du.cross(dv);
+        let normal = cross.normalize_or_zero();
+        let normal = if normal.z < 0.0 { -normal } else { normal };
+        if normal.z <= 0.0 {
+            return false;
+        }
+        // Q(d) = -d_01 d_u^2 + 2 e d_u d_v - d_20 d_v^2, and A = [[a, b], [b, c]].
+        let d01 = n[3] * 2.0 - n[0] - n[1];
+        let d20 = n[5] * 2.0 - n[2] - n[0];
+        let e = n[4] - n[3] - n[5] + n[0];
+        let (a, b, c) = (-normal.dot(d01), normal.dot(e), -normal.dot(d20));
+        let (ldu, ldv) = (du.length(), dv.length());
+        // The computed unit normal's error, and what it makes of `n . J d` and of `A`.
+        let normal_error = gamma(8) * (1.0 + ldu * ldv / cross.length());
+        let slope = normal_error * (ldu + ldv);
+        let curve_error = normal_error * (d01.length() + d20.length() + 2.0 * e.length());
+        let lambda =
+            ((a + c) * 0.5 + ((a - c) * (a - c) * 0.25 + b * b).sqrt() + curve_error).max(0.0);
+        // The tangential parts of Q's coefficients, bounded by the form of their lengths.
+        let tangential = |v: Vec3| (v - normal * normal.dot(v)).length();
+        let (q1, q2, q12) = (tangential(d01), tangential(d20), tangential(e));
+        let q = ((q1 + q2) * 0.5 + ((q1 - q2) * (q1 - q2) * 0.25 + q12 * q12).sqrt())
+            * (1.0 + gamma(8))
+            + curve_error;
+        // sigma^2 = (F - sqrt(F^2 - 4 det)) / 2 with det = |du x dv|^2.
+        let (f, det) = (ldu * ldu + ldv * ldv, cross.length_squared());
+        let sigma =
+            (2.0 * det / (f + (f * f - 4.0 * det).max(0.0).sqrt())).sqrt() * (1.0 - gamma(8));
+        let residual = eval_error(n, w);
+        let (ex, ey) = (
+            self.tol + p.x.abs() + residual.x,
+            self.tol + p.y.abs() + residual.y,
+        );
+        let eps = (ex * ex + ey * ey).sqrt();
+        let tau = (1.0 - normal.z * normal.z).max(0.0).sqrt() + normal_error;
+        let lean = tau / normal.z;
+        let reach = [Vec2::ZERO, Vec2::X, Vec2::Y]
+            .map(|corner| (corner - uv).length())
+            .into_iter()
+            .fold(0.0, f32::max)
+            + 0.01;
+        let radius = if lambda == 0.0 {
+            0.0
+        } else {
+            let k = lambda * lean + q;
+            let sigma = sigma - slope * lean;
+            let c = eps * (1.0 + lean);
+            let r = 2.0 * c / sigma;
+            let apart = |d: f32| sigma * d - (k * d) * d > c * (1.0 + gamma(8));
+            if sigma > 0.0 && r < reach && apart(r) && apart(reach) {
+                r
+            } else {
+                reach
+            }
+        };
+        let across = normal.x.abs() * ex + normal.y.abs() * ey;
+        let height = lambda * radius * radius + slope * radius + across;
+        p.z + residual.z + height / normal.z * (1.0 + gamma(8)) <= self.t_min
     }
 
     /// The closest of the algebraic `roots` on the patch and in range (with `any`, the
@@ -764,6 +891,55 @@ mod tests {
         }
     }
 
+    /// The ray leaving `net` at barycentrics `w` along `d` (normalised, as the renderer's
+    /// shadow and mirror rays are), its origin offset off
+    /// the patch as the renderer offsets it.
+    fn leaving(net: &Net, w: Vec3, d: Vec3) -> Ray {
+        let (du, dv) = partials(net, w);
+        let ng = du.cross(dv).normalize();
+        let d = d.normalize();
+        let o = crate::accel::offset::offset_ray_origin(eval(net, w), hit_error(net, w), ng, d);
+        Ray { o, d }
+    }
+
+    /// [`PatchSearch::left_behind`] for `ray` and `net`, set up as [`search`] sets it up.
+    fn left_behind(net: &Net, ray: &Ray) -> bool {
+        let frame = RayFrame::new(ray);
+        let (local, r) = frame.transform(net);
+        let tol = RELATIVE_TOLERANCE * r;
+        PatchSearch {
+            net: local,
+            tol,
+            t_min: tol * frame.ez_length,
+            edge_cull: true,
+        }
+        .left_behind()
+    }
+
+    #[test]
+    fn rays_leaving_the_dome_leave_it_behind_unless_they_cross_it_again() {
+        let n = bump();
+        // Up from the dome's outside, whatever the direction: it curves away from them.
+        for w in grid().filter(|w| w.min_element() > 0.05) {
+            let (du, dv) = partials(&n, w);
+            let ng = du.cross(dv).normalize();
+            for tangent in [Vec3::ZERO, du, dv * -3.0, (du - dv) * 5.0] {
+                let d = ng + tangent.reject_from(ng);
+                let ray = leaving(&n, w, d);
+                assert!(left_behind(&n, &ray), "{w} {d}");
+                assert!(closest(&n, &ray).is_none(), "{w} {d}");
+            }
+        }
+        // From the inside of its first crossing along y = 0.3 at z = 0.22, toward the second:
+        // not left behind, and the second crossing is the hit.
+        let (o, d) = (Vec3::new(-1.0, 0.3, 0.22), Vec3::X);
+        let (t, b) = closest(&n, &Ray { o, d }).expect("hits the dome");
+        let ray = leaving(&n, b, d);
+        assert!(!left_behind(&n, &ray));
+        let (t2, _) = closest(&n, &ray).expect("the second crossing");
+        assert!(t2 > 0.05 && ray.o.x + t2 > o.x + t + 0.05, "{t2}");
+    }
+
     #[test]
     fn grazing_rays_at_the_top_of_the_dome_hit_or_pass_consistently() {
         // Tangent rays just above and just below the dome's highest line.
@@ -895,6 +1071,58 @@ mod tests {
                 proptest::prop_assert!(ts <= tf + 1e-4, "{} behind {}", ts, tf);
             }
         }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+
+        /// A ray leaving a patch that `left_behind` lets go has no root beyond its origin
+        /// by the exhaustive search.
+        #[test]
+        fn a_patch_left_behind_has_no_root_ahead(
+            c in proptest::collection::vec(-1f32..1.0, 18),
+            dir in proptest::collection::vec(-1f32..1.0, 3),
+            b in proptest::collection::vec(0f32..1.0, 2),
+            bend in 0f32..1.5,
+        ) {
+            let net = random_net(&c, bend);
+            let (_, w) = ray_at(&net, &[0.0; 3], &b, 0.0);
+            let d = Vec3::new(dir[0], dir[1], dir[2]).normalize_or(Vec3::Z);
+            let ray = leaving(&net, w, d);
+            if left_behind(&net, &ray) {
+                let frame = RayFrame::new(&ray);
+                let mut k = Counters::default();
+                let hit = search(&frame, &net, f32::INFINITY, false, false, &mut k);
+                let root = hit.filter(|&(_, b)| {
+                    let p = eval(&net, b) - ray.o;
+                    p.cross(ray.d).length() / ray.d.length() < 1e-5
+                });
+                proptest::prop_assert!(root.is_none(), "{:?}", root);
+            }
+        }
+    }
+
+    #[test]
+    fn most_rays_leaving_random_patches_are_left_behind_at_once() {
+        let mut c = [0f32; 26];
+        let (mut behind, mut tried) = (0, 0);
+        for seed in 0..400u32 {
+            for (k, x) in c.iter_mut().enumerate() {
+                let h = (seed * 26 + k as u32).wrapping_mul(2_654_435_761) >> 8;
+                *x = h as f32 / (1 << 24) as f32;
+            }
+            let s = c.map(|x| 2.0 * x - 1.0);
+            let net = random_net(&s[..18], 0.05 * c[18]);
+            let (_, w) = ray_at(&net, &[0.0; 3], &c[19..21], 0.0);
+            let ray = leaving(
+                &net,
+                w,
+                Vec3::new(s[21], s[22], s[23]).normalize_or(Vec3::Z),
+            );
+            tried += 1;
+            behind += left_behind(&net, &ray) as u32;
+        }
+        assert!(behind * 100 >= tried * 60, "{behind} of {tried}");
     }
 
     /// The roots of `ray` with `net` the exhaustive search finds, each next one searched
