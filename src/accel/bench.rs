@@ -134,6 +134,8 @@ pub struct BenchRecord {
     /// Median CPU time of a build summed over threads, milliseconds (0 when unknown).
     pub bvh_build_cpu_ms: f64,
     pub bvh_nodes: usize,
+    /// The tree's SAH cost ([`Bvh::sah_cost`]): what a change to the build must not raise.
+    pub bvh_sah_cost: f64,
     /// The traversal kernel the CPU runs (`baseline`, `avx2` or `avx512`).
     pub kernel: String,
     /// Box and triangle tests per ray.
@@ -427,6 +429,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             median(build_cpu)
         },
         bvh_nodes: bvh.node_count(),
+        bvh_sah_cost: bvh.sah_cost(),
         kernel: bvh.kernel().name().to_string(),
         box_tests_per_ray: counters.box_tests as f64 / n,
         triangle_tests_per_ray: counters.triangle_tests as f64 / n,

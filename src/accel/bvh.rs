@@ -1,6 +1,5 @@
-//! A bounding volume hierarchy over triangles, built as a binary tree by binned SAH (16
-//! bins on all three axes in one pass, subtrees in parallel) and collapsed to an 8-wide
-//! tree for tracing: each node holds its eight children's boxes in structure-of-arrays
+//! A bounding volume hierarchy over triangles, 8-wide, built by binned SAH
+//! ([`super::bvh_build`]): each node holds its eight children's boxes in structure-of-arrays
 //! form, so one ray tests all eight with a few SIMD operations (one 256-bit operation per
 //! step with AVX2, two four-lane halves of glam's `Vec4` otherwise: SSE on
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
@@ -15,41 +14,16 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Vec3, Vec3A, Vec4};
+use glam::{Vec3A, Vec4};
 
+use super::bvh_build::SAH_DEPTH;
 use super::triangle::{self, RayPre, RayPre4, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::gamma;
 
-/// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
-const MAX_LEAF: usize = 8;
-/// Subsets this small always become a leaf (one packet).
-const MIN_LEAF: usize = 4;
 /// Triangles per leaf packet.
 pub(super) const PACKET: usize = 4;
-
-/// Packets a leaf of `n` triangles needs: the SAH's leaf cost.
-#[inline]
-fn packets(n: u32) -> f32 {
-    n.div_ceil(PACKET as u32) as f32
-}
-/// Most SAH bins per axis; small nodes use fewer ([`bins_for`]).
-const BINS: usize = 16;
-
-/// Bins for a node of `n` triangles (Embree's rule): a few bins resolve a small node as
-/// well as many, and the sweep over them is the fixed cost of every node.
-#[inline]
-fn bins_for(n: usize) -> usize {
-    (4 + n / 20).min(BINS)
-}
-/// Cost of a node visit relative to one packet test.
-const TRAVERSAL_COST: f32 = 1.0;
-/// Subtrees of more triangles than this are built on two threads.
-const PARALLEL_MIN: usize = 4096;
-/// Binary levels split by SAH; below them, subtrees are halved at the median, so no tree
-/// is deeper than `SAH_DEPTH + 27` binary levels (triangle indices have 27 bits).
-const SAH_DEPTH: usize = 48;
 /// Traversal stack entries: at most `WIDTH - 1` per level, and no path is deeper than
 /// `SAH_DEPTH + 28` levels.
 const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
@@ -64,7 +38,7 @@ pub(super) const LEAF_BIT: u32 = 1 << 31;
 pub(super) const EMPTY: ChildRef = LEAF_BIT;
 
 #[inline]
-fn leaf_ref(first: usize, count: usize) -> ChildRef {
+pub(super) fn leaf_ref(first: usize, count: usize) -> ChildRef {
     debug_assert!(count <= 15 && first < (1 << 27));
     LEAF_BIT | ((first as u32) << 4) | count as u32
 }
@@ -405,104 +379,7 @@ impl Default for Bvh {
     }
 }
 
-/// A triangle's box while building; the triangle's index rides in `lo.w`-free storage.
-#[derive(Clone, Copy)]
-struct PrimRef {
-    lo: Vec3A,
-    hi: Vec3A,
-    id: u32,
-}
-
-impl PrimRef {
-    /// Twice the box centre (the factor cancels in binning).
-    #[inline]
-    fn centroid2(&self) -> Vec3A {
-        self.lo + self.hi
-    }
-}
-
-/// A box of the build, with SIMD-friendly corners.
-#[derive(Clone, Copy)]
-struct Box3 {
-    lo: Vec3A,
-    hi: Vec3A,
-}
-
-impl Box3 {
-    const EMPTY: Box3 = Box3 {
-        lo: Vec3A::splat(f32::INFINITY),
-        hi: Vec3A::splat(f32::NEG_INFINITY),
-    };
-    #[inline]
-    fn grow(&mut self, lo: Vec3A, hi: Vec3A) {
-        self.lo = self.lo.min(lo);
-        self.hi = self.hi.max(hi);
-    }
-    #[inline]
-    fn union(self, o: Box3) -> Box3 {
-        Box3 {
-            lo: self.lo.min(o.lo),
-            hi: self.hi.max(o.hi),
-        }
-    }
-    #[inline]
-    fn area(&self) -> f32 {
-        let e = (self.hi - self.lo).max(Vec3A::ZERO);
-        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
-    }
-}
-
-/// The binary tree of the build, before collapsing.
-enum Build {
-    Leaf {
-        bounds: Box3,
-        first: usize,
-        count: usize,
-    },
-    Inner {
-        bounds: Box3,
-        children: Box<[Build; 2]>,
-    },
-}
-
-impl Build {
-    fn bounds(&self) -> Box3 {
-        match self {
-            Build::Leaf { bounds, .. } | Build::Inner { bounds, .. } => *bounds,
-        }
-    }
-}
-
 impl Bvh {
-    /// Build over `tris` (corner positions); hit indices refer to positions in `tris`.
-    /// Uses the current rayon pool for large subtrees.
-    pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
-        // Degenerate triangles can never be hit: leave them out.
-        let mut refs: Vec<PrimRef> = tris
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| !triangle::is_degenerate(t))
-            .map(|(i, t)| {
-                let [a, b, c] = t.map(Vec3A::from);
-                PrimRef {
-                    lo: a.min(b).min(c),
-                    hi: a.max(b).max(c),
-                    id: i as u32,
-                }
-            })
-            .collect();
-        let mut bvh = Bvh::default();
-        if !refs.is_empty() {
-            let (bounds, centroids) = extents(&refs);
-            let tree = build_node(&mut refs, 0, 0, bounds, centroids);
-            bvh.nodes.reserve(tris.len() / 2 + 1);
-            bvh.tris.reserve(refs.len() / 2 + 1);
-            bvh.ids.reserve(refs.len() / 2 + 1);
-            bvh.root = bvh.flatten(&tree, &refs, tris);
-        }
-        bvh
-    }
-
     /// Run `kernel` from now on; an error when this CPU cannot run it.
     pub fn set_kernel(&mut self, kernel: Kernel) -> Result<()> {
         if !kernel.is_supported() {
@@ -520,91 +397,9 @@ impl Bvh {
         self.kernel
     }
 
-    /// Emit the leaf `refs[first..first + count]` as packets; returns its ref.
-    fn emit_leaf(
-        &mut self,
-        refs: &[PrimRef],
-        tris: &[[Vec3; 3]],
-        first: usize,
-        count: usize,
-    ) -> ChildRef {
-        let packet = self.tris.len();
-        // In index order, for the tie rule of [`replaces`].
-        let mut ids = [0u32; MAX_LEAF];
-        let ids = &mut ids[..count];
-        for (id, r) in ids.iter_mut().zip(&refs[first..first + count]) {
-            *id = r.id;
-        }
-        ids.sort_unstable();
-        for chunk in ids.chunks(PACKET) {
-            let mut corners = [[Vec3::ZERO; 3]; PACKET];
-            for (c, &id) in corners.iter_mut().zip(chunk) {
-                *c = tris[id as usize];
-            }
-            self.tris.push(Tri4::new(&corners[..chunk.len()]));
-            // Spare lanes repeat the last triangle (see `Tri4`).
-            self.ids
-                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)]));
-        }
-        leaf_ref(packet, count)
-    }
-
     /// Number of 8-wide nodes (for statistics).
     pub fn node_count(&self) -> usize {
         self.nodes.len()
-    }
-
-    /// Emit `tree` as 8-wide nodes (depth first, parent before children) and its leaves as
-    /// packets of `tris`, in the order of `refs`; returns its ref.
-    fn flatten(&mut self, tree: &Build, refs: &[PrimRef], tris: &[[Vec3; 3]]) -> ChildRef {
-        let children = match tree {
-            Build::Leaf { first, count, .. } => return self.emit_leaf(refs, tris, *first, *count),
-            Build::Inner { children, .. } => children,
-        };
-        // Gather up to eight children by opening the largest interior child (in place, no
-        // allocation: a node's slots are a fixed array).
-        let mut slots: [&Build; WIDTH] = [&children[0]; WIDTH];
-        slots[1] = &children[1];
-        let mut len = 2;
-        while len < WIDTH {
-            let widest = slots[..len]
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| matches!(c, Build::Inner { .. }))
-                .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
-                .map(|(i, _)| i);
-            let Some(i) = widest else { break };
-            let Build::Inner { children, .. } = slots[i] else {
-                unreachable!()
-            };
-            slots.copy_within(i + 1..len, i + 2);
-            slots[i] = &children[0];
-            slots[i + 1] = &children[1];
-            len += 1;
-        }
-        let slots = &slots[..len];
-        let index = self.nodes.len();
-        let mut node = Node {
-            b: [0, 1, 2, 3, 4, 5].map(|i| {
-                [if i % 2 == 0 {
-                    Vec4::INFINITY
-                } else {
-                    Vec4::NEG_INFINITY
-                }; 2]
-            }),
-            child: [EMPTY; WIDTH],
-        };
-        self.nodes.push(node);
-        for (k, c) in slots.iter().enumerate() {
-            let b = c.bounds();
-            for axis in 0..3 {
-                node.b[2 * axis][k / 4][k % 4] = b.lo[axis];
-                node.b[2 * axis + 1][k / 4][k % 4] = b.hi[axis];
-            }
-            node.child[k] = self.flatten(c, refs, tris);
-        }
-        self.nodes[index] = node;
-        index as ChildRef
     }
 
     /// Closest hit or any hit, by the kernel chosen at build.
@@ -918,224 +713,11 @@ impl Intersect for Bvh {
     }
 }
 
-/// The bounds of `refs` and of their (doubled) centroids.
-fn extents(refs: &[PrimRef]) -> (Box3, Box3) {
-    let mut bounds = Box3::EMPTY;
-    let mut centroids = Box3::EMPTY;
-    for r in refs {
-        bounds.grow(r.lo, r.hi);
-        let c = r.centroid2();
-        centroids.grow(c, c);
-    }
-    (bounds, centroids)
-}
-
-/// Build the binary subtree over `refs`, which start at `first` in the final triangle
-/// order. `bounds` and `centroids` are [`extents`] of `refs`, handed down from the
-/// parent's split so no node makes a pass of its own for them.
-fn build_node(
-    refs: &mut [PrimRef],
-    first: usize,
-    depth: usize,
-    bounds: Box3,
-    centroids: Box3,
-) -> Build {
-    let leaf = |count: usize| Build::Leaf {
-        bounds,
-        first,
-        count,
-    };
-    if refs.len() <= MIN_LEAF {
-        return leaf(refs.len());
-    }
-    let split = if depth < SAH_DEPTH {
-        best_split(refs, &centroids, bounds.area())
-    } else {
-        None
-    };
-    let mut sides = None;
-    if let Some(s) = split {
-        if s.cost >= packets(refs.len() as u32) && refs.len() <= MAX_LEAF {
-            return leaf(refs.len());
-        }
-        let nb = bins_for(refs.len());
-        let (lo, scale) = bin_params(&centroids, nb);
-        let (mid, cl, cr) = partition(refs, |r| {
-            bins_of(r.centroid2(), lo, scale, nb)[s.axis] <= s.bin
-        });
-        if mid > 0 && mid < refs.len() {
-            sides = Some((mid, (s.left, cl), (s.right, cr)));
-        }
-    }
-    let (mid, (lb, lc), (rb, rc)) = match sides {
-        Some(sides) => sides,
-        None => {
-            if refs.len() <= MAX_LEAF {
-                return leaf(refs.len());
-            }
-            // No useful SAH split (coincident centroids): halve along the widest axis.
-            let axis = (centroids.hi - centroids.lo).max_position();
-            let half = refs.len() / 2;
-            refs.select_nth_unstable_by(half, |a, b| {
-                a.centroid2()[axis].total_cmp(&b.centroid2()[axis])
-            });
-            (half, extents(&refs[..half]), extents(&refs[half..]))
-        }
-    };
-    let (left, right) = refs.split_at_mut(mid);
-    let (l, r) = if left.len() + right.len() > PARALLEL_MIN {
-        rayon::join(
-            || build_node(left, first, depth + 1, lb, lc),
-            || build_node(right, first + mid, depth + 1, rb, rc),
-        )
-    } else {
-        (
-            build_node(left, first, depth + 1, lb, lc),
-            build_node(right, first + mid, depth + 1, rb, rc),
-        )
-    };
-    Build::Inner {
-        bounds,
-        children: Box::new([l, r]),
-    }
-}
-
-/// Bin origin and scale (bins per unit) of each axis; scale 0 on a flat axis.
-#[inline]
-fn bin_params(centroids: &Box3, nb: usize) -> (Vec3A, Vec3A) {
-    let ext = centroids.hi - centroids.lo;
-    let scale = Vec3A::select(
-        ext.cmpgt(Vec3A::ZERO),
-        Vec3A::splat(nb as f32) / ext,
-        Vec3A::ZERO,
-    );
-    (centroids.lo, scale)
-}
-
-/// The bin of a (doubled) centroid on each axis, in `0..nb`. Rounds `x - 0.5` to an
-/// integer by adding 2^23 instead of converting, which is exact and branch-free; binning
-/// and partitioning both call this, so they agree.
-#[inline]
-fn bins_of(c2: Vec3A, lo: Vec3A, scale: Vec3A, nb: usize) -> [usize; 3] {
-    let top = Vec3A::splat((nb - 1) as f32);
-    let k =
-        ((c2 - lo) * scale - Vec3A::splat(0.5)).clamp(Vec3A::ZERO, top) + Vec3A::splat(8_388_608.0);
-    k.to_array()
-        .map(|f| (f.to_bits() & (BINS as u32 - 1)) as usize)
-}
-
-/// A split of a node: bins `0..=bin` on `axis` go left.
-#[derive(Clone, Copy)]
-struct Split {
-    axis: usize,
-    bin: usize,
-    /// SAH cost in units of one triangle test.
-    cost: f32,
-    /// Bounds of the two sides.
-    left: Box3,
-    right: Box3,
-}
-
-/// The best split's axis, bin and cost while the sweeps run (its boxes are gathered once
-/// at the end, not copied at every improvement).
-#[derive(Clone, Copy)]
-struct Candidate {
-    axis: usize,
-    bin: usize,
-    cost: f32,
-}
-
-/// The best binned SAH split over all three axes, in bin arrays no larger than the node's
-/// bin count needs: setting up sixteen empty bins per axis cost a small node more than
-/// binning its triangles.
-fn best_split(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
-    match bins_for(refs.len()) {
-        ..=4 => best_split_in::<4>(refs, centroids, area),
-        5..=8 => best_split_in::<8>(refs, centroids, area),
-        _ => best_split_in::<BINS>(refs, centroids, area),
-    }
-}
-
-/// [`best_split`] with arrays of `N` bins, at least [`bins_for`] the node.
-fn best_split_in<const N: usize>(refs: &[PrimRef], centroids: &Box3, area: f32) -> Option<Split> {
-    let nb = bins_for(refs.len());
-    debug_assert!(nb <= N);
-    let (lo, scale) = bin_params(centroids, nb);
-    let mut bounds = [[Box3::EMPTY; N]; 3];
-    let mut counts = [[0u32; N]; 3];
-    for r in refs {
-        let k = bins_of(r.centroid2(), lo, scale, nb);
-        for axis in 0..3 {
-            let b = k[axis];
-            bounds[axis][b].grow(r.lo, r.hi);
-            counts[axis][b] += 1;
-        }
-    }
-    let mut best: Option<Candidate> = None;
-    let inv_area = 1.0 / area.max(f32::MIN_POSITIVE);
-    for axis in 0..3 {
-        if scale[axis] == 0.0 {
-            continue;
-        }
-        let (bounds, counts) = (&bounds[axis], &counts[axis]);
-        // Sweep from the right to get each suffix's area times count.
-        let mut right = [0f32; N];
-        let (mut acc, mut count) = (Box3::EMPTY, 0u32);
-        for i in (1..nb).rev() {
-            acc = acc.union(bounds[i]);
-            count += counts[i];
-            right[i] = if count == 0 {
-                f32::NAN
-            } else {
-                acc.area() * packets(count)
-            };
-        }
-        let (mut acc, mut count) = (Box3::EMPTY, 0u32);
-        for i in 0..nb - 1 {
-            acc = acc.union(bounds[i]);
-            count += counts[i];
-            // NaN (an empty right side) never compares less.
-            let cost = TRAVERSAL_COST + (acc.area() * packets(count) + right[i + 1]) * inv_area;
-            if count > 0 && best.is_none_or(|b| cost < b.cost) {
-                best = Some(Candidate { axis, bin: i, cost });
-            }
-        }
-    }
-    best.map(|Candidate { axis, bin, cost }| {
-        let side = |bins: &[Box3]| bins.iter().fold(Box3::EMPTY, |a, &b| a.union(b));
-        Split {
-            axis,
-            bin,
-            cost,
-            left: side(&bounds[axis][..=bin]),
-            right: side(&bounds[axis][bin + 1..nb]),
-        }
-    })
-}
-
-/// Move the elements satisfying `left` to the front; returns how many there are and the
-/// (doubled) centroid bounds of the two sides.
-fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> (usize, Box3, Box3) {
-    let (mut i, mut j) = (0, refs.len());
-    let (mut cl, mut cr) = (Box3::EMPTY, Box3::EMPTY);
-    while i < j {
-        let c = refs[i].centroid2();
-        if left(&refs[i]) {
-            cl.grow(c, c);
-            i += 1;
-        } else {
-            cr.grow(c, c);
-            j -= 1;
-            refs.swap(i, j);
-        }
-    }
-    (i, cl, cr)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::accel::BruteForce;
+    use glam::Vec3;
 
     #[test]
     fn the_default_and_the_empty_bvh_miss_every_ray() {

@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod brute;
 pub mod bvh;
+mod bvh_build;
 pub mod offset;
 pub mod packet;
 pub mod patch;
