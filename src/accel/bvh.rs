@@ -17,6 +17,7 @@ use std::mem::MaybeUninit;
 use glam::{Vec3A, Vec4};
 
 use super::bvh_build::SAH_DEPTH;
+use super::bvh_pages::PageVec;
 use super::triangle::{self, RayPre, RayPre4, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
@@ -355,13 +356,13 @@ impl std::str::FromStr for Kernel {
 /// The BVH, holding its own copy of the triangles in leaf order for locality.
 #[derive(Debug, Clone)]
 pub struct Bvh {
-    pub(super) nodes: Vec<Node>,
+    pub(super) nodes: PageVec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
     /// Leaf packets in leaf order.
-    pub(super) tris: Vec<Tri4>,
+    pub(super) tris: PageVec<Tri4>,
     /// The caller's index of each packet lane's triangle.
-    pub(super) ids: Vec<[u32; PACKET]>,
+    pub(super) ids: PageVec<[u32; PACKET]>,
     /// The traversal this BVH runs.
     pub(super) kernel: Kernel,
 }
@@ -370,10 +371,10 @@ impl Default for Bvh {
     /// The BVH of no triangles: every ray misses.
     fn default() -> Bvh {
         Bvh {
-            nodes: Vec::new(),
+            nodes: PageVec::new(),
             root: EMPTY,
-            tris: Vec::new(),
-            ids: Vec::new(),
+            tris: PageVec::new(),
+            ids: PageVec::new(),
             kernel: Kernel::best(),
         }
     }

@@ -5,13 +5,15 @@
 //! subset is binned once, when it is made, to find its own split. No binary tree is built
 //! and collapsed: the only allocations are the reference array and the BVH's own vectors.
 //!
-//! References are 32 bytes (box corners, the triangle's index in the lower corner's fourth
+//! The references and the BVH's arrays live in [`PageVec`]s (2 MB pages where the kernel
+//! gives them). References are 32 bytes (box corners, the triangle's index in the lower corner's fourth
 //! lane), so a pass over them moves two thirds of the bytes of a three-vector layout.
 
 use glam::{Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::bvh::{leaf_ref, Bvh, ChildRef, Node, EMPTY, LEAF_BIT, PACKET, WIDTH};
+use super::bvh_pages::PageVec;
 use super::triangle::{self, Tri4};
 
 /// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
@@ -216,15 +218,14 @@ impl Bvh {
     /// Uses the current rayon pool for large subtrees.
     pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
         // Degenerate triangles can never be hit: leave them out.
-        let mut refs: Vec<PrimRef> = tris
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| !triangle::is_degenerate(t))
-            .map(|(i, t)| {
+        let mut refs = PageVec::new();
+        refs.reserve(tris.len());
+        for (i, t) in tris.iter().enumerate() {
+            if !triangle::is_degenerate(t) {
                 let [a, b, c] = t.map(Vec3A::from);
-                PrimRef::new(a.min(b).min(c), a.max(b).max(c), i as u32)
-            })
-            .collect();
+                refs.push(PrimRef::new(a.min(b).min(c), a.max(b).max(c), i as u32));
+            }
+        }
         let mut bvh = Bvh::default();
         if !refs.is_empty() {
             let (bounds, centroids) = extents(&refs);
@@ -328,10 +329,13 @@ impl Bvh {
             c if c & LEAF_BIT != 0 => c + (packets << 4),
             c => c + nodes,
         };
-        self.nodes.extend(sub.nodes.iter().map(|n| Node {
-            child: n.child.map(moved),
-            ..*n
-        }));
+        self.nodes.reserve(sub.nodes.len());
+        for n in sub.nodes.iter() {
+            self.nodes.push(Node {
+                child: n.child.map(moved),
+                ..*n
+            });
+        }
         self.tris.extend_from_slice(&sub.tris);
         self.ids.extend_from_slice(&sub.ids);
         moved(root)
@@ -386,7 +390,7 @@ impl Bvh {
             return f64::from(packets(self.root & 15));
         }
         let mut cost = 0.0;
-        for n in &self.nodes {
+        for n in self.nodes.iter() {
             cost += node_area(n) * f64::from(TRAVERSAL_COST);
             for (k, &c) in n.child.iter().enumerate() {
                 if c & LEAF_BIT != 0 && c != EMPTY {
