@@ -52,7 +52,7 @@ const PARALLEL_MIN: usize = 4096;
 const SAH_DEPTH: usize = 48;
 /// Traversal stack entries: at most `WIDTH - 1` per level, and no path is deeper than
 /// `SAH_DEPTH + 28` levels.
-const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
+pub(super) const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
 
 /// pbrt's conservative slab test: the exit distance is widened by its rounding error.
 pub(super) const WIDEN: f32 = 1.0 + 2.0 * gamma(3);

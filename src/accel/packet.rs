@@ -2,14 +2,21 @@
 //! origin and the signs of their direction components (a 4x4 tile of primary rays) walks
 //! the BVH once. Each node is tested against the packet's interval of inverse directions
 //! (Wald, Boulos and Shirley's interval culling, 2007): a child is skipped only when every
-//! ray of the packet misses it, so each ray still meets every triangle its own traversal
-//! would, and the closest hits are those of single rays (up to ties at equal `t`). Packets
-//! that do not share an origin or direction signs fall back to single rays.
+//! ray of the packet misses it. A leaf's box is then tested against each ray of the
+//! packet by the single-ray slab test, and only the rays that enter it test its
+//! triangles: near the silhouette, and wherever a tile spans several leaves, most rays of
+//! a packet miss most of the leaves it visits. The slab test is conservative, so no ray
+//! skips a leaf that could hold a hit at or before its closest so far, and the closest
+//! hits are those of single rays (ties at equal `t` go to the lower triangle index on
+//! both paths). Packets that do not share
+//! an origin or direction signs fall back to single rays.
+
+use std::mem::MaybeUninit;
 
 use glam::{Vec3A, Vec4};
 
 use super::bvh::{
-    leaf_packets, simd_kernels, Bvh, Kernel, Stack, StackMem, EMPTY, LEAF_BIT, WIDEN, WIDTH,
+    leaf_packets, simd_kernels, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, STACK, WIDEN, WIDTH,
 };
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
@@ -85,8 +92,14 @@ impl Bvh {
         counters: &mut Counters
     ));
 
-    /// The packet traversal. Counts one box test per child slot per node visit (the
-    /// packet's interval test) and one triangle test per ray and triangle.
+    /// The packet traversal. Each node is tested once for the whole packet against its
+    /// interval of inverse directions; a leaf child that passes is then tested against
+    /// each ray still active in the packet (pbrt's conservative slab test, four rays to a
+    /// SIMD operation, each lane the single-ray test bit for bit), and only the rays that
+    /// enter its box test its triangles. A subtree carries the mask of the packet's rays
+    /// that may still hit in it. Counts one box test per child slot per node visit (the
+    /// interval test), one per ray per leaf box tested, and one triangle test per ray and
+    /// triangle.
     #[inline(always)]
     fn packet_body(
         &self,
@@ -101,8 +114,23 @@ impl Bvh {
             return;
         }
         let n = rays.len();
-        let pre: [RayPre4; PACKET_RAYS] =
-            std::array::from_fn(|i| RayPre4::new(&RayPre::new(&rays[i.min(n - 1)])));
+        // Each ray's triangle-test set-up, made at its first leaf (as a single ray's): a
+        // ray that reaches none never pays for it, and no array of sixteen is built and
+        // copied up front.
+        let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
+        let mut made = 0u16;
+        // Each ray's inverse direction, four rays to a lane group (spare lanes repeat the
+        // last ray and are never active).
+        let lanes: [[Vec4; 3]; GROUPS] = std::array::from_fn(|g| {
+            let inv = |i: usize| Vec3A::ONE / Vec3A::from(rays[(4 * g + i).min(n - 1)].d);
+            let v = [inv(0), inv(1), inv(2), inv(3)];
+            [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
+        });
+        let all: u16 = if n == PACKET_RAYS {
+            u16::MAX
+        } else {
+            (1 << n) - 1
+        };
         let mut ray_t = [t_max; PACKET_RAYS];
         let mut ray_tri = [u32::MAX; PACKET_RAYS];
         // The farthest any ray of the packet may still hit.
@@ -116,17 +144,26 @@ impl Bvh {
         let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
         let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
-        let mut mem = StackMem::new();
-        let mut stack = Stack::new(&mut mem);
-        let mut cur = self.root;
+        let mut entries = [const { MaybeUninit::uninit() }; STACK];
+        let mut stack = PacketStack::new(&mut entries);
+        let (mut cur, mut active) = (self.root, all);
         loop {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
-                tri_tests += (count * n) as u64;
-                for r in 0..n {
+                tri_tests += (count as u32 * active.count_ones()) as u64;
+                let mut m = active;
+                while m != 0 {
+                    let r = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if made & (1 << r) == 0 {
+                        pre[r].write(RayPre4::new(&RayPre::new(&rays[r])));
+                        made |= 1 << r;
+                    }
+                    // SAFETY: written just above or at an earlier leaf (`made`).
+                    let pre = unsafe { pre[r].assume_init_ref() };
                     for i in packets.clone() {
                         if let Some((lane, t, b)) =
-                            triangle::intersect4(&pre[r], &self.tris[i], ray_t[r])
+                            triangle::intersect4(pre, &self.tris[i], ray_t[r])
                         {
                             let tri = self.ids[i][lane];
                             if super::bvh::replaces(t, tri, ray_t[r], ray_tri[r]) {
@@ -141,7 +178,7 @@ impl Bvh {
             } else {
                 let node = &self.nodes[cur as usize];
                 box_tests += WIDTH as u64;
-                let mut mask = 0;
+                let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];
                 for h in 0..2 {
                     // Each ray's slab distance (b - o) / d lies between the products with
@@ -164,18 +201,128 @@ impl Bvh {
                     mask |= enter.cmple(leave).bitmask() << (4 * h);
                     t_near[4 * h..4 * h + 4].copy_from_slice(&enter.to_array());
                 }
-                if let Some(next) = stack.descend(node, mask, t_near) {
-                    cur = next;
+                let base = stack.mark();
+                while mask != 0 {
+                    let slot = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let child = node.child[slot];
+                    let rays_in = if child & LEAF_BIT != 0 {
+                        box_tests += active.count_ones() as u64;
+                        let box_of = |plane: usize| Vec4::splat(node.b[plane][slot >> 2][slot & 3]);
+                        let (bn, bf) = (near.map(box_of), far.map(box_of));
+                        let mut inside = 0u16;
+                        for (g, inv) in lanes.iter().enumerate() {
+                            if (active >> (4 * g)) & 15 == 0 {
+                                continue;
+                            }
+                            // The single-ray test's operations in its order (`Slabs4`).
+                            let enter = ((bn[0] - o4[0]) * inv[0])
+                                .max((bn[1] - o4[1]) * inv[1])
+                                .max((bn[2] - o4[2]) * inv[2])
+                                .max(Vec4::ZERO);
+                            let leave = ((bf[0] - o4[0]) * inv[0])
+                                .min((bf[1] - o4[1]) * inv[1])
+                                .min((bf[2] - o4[2]) * inv[2])
+                                .min(Vec4::from_slice(&ray_t[4 * g..4 * g + 4]))
+                                * Vec4::splat(WIDEN);
+                            inside |= (enter.cmple(leave).bitmask() as u16) << (4 * g);
+                        }
+                        inside & active
+                    } else {
+                        active
+                    };
+                    if rays_in != 0 {
+                        stack.push((child, t_near[slot], rays_in));
+                    }
+                }
+                if let Some((next, rays_in)) = stack.descend(base) {
+                    (cur, active) = (next, rays_in);
                     continue;
                 }
             }
             match stack.pop(packet_t) {
-                Some(next) => cur = next,
+                Some((next, rays_in)) => (cur, active) = (next, rays_in),
                 None => break,
             }
         }
         counters.box_tests += box_tests;
         counters.triangle_tests += tri_tests;
+    }
+}
+
+/// Lane groups of four rays in a packet.
+const GROUPS: usize = PACKET_RAYS / 4;
+
+/// One entry of a [`PacketStack`]: a subtree, the distance at which the packet's interval
+/// enters it, and the mask of the packet's rays that may hit in it.
+type Entry = (ChildRef, f32, u16);
+
+/// The packet traversal's stack: subtrees still to visit. Uninitialised, as the single-ray
+/// stack: zeroing it would cost more than a short traversal. Its memory is the caller's
+/// array.
+struct PacketStack<'a> {
+    entries: &'a mut [MaybeUninit<Entry>; STACK],
+    sp: usize,
+}
+
+impl<'a> PacketStack<'a> {
+    #[inline(always)]
+    fn new(entries: &'a mut [MaybeUninit<Entry>; STACK]) -> PacketStack<'a> {
+        PacketStack { entries, sp: 0 }
+    }
+
+    /// The stack's height, before a node's hit children are pushed.
+    #[inline(always)]
+    fn mark(&self) -> usize {
+        self.sp
+    }
+
+    #[inline(always)]
+    fn push(&mut self, entry: Entry) {
+        // At most `WIDTH` entries above any reachable height: the bound of the single-ray
+        // stack.
+        self.entries[self.sp].write(entry);
+        self.sp += 1;
+    }
+
+    /// After a node's hit children were pushed above `base` (in slot order): sorts them
+    /// so the nearer pops first (by insertion: at most eight), and pops the nearest to
+    /// visit next; `None` when none was pushed.
+    #[inline(always)]
+    fn descend(&mut self, base: usize) -> Option<(ChildRef, u16)> {
+        if self.sp == base {
+            return None;
+        }
+        let t = |e: &MaybeUninit<Entry>| {
+            // SAFETY: every entry from `base` to `sp` was pushed by this node's visit.
+            unsafe { e.assume_init_ref().1 }
+        };
+        for i in base + 1..self.sp {
+            let mut j = i;
+            while j > base && t(&self.entries[j - 1]) < t(&self.entries[j]) {
+                self.entries.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        self.sp -= 1;
+        // SAFETY: as above.
+        let (child, _, rays) = unsafe { self.entries[self.sp].assume_init() };
+        Some((child, rays))
+    }
+
+    /// The next subtree entered at or before `t_max` and its rays, or `None` when there
+    /// is none.
+    #[inline(always)]
+    fn pop(&mut self, t_max: f32) -> Option<(ChildRef, u16)> {
+        while self.sp > 0 {
+            self.sp -= 1;
+            // SAFETY: every entry below sp was written before sp passed it.
+            let (child, t, rays) = unsafe { self.entries[self.sp].assume_init() };
+            if t <= t_max {
+                return Some((child, rays));
+            }
+        }
+        None
     }
 }
 

@@ -6,7 +6,9 @@ use std::fmt::Write;
 use super::runner::Row;
 use super::runner::Set;
 use super::spec::{Experiment, Output};
-use super::tables::{self, increase_pct, Stats, HEAP_PEAK, HEAP_RETAINED, TOTAL};
+use super::tables::{
+    self, increase_over_flat, increase_pct, Stats, HEAP_PEAK, HEAP_RETAINED, TOTAL,
+};
 use crate::flow::AccelKind;
 use crate::method::{Method, Scheme};
 
@@ -94,10 +96,6 @@ fn mean(v: &[f64]) -> Option<f64> {
 /// A measure of a run, whose increase over flat the report gives.
 type Measure = fn(&Row) -> f64;
 
-fn increase(all: &[Stats], s: &Stats, f: Measure) -> Option<f64> {
-    tables::increase_over_flat(all, s, f)
-}
-
 /// The mean increase of `method` over the meshes that count in averages.
 fn avg_increase(
     all: &[Stats],
@@ -114,7 +112,7 @@ fn avg_increase(
                 && s.job.accel == accel
                 && s.row.context.in_average
         })
-        .filter_map(|s| increase(all, s, f))
+        .filter_map(|s| increase_over_flat(all, s, f))
         .collect();
     (mean(&v), v.len())
 }
@@ -250,7 +248,7 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             .map(|&n| {
                 let mut r = vec![n.to_string()];
                 r.extend(e.methods.iter().map(|&m| match find(n, m) {
-                    Some(s) => marked(increase(all, s, f), &[s], f),
+                    Some(s) => marked(increase_over_flat(all, s, f), &[s], f),
                     None => pct(None),
                 }));
                 if let (Some((p, _)), true) = (paper, has_paper) {
@@ -360,9 +358,10 @@ pub fn markdown(e: &Experiment, all: &[Stats]) -> String {
             .map(|&n| {
                 let mut r = vec![n.to_string()];
                 r.extend(bf_methods.iter().map(|&m| {
-                    let a = bf_find(n, m, AccelKind::Bvh).and_then(|s| increase(all, s, TOTAL));
-                    let b =
-                        bf_find(n, m, AccelKind::BruteForce).and_then(|s| increase(all, s, TOTAL));
+                    let a = bf_find(n, m, AccelKind::Bvh)
+                        .and_then(|s| increase_over_flat(all, s, TOTAL));
+                    let b = bf_find(n, m, AccelKind::BruteForce)
+                        .and_then(|s| increase_over_flat(all, s, TOTAL));
                     format!("{} / {}", pct(a), pct(b))
                 }));
                 r
@@ -640,9 +639,9 @@ fn set_section(o: &mut String, e: &Experiment, all: &[Stats], i: usize) {
             r.push(num(s.row.image.silhouette_err_pct, 2));
         }
         r.push(format!("{:.2}", s.total_ms));
-        r.push(pct(increase(all, s, TOTAL)));
+        r.push(pct(increase_over_flat(all, s, TOTAL)));
         r.push(kib(s.heap_retained_bytes));
-        r.push(pct(increase(all, s, HEAP_RETAINED)));
+        r.push(pct(increase_over_flat(all, s, HEAP_RETAINED)));
         r.push(format!(
             "{:.1}",
             s.heap_retained_bytes / s.row.record.triangles.max(1) as f64
@@ -892,7 +891,7 @@ fn brute_force_beside_paper(
             let cell = match (bf(n, m), bf(n, Method::Flat)) {
                 (Some(s), Some(f)) => format!(
                     "{} / {:.2}x / {}",
-                    pct(increase(all, s, TOTAL)),
+                    pct(increase_over_flat(all, s, TOTAL)),
                     s.row.record.triangles as f64 / f.row.record.triangles.max(1) as f64,
                     pct(Some(paper))
                 ),
@@ -988,7 +987,7 @@ fn comparison(
             lines.push(format!(
                 "- {n} (paper mesh {}), `{m}`: {faces}time ours {} vs paper {}.",
                 i + 1,
-                pct(increase(all, s, TOTAL)),
+                pct(increase_over_flat(all, s, TOTAL)),
                 pct(Some(pt))
             ));
         }
