@@ -708,6 +708,35 @@ mod tests {
         assert_eq!(v[..3], [3, 7, 9]);
     }
 
+    /// Two threads build the tree one thread builds, node for node and packet for packet
+    /// (subtrees built apart are appended in slot order).
+    #[test]
+    fn two_threads_build_the_one_thread_tree() {
+        let mesh = crate::mesh::load("builtin:icosphere:5").unwrap();
+        let tris = crate::accel::bench::corners(&mesh);
+        assert!(tris.len() > 4 * PARALLEL_MIN);
+        let build = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| Bvh::build(&tris))
+        };
+        let (one, two) = (build(1), build(2));
+        assert_eq!(one.root, two.root);
+        assert_eq!(one.nodes.len(), two.nodes.len());
+        for (a, b) in one.nodes.iter().zip(two.nodes.iter()) {
+            assert_eq!((a.b, a.child), (b.b, b.child));
+        }
+        assert_eq!(one.tris.len(), two.tris.len());
+        assert!(one
+            .tris
+            .iter()
+            .zip(two.tris.iter())
+            .all(|(a, b)| a.p == b.p));
+        assert_eq!(&one.ids[..], &two.ids[..]);
+    }
+
     /// A tree of one leaf costs its packets; a larger tree costs at least one node visit
     /// more than a packet.
     #[test]
