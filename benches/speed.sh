@@ -59,11 +59,15 @@ PY
   --rounds 3 --core 1 || true; } 2>&1 | tail -5
 E=${EMBREE_NATIVE:-$HOME/.cache/embree-bench/embree_native}
 # The harness's packet mode declares rtcIntersect16's valid mask without the 64-byte
-# alignment Embree requires, so it crashes whenever the stack happens to misalign it: a
-# copy with the alignment added, built as the harness builds its own.
-sed 's/int valid\[16\];/int valid[16] __attribute__((aligned(64)));/' \
+# alignment Embree requires, and often crashes in rtcReleaseScene after printing its
+# figures, which a pipe then never receives: a copy with the alignment added and stdout
+# flushed before the release, built as the harness builds its own. It still crashes in
+# some runs (then the row says so).
+sed -e 's/int valid\[16\];/int valid[16] __attribute__((aligned(64)));/' \
+  -e 's/^  rtcReleaseScene(scene);$/  fflush(stdout);\n  rtcReleaseScene(scene);/' \
   "$SHARED/bench/native/embree_native.c" > "$W/embree16.c"
 grep -q 'valid\[16\] __attribute__((aligned(64)))' "$W/embree16.c"
+grep -q 'fflush(stdout);' "$W/embree16.c"
 LIBDIR=$(python3 -c "import embreex, os; print(os.path.realpath(os.path.join(os.path.dirname(embreex.__file__), '..', 'embreex.libs')))")
 LIB=$(basename "$(ls "$LIBDIR"/libembree4*.so* | head -1)")
 gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree16.c" -o "$W/embree16" \
@@ -71,7 +75,13 @@ gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree16.c" -o "$W/embree1
 
 echo "## Packets of 4x4 tiles: Embree's rtcIntersect16 against lagrt (Mrays/s, hits)"
 for m in ico6 bunny; do for i in 1 2 3; do
-  echo "$m embree16 $(pin "$W/embree16" "$W/$m.obj" "$W/rays/${m}_coherent.bin" 1 3 1 1024 | python3 -c "import json,sys; d=json.load(sys.stdin); print(d['mrays_per_s']['median'], round(d['hit_fraction'] * d['rays']))")"
+  echo "$m embree16 $({ pin "$W/embree16" "$W/$m.obj" "$W/rays/${m}_coherent.bin" 1 3 1 1024 2>/dev/null || true; } | python3 -c "
+import json, sys
+try:
+    d = json.loads(sys.stdin.read())
+    print(d['mrays_per_s']['median'], round(d['hit_fraction'] * d['rays']))
+except ValueError:
+    print('crashed before printing')")"
   for bin in "$S" "$L"; do
     echo "$m $(label "$bin") $(pin "$bin" bench "$W/$m.obj" --rays packet --threads 1 --stats json 2>/dev/null | j mrays_per_s hits)"
   done
@@ -151,4 +161,4 @@ paired "$W/frame.txt"
 echo "## The Whitted frame against POV-Ray 3.7 (best of 3, one thread)"
 (cd "$W" && { python3 "$SHARED/bench/pov_side_by_side.py" "$L" --meshes "" --objs ico6.obj,bunny.obj \
   --rounds 3 --core 1 || true; } 2>&1 | tail -5)
-date -u
+date -u; uptime
