@@ -1006,6 +1006,13 @@ mod tests {
         (Ray { o, d: target - o }, w)
     }
 
+    /// Whether the point of `net` at barycentrics `b` lies on `ray` (within 1e-5 of it):
+    /// a root, as opposed to a cell's point the search returns at its depth limit.
+    fn on_ray(net: &Net, ray: &Ray, b: Vec3) -> bool {
+        let p = eval(net, b) - ray.o;
+        p.cross(ray.d).length() / ray.d.length() < 1e-5
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
 
@@ -1056,12 +1063,7 @@ mod tests {
             let slow = search(&frame, &net, f32::INFINITY, false, false, &mut k);
             let any = search(&frame, &net, f32::INFINITY, true, true, &mut k);
             proptest::prop_assert_eq!(any.is_some(), fast.is_some());
-            let root = |h: Option<(f32, Vec3)>| {
-                h.filter(|&(_, b)| {
-                    let p = eval(&net, b) - ray.o;
-                    p.cross(ray.d).length() / ray.d.length() < 1e-5
-                })
-            };
+            let root = |h: Option<(f32, Vec3)>| h.filter(|&(_, b)| on_ray(&net, &ray, b));
             if let Some((ts, _)) = root(slow) {
                 let (tf, _) = fast.expect("the culled search misses a root");
                 proptest::prop_assert!(tf <= ts + 1e-4, "{} behind {}", tf, ts);
@@ -1093,10 +1095,7 @@ mod tests {
                 let frame = RayFrame::new(&ray);
                 let mut k = Counters::default();
                 let hit = search(&frame, &net, f32::INFINITY, false, false, &mut k);
-                let root = hit.filter(|&(_, b)| {
-                    let p = eval(&net, b) - ray.o;
-                    p.cross(ray.d).length() / ray.d.length() < 1e-5
-                });
+                let root = hit.filter(|&(_, b)| on_ray(&net, &ray, b));
                 proptest::prop_assert!(root.is_none(), "{:?}", root);
             }
         }
@@ -1140,8 +1139,7 @@ mod tests {
         let mut out = Vec::new();
         let mut k = Counters::default();
         while let Some((t, b)) = search.run(f32::INFINITY, false, &mut k) {
-            let p = eval(net, b) - ray.o;
-            if p.cross(ray.d).length() / ray.d.length() < 1e-5 {
+            if on_ray(net, ray, b) {
                 out.push(t);
             }
             search.t_min = t + 1e-3;
@@ -1262,8 +1260,7 @@ mod tests {
                     .iter()
                     .filter_map(|n| {
                         let (t, b) = search(&frame, n, f32::INFINITY, false, false, &mut k)?;
-                        let p = eval(n, b) - ray.o;
-                        (p.cross(ray.d).length() / ray.d.length() < 1e-5).then_some(t)
+                        on_ray(n, &ray, b).then_some(t)
                     })
                     .min_by(f32::total_cmp);
                 let got = bvh.intersect(nets, &ray, f32::INFINITY, &mut k);
