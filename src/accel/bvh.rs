@@ -99,7 +99,7 @@ impl Node {
 /// A ray's slab test against a node's eight boxes, one implementation per kernel; each
 /// lane is computed by the same operations in the same order (pbrt's conservative test),
 /// so every kernel gives the same entry distances and hits bit for bit.
-trait Slabs {
+pub(super) trait Slabs {
     /// The ray's origin and inverse direction; `neg` holds the signs of the direction
     /// (1 where negative), which pick each axis's near plane.
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self;
@@ -110,7 +110,7 @@ trait Slabs {
 }
 
 /// The slab test in two four-lane halves (SSE2 on x86-64).
-struct Slabs4 {
+pub(super) struct Slabs4 {
     o: [Vec4; 3],
     inv: [Vec4; 3],
     near: [usize; 3],
@@ -162,7 +162,7 @@ impl Slabs4 {
 
 /// The slab test with one 256-bit operation per step; only inlined into AVX2 code.
 #[cfg(target_arch = "x86_64")]
-struct Slabs8 {
+pub(super) struct Slabs8 {
     o: [std::arch::x86_64::__m256; 3],
     inv: [std::arch::x86_64::__m256; 3],
     near: [usize; 3],

@@ -735,7 +735,11 @@ fn search(
 
 /// A bound on the error of a patch hit point, per axis: the evaluation's rounding, and the
 /// solver's tolerance at the patch's own scale, so that a ray leaving the hit, offset by
-/// this bound, does not find the patch again at the point it left.
+/// this bound, does not find the patch again at the point it left (tested on and next to
+/// patch edges, where a root is clamped onto the patch). The point is evaluated on the
+/// patch at the hit's barycentrics, so how far it lies from the ray that found it (the
+/// residual accepted across that ray, at the ray's scale: a far camera's tolerance is
+/// larger) does not enter.
 pub fn hit_error(net: &Net, w: Vec3) -> Vec3 {
     let b = bounds(net);
     let scale = b.min.abs().max(b.max.abs()).max(b.extent()).max_element();
@@ -938,6 +942,103 @@ mod tests {
         assert!(!left_behind(&n, &ray));
         let (t2, _) = closest(&n, &ray).expect("the second crossing");
         assert!(t2 > 0.05 && ray.o.x + t2 > o.x + t + 0.05, "{t2}");
+    }
+
+    /// Barycentrics on and next to the three edges of a patch: `inset` in from the edge
+    /// opposite each corner (negative: outside it), at 15 points along it.
+    fn along_the_edges(inset: f32) -> impl Iterator<Item = Vec3> {
+        (1..16).flat_map(move |i| {
+            let s = i as f32 / 16.0;
+            (0..3).map(move |k| {
+                let mut w = Vec3::ZERO;
+                w[k] = inset;
+                w[(k + 1) % 3] = (1.0 - inset) * s;
+                w[(k + 2) % 3] = (1.0 - inset) * (1.0 - s);
+                w
+            })
+        })
+    }
+
+    /// Shadow and mirror rays spawned on the dome's outside on and next to its edges (by
+    /// the renderer's offset rule), in directions all round the normal down to grazing
+    /// ones: the dome lies below every tangent plane, so none may find it again. A root
+    /// found just outside an edge is clamped onto the patch; its `t` must not then move
+    /// ahead of the origin.
+    #[test]
+    fn rays_leaving_the_dome_at_its_edges_do_not_hit_it_again() {
+        let n = bump();
+        let mut c = Counters::default();
+        for inset in [0.0, 1e-7, 1e-5, 1e-4, 1e-3] {
+            for w in along_the_edges(inset) {
+                let (du, dv) = partials(&n, w);
+                let ng = du.cross(dv).normalize();
+                let (e1, e2) = ng.any_orthonormal_pair();
+                for k in 0..16 {
+                    let a = k as f32 * std::f32::consts::TAU / 16.0;
+                    for lift in [1.0, 0.2, 0.02, 0.002] {
+                        let d = ng * lift + e1 * a.cos() + e2 * a.sin();
+                        let ray = leaving(&n, w, d);
+                        let frame = RayFrame::new(&ray);
+                        let hit = intersect_patch(&frame, &n, f32::INFINITY, false, &mut c);
+                        assert!(hit.is_none(), "from {w} along {d}: {hit:?}");
+                        let any = intersect_patch(&frame, &n, f32::INFINITY, true, &mut c);
+                        assert!(any.is_none(), "any-hit from {w} along {d}: {any:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A hit's point (the patch at the reported barycentrics, which the renderer shades
+    /// and spawns rays from) lies on the ray (`t` is its parameter) up to the residual the
+    /// solver accepts across the ray, the tolerance at the ray's scale, widened by the
+    /// clamp of a root found just outside an edge ([`DOMAIN_MARGIN`]), for rays aimed at
+    /// and just past the patch's edges from all round it. Not so for grazing rays, whose
+    /// hit at the depth limit is a point of the last cell the ray passes (within its size):
+    /// they are counted apart.
+    #[test]
+    fn a_hit_at_an_edge_lies_on_the_ray_within_the_residual_bound() {
+        let n = bump();
+        let mut c = Counters::default();
+        let (mut hits, mut grazing, mut bad) = (0, 0, Vec::new());
+        for inset in [0.0, 1e-6, 1e-4, -1e-7, -1e-6, -1e-5] {
+            for w in along_the_edges(inset) {
+                let target = eval(&n, w);
+                for k in 0..12 {
+                    let a = k as f32 * std::f32::consts::TAU / 12.0;
+                    for (height, reach) in [(3.0, 0.5), (1.0, 3.0), (0.3, 3.0)] {
+                        let o = target + Vec3::new(a.cos() * reach, a.sin() * reach, height);
+                        let ray = Ray { o, d: target - o };
+                        let frame = RayFrame::new(&ray);
+                        let Some((t, b)) =
+                            intersect_patch(&frame, &n, f32::INFINITY, false, &mut c)
+                        else {
+                            continue;
+                        };
+                        let (du, dv) = partials(&n, b);
+                        if du.cross(dv).normalize().dot(ray.d.normalize()).abs() < 0.05 {
+                            grazing += 1;
+                            continue;
+                        }
+                        hits += 1;
+                        let tol = RELATIVE_TOLERANCE * frame.transform(&n).1;
+                        let bound = (1.0 + DOMAIN_MARGIN) * tol * 2.0
+                            + ((ray.o.abs() + (ray.d * t).abs()) * gamma(3)).max_element();
+                        let off = (eval(&n, b) - (ray.o + ray.d * t)).length();
+                        if off > bound {
+                            bad.push((inset, w, o, off, bound));
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            bad.is_empty(),
+            "{} of {hits}: {:?}",
+            bad.len(),
+            &bad[..bad.len().min(8)]
+        );
+        assert!(hits > 1000 && grazing < hits / 20, "{hits} {grazing}");
     }
 
     #[test]

@@ -1,61 +1,81 @@
 //! The BVH over the patches of `lagrange-surface`: a binary tree built by binned SAH down
-//! to single patches, collapsed to a 4-wide tree for tracing, as the triangle BVH
-//! ([`super::bvh`]) is to 8-wide.
+//! to single patches, collapsed to the triangle BVH's 8-wide nodes ([`super::bvh::Node`])
+//! and walked by its slab tests and stack, with the kernel chosen at run time as there
+//! (one 256-bit operation per plane with AVX2, two four-lane halves otherwise).
 //!
-//! Why 4-wide with patches as children: a ray meets about one patch per query, so the
+//! Why wide nodes with patches as children: a ray meets about one patch per query, so the
 //! walk, not the patch test, was a third of a frame's instructions with a binary tree
-//! (one scalar slab test per node, then one per patch box in a leaf). A node holds its four
-//! children's boxes in structure-of-arrays form (glam's `Vec4`: SSE on x86-64, scalar
-//! elsewhere), so one ray tests all four with a few vector operations, and a child is an
-//! inner node or one patch, whose own tight box ([`patch_bounds`]) is thereby tested with
-//! its siblings' before its net is moved into the ray's frame. Closest-hit visits the hit
+//! (one scalar slab test per node, then one per patch box in a leaf). A child is an inner
+//! node or one patch, whose own tight box ([`patch_bounds`]) is thereby tested with its
+//! siblings' before its net is moved into the ray's frame. Closest-hit visits the hit
 //! children nearest first and skips subtrees entered beyond the closest hit so far; any-hit
-//! (shadows) visits them unordered, as any hit ends the walk.
+//! (shadows) ends at the first hit. The triangle BVH's builder makes leaves of packed
+//! triangles, so the patches keep a builder of their own.
 
-use std::mem::MaybeUninit;
+use glam::Vec3A;
 
-use glam::{Vec3A, Vec4};
-
+#[cfg(target_arch = "x86_64")]
+use super::bvh::Slabs8;
+use super::bvh::{self, Kernel, Node, Slabs, Slabs4, Stack, StackMem, EMPTY, LEAF_BIT};
 use super::patch::{intersect_patch, patch_bounds, Net, PatchHit, RayFrame};
 use super::{Counters, Ray};
 use crate::geometry::gamma;
 
-/// Children per node.
-const WIDTH: usize = 4;
+/// Children per node: the triangle BVH's.
+const WIDTH: usize = bvh::WIDTH;
 /// Centroid bins the build weighs its splits over.
 const SAH_BINS: usize = 12;
 /// Binary levels split by SAH; below them, subtrees are halved at the median, so no tree
-/// is deeper than `SAH_DEPTH + 32` levels.
-const SAH_DEPTH: usize = 48;
-/// Traversal stack entries: each node pushes at most `WIDTH - 1` children, on a path no
-/// longer than the binary tree's depth.
-const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 33) + 1;
-/// pbrt's conservative slab test: the exit distance is widened by its rounding error.
-const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+/// is deeper than `SAH_DEPTH + 32` levels, nor is its 8-wide form (each node takes at least
+/// one binary level of every path through it).
+const SAH_DEPTH: usize = 40;
+// The triangle BVH's traversal stack holds a path of `bvh_build::SAH_DEPTH + 28` nodes.
+const _: () = assert!(SAH_DEPTH + 32 <= super::bvh_build::SAH_DEPTH + 28);
 /// Patches an any-hit query puts off at most (see [`PatchBvh::traverse`]).
 const DEFERRED: usize = 8;
-/// A child reference with this bit set is a patch (its index in the low bits), else a node.
-const PATCH_BIT: u32 = 1 << 31;
+/// The most patches a child reference can name ([`bvh::leaf_ref`] keeps 27 bits).
+const MAX_PATCHES: usize = 1 << 27;
 
-/// A 4-wide node: `b[2 * axis]` holds the four children's minima on `axis`,
-/// `b[2 * axis + 1]` their maxima. Empty slots have min = +inf, max = -inf, which every ray
-/// misses.
-#[derive(Debug, Clone, Copy)]
-#[repr(C, align(16))]
-struct Node {
-    b: [Vec4; 6],
-    child: [u32; WIDTH],
-}
+/// The test a traversal runs on each patch it reaches: the ray's frame, the patch's index
+/// and the closest hit so far; the new `t_max` on a hit (0 ends the walk).
+trait PatchTest: FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32> {}
+impl<F: FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32>> PatchTest for F {}
 
 /// The BVH over a set of patches. It holds nodes only; the nets stay with their owner and
 /// are passed to each query.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct PatchBvh {
     nodes: Vec<Node>,
-    /// The root: a node, or (one patch) a patch reference; `None` with no patches.
-    root: Option<u32>,
+    /// The root: a node, or (one patch) a patch reference; [`EMPTY`] with no patches.
+    root: u32,
     /// Patches, when every ray is tested against every patch (no tree).
     brute: Option<u32>,
+    /// The traversal this BVH runs.
+    kernel: Kernel,
+}
+
+impl Default for PatchBvh {
+    /// The BVH of no patches: every ray misses.
+    fn default() -> PatchBvh {
+        PatchBvh {
+            nodes: Vec::new(),
+            root: EMPTY,
+            brute: None,
+            kernel: Kernel::best(),
+        }
+    }
+}
+
+/// The child reference of patch `id`.
+#[inline]
+fn patch_ref(id: u32) -> u32 {
+    bvh::leaf_ref(id as usize, 1)
+}
+
+/// The patch a child reference names.
+#[inline(always)]
+fn patch_id(r: u32) -> u32 {
+    (r & !LEAF_BIT) >> 4
 }
 
 /// A node of the binary build: two children, or one patch.
@@ -186,56 +206,17 @@ fn build_binary(
     node
 }
 
-/// A ray's slab test against a node's four boxes.
-struct Slabs {
-    o: [Vec4; 3],
-    inv: [Vec4; 3],
-    /// The near plane's index in [`Node::b`] per axis, by the direction's sign.
-    near: [usize; 3],
-}
-
-impl Slabs {
-    #[inline]
-    fn new(ray: &Ray) -> Slabs {
-        // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
-        // gives the same answer without it.
-        let d = Vec3A::from(ray.d);
-        let d = Vec3A::select(
-            d.cmpeq(Vec3A::ZERO),
-            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
-            d,
-        );
-        let inv = Vec3A::ONE / d;
-        let neg = inv.cmplt(Vec3A::ZERO);
-        Slabs {
-            o: [ray.o.x, ray.o.y, ray.o.z].map(Vec4::splat),
-            inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
-            near: [0, 1, 2].map(|a| 2 * a + neg.test(a) as usize),
-        }
-    }
-
-    /// The mask of children whose box the ray enters no later than `t_max`, and the
-    /// distances at which it enters them.
-    #[inline(always)]
-    fn test(&self, n: &Node, t_max: f32) -> (u32, Vec4) {
-        let [nx, ny, nz] = self.near;
-        let (o, inv) = (&self.o, &self.inv);
-        let t_near = ((n.b[nx] - o[0]) * inv[0])
-            .max((n.b[ny] - o[1]) * inv[1])
-            .max((n.b[nz] - o[2]) * inv[2])
-            .max(Vec4::ZERO);
-        let t_far = ((n.b[nx ^ 1] - o[0]) * inv[0])
-            .min((n.b[ny ^ 1] - o[1]) * inv[1])
-            .min((n.b[nz ^ 1] - o[2]) * inv[2])
-            .min(Vec4::splat(t_max))
-            * WIDEN;
-        (t_near.cmple(t_far).bitmask(), t_near)
-    }
-}
-
 impl PatchBvh {
     /// The BVH of `nets`.
     pub fn build(nets: &[Net]) -> PatchBvh {
+        let mut bvh = PatchBvh::default();
+        if nets.is_empty() {
+            return bvh;
+        }
+        if nets.len() > MAX_PATCHES {
+            // More than a child reference can name: no tree.
+            return PatchBvh::brute_force(nets);
+        }
         let boxes: Vec<(Vec3A, Vec3A)> = nets
             .iter()
             .map(|n| {
@@ -245,15 +226,11 @@ impl PatchBvh {
                 (Vec3A::from(b.min) - pad, Vec3A::from(b.max) + pad)
             })
             .collect();
-        let mut bvh = PatchBvh::default();
-        if nets.is_empty() {
-            return bvh;
-        }
         let mut ids: Vec<u32> = (0..nets.len() as u32).collect();
         let mut arena = Vec::with_capacity(2 * nets.len());
         let root = build_binary(&boxes, &mut ids, 0, &mut arena);
-        bvh.nodes.reserve(nets.len() / 2 + 1);
-        bvh.root = Some(bvh.flatten(&arena, root));
+        bvh.nodes.reserve(nets.len() / (WIDTH - 1) + 1);
+        bvh.root = bvh.flatten(&arena, root);
         bvh
     }
 
@@ -266,14 +243,15 @@ impl PatchBvh {
         }
     }
 
-    /// Emit the binary subtree `at` as 4-wide nodes (parent before children); its
+    /// Emit the binary subtree `at` as 8-wide nodes (parent before children); its
     /// reference returned.
     fn flatten(&mut self, arena: &[BuildNode], at: usize) -> u32 {
         let Some(kids) = arena[at].kids else {
-            return PATCH_BIT | arena[at].patch;
+            return patch_ref(arena[at].patch);
         };
-        // Gather up to four children by opening the largest inner child.
-        let mut slots = [kids[0], kids[1], 0, 0];
+        // Gather up to eight children by opening the largest inner child.
+        let mut slots = [0; WIDTH];
+        slots[..2].copy_from_slice(&kids);
         let mut len = 2;
         while len < WIDTH {
             let widest = slots[..len]
@@ -292,23 +270,24 @@ impl PatchBvh {
             slots[i + 1] = r;
             len += 1;
         }
-        let slots = &slots[..len];
         let index = self.nodes.len();
+        let empty = |i: usize| {
+            let side = if i.is_multiple_of(2) {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            };
+            [glam::Vec4::splat(side); 2]
+        };
         let mut node = Node {
-            b: [0, 1, 2, 3, 4, 5].map(|i| {
-                if i % 2 == 0 {
-                    Vec4::INFINITY
-                } else {
-                    Vec4::NEG_INFINITY
-                }
-            }),
-            child: [PATCH_BIT; WIDTH],
+            b: [0, 1, 2, 3, 4, 5].map(empty),
+            child: [EMPTY; WIDTH],
         };
         self.nodes.push(node);
-        for (k, &s) in slots.iter().enumerate() {
+        for (k, &s) in slots[..len].iter().enumerate() {
             for axis in 0..3 {
-                node.b[2 * axis][k] = arena[s].lo[axis];
-                node.b[2 * axis + 1][k] = arena[s].hi[axis];
+                node.b[2 * axis][k / 4][k % 4] = arena[s].lo[axis];
+                node.b[2 * axis + 1][k / 4][k % 4] = arena[s].hi[axis];
             }
             node.child[k] = self.flatten(arena, s);
         }
@@ -326,7 +305,7 @@ impl PatchBvh {
         c: &mut Counters,
     ) -> Option<PatchHit> {
         let mut best = None;
-        self.traverse::<false>(ray, t_max, c, |frame, id, t_max, c| {
+        self.traverse::<false, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
             let (t, b) = intersect_patch(frame, &nets[id as usize], t_max, false, c)?;
             best = Some(PatchHit { t, patch: id, b });
             Some(t)
@@ -337,7 +316,7 @@ impl PatchBvh {
     /// True when any of `nets` is hit with `0 < t < t_max`.
     pub fn occluded(&self, nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
         let mut hit = false;
-        self.traverse::<true>(ray, t_max, c, |frame, id, t_max, c| {
+        self.traverse::<true, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
             intersect_patch(frame, &nets[id as usize], t_max, true, c)?;
             hit = true;
             Some(0.0)
@@ -346,24 +325,25 @@ impl PatchBvh {
     }
 
     /// Visit the patches whose boxes the ray enters before `t_max` (closest-hit: nearest
-    /// first; `ANY`: in tree order). `test` returns the new `t_max` on a hit (0 ends the
-    /// walk).
+    /// first), by the kernel chosen at build. `test` returns the new `t_max` on a hit (0
+    /// ends the walk).
     ///
-    /// Any-hit puts off the patches whose box holds the ray's origin (entered at 0) until
-    /// the rest are tested: a shadow ray starts on the patch it leaves, whose only root near
-    /// the origin is the point left (rejected, but only after the whole patch test), so an
+    /// Any-hit puts off the patches whose net's box holds the ray's origin until the rest
+    /// are tested: a shadow ray starts on the patch it leaves, whose only root near the
+    /// origin is the point left (rejected, but only after the whole patch test), so an
     /// occluded ray usually ends at a farther patch first. The answer is the same: every
     /// patch is still tested unless a hit ends the walk.
     #[inline(always)]
-    fn traverse<const ANY: bool>(
+    fn traverse<const ANY: bool, F: PatchTest>(
         &self,
+        nets: &[Net],
         ray: &Ray,
         mut t_max: f32,
         c: &mut Counters,
-        mut test: impl FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32>,
+        mut test: F,
     ) {
-        let frame = RayFrame::new(ray);
         if let Some(count) = self.brute {
+            let frame = RayFrame::new(ray);
             for id in 0..count {
                 if let Some(t) = test(&frame, id, t_max, c) {
                     t_max = t;
@@ -374,20 +354,55 @@ impl PatchBvh {
             }
             return;
         }
-        let Some(mut cur) = self.root else { return };
-        // The distance at which the ray enters `cur`'s box.
-        let mut cur_t = 0.0;
+        if self.root == EMPTY {
+            return;
+        }
+        match self.kernel {
+            // SAFETY: `Kernel::best` admits AVX2 and AVX-512 only where the CPU has them.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY, F>(nets, ray, t_max, c, test) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.traverse_avx512::<ANY, F>(nets, ray, t_max, c, test) },
+            _ => self.traverse_body::<ANY, Slabs4, F>(nets, ray, t_max, c, test),
+        }
+    }
+
+    bvh::simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool, F: PatchTest]
+        traverse_body::<ANY, Slabs8, F>(nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters, test: F));
+
+    /// [`Self::traverse`] by one walk (inlined into each kernel).
+    #[inline(always)]
+    fn traverse_body<const ANY: bool, S: Slabs, F: PatchTest>(
+        &self,
+        nets: &[Net],
+        ray: &Ray,
+        mut t_max: f32,
+        c: &mut Counters,
+        mut test: F,
+    ) {
+        let frame = RayFrame::new(ray);
+        // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
+        // gives the same answer without it.
+        let d = Vec3A::from(ray.d);
+        let d = Vec3A::select(
+            d.cmpeq(Vec3A::ZERO),
+            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
+            d,
+        );
+        let inv = Vec3A::ONE / d;
+        let o = Vec3A::from(ray.o);
+        let neg = inv.cmplt(Vec3A::ZERO);
+        let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
         let mut deferred = [0u32; DEFERRED];
         let mut deferred_len = 0;
-        let slabs = Slabs::new(ray);
-        // Uninitialised: entries below `sp` were written.
-        let mut stack = [const { MaybeUninit::<(u32, f32)>::uninit() }; STACK];
-        let mut sp = 0;
+        let mut mem = StackMem::new();
+        let mut stack = Stack::new(&mut mem);
         let mut box_tests = 0;
+        let mut cur = self.root;
         loop {
-            if cur & PATCH_BIT != 0 {
-                let id = cur & !PATCH_BIT;
-                if ANY && cur_t == 0.0 && deferred_len < DEFERRED {
+            if cur & LEAF_BIT != 0 {
+                let id = patch_id(cur);
+                if ANY && deferred_len < DEFERRED && holds(&nets[id as usize], o) {
                     deferred[deferred_len] = id;
                     deferred_len += 1;
                 } else if let Some(t) = test(&frame, id, t_max, c) {
@@ -399,63 +414,14 @@ impl PatchBvh {
             } else {
                 let n = &self.nodes[cur as usize];
                 box_tests += WIDTH as u64;
-                let (mut mask, t) = slabs.test(n, t_max);
-                if mask != 0 {
-                    let t = t.to_array();
-                    if mask & (mask - 1) == 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        (cur, cur_t) = (n.child[k], t[k]);
-                        continue;
-                    }
-                    if ANY {
-                        // Any order will do: the first child next, the others pushed.
-                        let first = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        while mask != 0 {
-                            let k = mask.trailing_zeros() as usize;
-                            mask &= mask - 1;
-                            stack[sp].write((n.child[k], t[k]));
-                            sp += 1;
-                        }
-                        (cur, cur_t) = (n.child[first], t[first]);
-                        continue;
-                    }
-                    // Two to four hit children, sorted farthest first (ties: the later
-                    // slot first), the nearest visited next.
-                    let mut hits = [(0u32, 0f32); WIDTH];
-                    let mut count = 0;
-                    while mask != 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        let mut j = count;
-                        while j > 0 && hits[j - 1].1 <= t[k] {
-                            hits[j] = hits[j - 1];
-                            j -= 1;
-                        }
-                        hits[j] = (n.child[k], t[k]);
-                        count += 1;
-                    }
-                    for &h in &hits[..count - 1] {
-                        stack[sp].write(h);
-                        sp += 1;
-                    }
-                    (cur, cur_t) = hits[count - 1];
+                if let Some(next) = slabs.visit(n, t_max, &mut stack) {
+                    cur = next;
                     continue;
                 }
             }
-            // Pop the next subtree that can still hold a closer hit.
-            let mut next = None;
-            while sp > 0 {
-                sp -= 1;
-                // SAFETY: entries below the old `sp` were written.
-                let (r, t) = unsafe { stack[sp].assume_init() };
-                if t <= t_max * WIDEN {
-                    next = Some((r, t));
-                    break;
-                }
-            }
-            match next {
-                Some(r) => (cur, cur_t) = r,
+            // The next subtree that can still hold a closer hit.
+            match stack.pop(t_max) {
+                Some(next) => cur = next,
                 None => break,
             }
         }
@@ -469,6 +435,18 @@ impl PatchBvh {
             }
         }
     }
+}
+
+/// True when the box of the net `n` holds the point `o`.
+#[inline(always)]
+fn holds(n: &Net, o: Vec3A) -> bool {
+    let (mut lo, mut hi) = (Vec3A::from(n[0]), Vec3A::from(n[0]));
+    for p in &n[1..] {
+        let p = Vec3A::from(*p);
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    (o.cmpge(lo) & o.cmple(hi)).all()
 }
 
 #[cfg(test)]
@@ -506,16 +484,18 @@ mod tests {
             .collect();
         let bvh = PatchBvh::build(&nets);
         let mut seen = vec![0; nets.len()];
-        let mut todo = vec![bvh.root.unwrap()];
+        let mut todo = vec![bvh.root];
         while let Some(r) = todo.pop() {
-            if r & PATCH_BIT != 0 {
-                seen[(r & !PATCH_BIT) as usize] += 1;
+            if r & LEAF_BIT != 0 {
+                seen[patch_id(r) as usize] += 1;
                 continue;
             }
             let n = &bvh.nodes[r as usize];
             for k in 0..WIDTH {
-                if n.b[0][k] <= n.b[1][k] {
+                if n.b[0][k / 4][k % 4] <= n.b[1][k / 4][k % 4] {
                     todo.push(n.child[k]);
+                } else {
+                    assert_eq!(n.child[k], EMPTY);
                 }
             }
         }
@@ -536,6 +516,53 @@ mod tests {
             assert!(bvh.occluded(&nets, &ray, f32::INFINITY, &mut c));
             assert!(!bvh.occluded(&nets, &ray, 0.99, &mut c));
         }
+    }
+
+    /// Every kernel this CPU runs gives the same answers, closest and any hit, on a field
+    /// of patches at different heights and bends.
+    #[test]
+    fn every_kernel_answers_the_same() {
+        let nets: Vec<Net> = (0..300)
+            .map(|k| {
+                let o = Vec3::new(
+                    (k % 20) as f32 * 0.4,
+                    (k / 20) as f32 * 0.4,
+                    (k % 7) as f32 * 0.1,
+                );
+                lifted(o, 0.5, 0.1 * (k % 3) as f32)
+            })
+            .collect();
+        let mut bvh = PatchBvh::build(&nets);
+        let unit = |i: u32, k: u32| {
+            let h = (i * 8 + k).wrapping_mul(2_654_435_761) >> 8;
+            h as f32 / (1 << 24) as f32
+        };
+        let rays: Vec<Ray> = (0..3000)
+            .map(|i| Ray {
+                o: Vec3::new(unit(i, 0) * 8.0, unit(i, 1) * 6.0, 3.0),
+                d: Vec3::new(unit(i, 2) - 0.5, unit(i, 3) - 0.5, -unit(i, 4) - 0.05),
+            })
+            .collect();
+        let mut c = Counters::default();
+        let answers: Vec<Vec<_>> = Kernel::ALL
+            .into_iter()
+            .filter(|k| k.is_supported())
+            .map(|k| {
+                bvh.kernel = k;
+                rays.iter()
+                    .map(|r| {
+                        let hit = bvh.intersect(&nets, r, f32::INFINITY, &mut c);
+                        (hit, bvh.occluded(&nets, r, 20.0, &mut c))
+                    })
+                    .collect()
+            })
+            .collect();
+        for a in &answers[1..] {
+            assert!(a == &answers[0]);
+        }
+        let hits = answers[0].iter().filter(|(h, _)| h.is_some()).count();
+        assert!(hits > 300, "{hits}");
+        assert!(answers[0].iter().all(|(h, o)| h.is_some() == *o));
     }
 
     /// Any-hit tests the patch whose box holds the ray's origin last, and still finds a hit
