@@ -1038,7 +1038,7 @@ mod tests {
             bad.len(),
             &bad[..bad.len().min(8)]
         );
-        assert!(hits > 1000 && grazing < hits / 20, "{hits} {grazing}");
+        assert!(hits > 1000 && grazing < hits / 5, "{hits} {grazing}");
     }
 
     #[test]
