@@ -459,8 +459,13 @@ where
     let (closest, shade) = (&closest, &shade);
     let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
+        // One band per task. Rayon otherwise halves the range only log2(threads) + 1 times
+        // unless a piece is stolen, so with two threads a piece not stolen held a quarter of
+        // the bands (8 of a 512-pixel frame's 32); bands differ in cost (sky, ground, the
+        // mesh), and the other thread waited idle while the last such piece finished.
         bands
             .enumerate()
+            .with_max_len(1)
             .map(|(ty, mut band)| {
                 let mut n = RayCounts::default();
                 let mut nonfinite = 0u64;
