@@ -30,7 +30,49 @@ pub(super) const PACKET: usize = 4;
 pub(super) const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
 
 /// pbrt's conservative slab test: the exit distance is widened by its rounding error.
+///
+/// pbrt rounds four times on the way to a widened exit distance: `1 / d`, `b - o`, their
+/// product, and the product with `WIDEN`. The traversal instead multiplies the inverse
+/// direction by `WIDEN` once per ray ([`widened`]) and the exit planes' `b - o` by that:
+/// again four roundings, each of relative error at most `u = 2^-24` (the sign of `b - o`
+/// is exact), so the computed exit is at least `(1 - u)^4 (1 + 2 gamma(3))` times the exact
+/// one, which is more than once. It stays an upper bound, and the multiply leaves the
+/// chain from a node's load to its hit mask. The range limit is widened alike (`t_max *
+/// WIDEN`, as before), so a box entered exactly at the closest hit so far is still visited
+/// despite the rounding of its entry distance.
 pub(super) const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+
+/// The inverse direction that the exit planes are multiplied by (see [`WIDEN`]).
+#[inline(always)]
+pub(super) fn widened(inv: Vec3A) -> Vec3A {
+    inv * WIDEN
+}
+
+/// pbrt's conservative slab test on four lanes: the distances at which the ray enters each
+/// lane's box (its `near` and `far` planes per axis; `o`, `inv` and [`widened`] `inv_far`
+/// the ray's, per lane) and the mask of the boxes entered no later than `t_max` (already
+/// widened by [`WIDEN`]). The minima and maxima are taken as pairs then joined, which
+/// shortens the chain of dependent operations by one on each side; they are exact, and an
+/// operand that is NaN (0 * inf) drops out of them as it did in a chain, since `max` and
+/// `min` return their second operand then. The AVX2 kernel's [`Slabs8`] computes the same
+/// operations in the same order on eight lanes.
+#[inline(always)]
+pub(super) fn slab4(
+    near: [Vec4; 3],
+    far: [Vec4; 3],
+    o: &[Vec4; 3],
+    inv: &[Vec4; 3],
+    inv_far: &[Vec4; 3],
+    t_max: Vec4,
+) -> (Vec4, u32) {
+    let enter = ((near[0] - o[0]) * inv[0])
+        .max((near[1] - o[1]) * inv[1])
+        .max(((near[2] - o[2]) * inv[2]).max(Vec4::ZERO));
+    let leave = ((far[0] - o[0]) * inv_far[0])
+        .min((far[1] - o[1]) * inv_far[1])
+        .min(((far[2] - o[2]) * inv_far[2]).min(t_max));
+    (enter, enter.cmple(leave).bitmask())
+}
 
 /// A child reference: an interior node's index, or (top bit set) a leaf's first packet
 /// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
@@ -113,15 +155,18 @@ trait Slabs {
 struct Slabs4 {
     o: [Vec4; 3],
     inv: [Vec4; 3],
+    inv_far: [Vec4; 3],
     near: [usize; 3],
 }
 
 impl Slabs for Slabs4 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
+        let inv_far = widened(inv);
         Slabs4 {
             o: [o.x, o.y, o.z].map(Vec4::splat),
             inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
+            inv_far: [inv_far.x, inv_far.y, inv_far.z].map(Vec4::splat),
             near: near_planes(neg),
         }
     }
@@ -138,22 +183,14 @@ impl Slabs4 {
     /// distances at which it enters them.
     #[inline(always)]
     fn test(&self, n: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
-        let [nx, ny, nz] = self.near;
-        let (o, inv) = (&self.o, &self.inv);
+        let t_max = Vec4::splat(t_max * WIDEN);
         let mut mask = 0;
         let mut t = [0.0; WIDTH];
         for h in 0..2 {
-            let f = PLANE_BYTES;
-            let t_near = ((n.plane(nx)[h] - o[0]) * inv[0])
-                .max((n.plane(ny)[h] - o[1]) * inv[1])
-                .max((n.plane(nz)[h] - o[2]) * inv[2])
-                .max(Vec4::ZERO);
-            let t_far = ((n.plane(nx ^ f)[h] - o[0]) * inv[0])
-                .min((n.plane(ny ^ f)[h] - o[1]) * inv[1])
-                .min((n.plane(nz ^ f)[h] - o[2]) * inv[2])
-                .min(Vec4::splat(t_max))
-                * Vec4::splat(WIDEN);
-            mask |= t_near.cmple(t_far).bitmask() << (4 * h);
+            let near = self.near.map(|p| n.plane(p)[h]);
+            let far = self.near.map(|p| n.plane(p ^ PLANE_BYTES)[h]);
+            let (t_near, m) = slab4(near, far, &self.o, &self.inv, &self.inv_far, t_max);
+            mask |= m << (4 * h);
             t[4 * h..4 * h + 4].copy_from_slice(&t_near.to_array());
         }
         (mask, t)
@@ -165,44 +202,40 @@ impl Slabs4 {
 struct Slabs8 {
     o: [std::arch::x86_64::__m256; 3],
     inv: [std::arch::x86_64::__m256; 3],
+    inv_far: [std::arch::x86_64::__m256; 3],
     near: [usize; 3],
 }
 
 #[cfg(target_arch = "x86_64")]
 impl Slabs8 {
     /// The entry distances of the eight boxes and the mask vector of those entered no
-    /// later than `t_max` (all ones in a hit slot).
+    /// later than `t_max` (all ones in a hit slot): [`slab4`]'s operations in its order.
     #[inline(always)]
     fn slab(&self, n: &Node, t_max: f32) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
         use std::arch::x86_64::*;
         let [nx, ny, nz] = self.near;
-        let (o, inv) = (&self.o, &self.inv);
+        let (o, inv, inv_far) = (&self.o, &self.inv, &self.inv_far);
         // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2; the
         // planes are 32-byte aligned (`Node` is, and each plane is 32 bytes).
         unsafe {
             // A macro, not a closure: a closure lacks AVX and could keep the intrinsics
             // out of line.
             macro_rules! slab {
-                ($p:expr, $a:expr) => {
+                ($p:expr, $a:expr, $inv:expr) => {
                     _mm256_mul_ps(
                         _mm256_sub_ps(_mm256_load_ps(n.plane($p).as_ptr().cast::<f32>()), o[$a]),
-                        inv[$a],
+                        $inv[$a],
                     )
                 };
             }
             let near = _mm256_max_ps(
-                _mm256_max_ps(_mm256_max_ps(slab!(nx, 0), slab!(ny, 1)), slab!(nz, 2)),
-                _mm256_setzero_ps(),
+                _mm256_max_ps(slab!(nx, 0, inv), slab!(ny, 1, inv)),
+                _mm256_max_ps(slab!(nz, 2, inv), _mm256_setzero_ps()),
             );
-            let far = _mm256_mul_ps(
-                _mm256_min_ps(
-                    _mm256_min_ps(
-                        _mm256_min_ps(slab!(nx ^ PLANE_BYTES, 0), slab!(ny ^ PLANE_BYTES, 1)),
-                        slab!(nz ^ PLANE_BYTES, 2),
-                    ),
-                    _mm256_set1_ps(t_max),
-                ),
-                _mm256_set1_ps(WIDEN),
+            let f = PLANE_BYTES;
+            let far = _mm256_min_ps(
+                _mm256_min_ps(slab!(nx ^ f, 0, inv_far), slab!(ny ^ f, 1, inv_far)),
+                _mm256_min_ps(slab!(nz ^ f, 2, inv_far), _mm256_set1_ps(t_max * WIDEN)),
             );
             (near, _mm256_cmp_ps::<_CMP_LE_OS>(near, far))
         }
@@ -214,6 +247,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         use std::arch::x86_64::_mm256_set1_ps;
+        let inv_far = widened(inv);
         // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2.
         unsafe {
             Slabs8 {
@@ -226,6 +260,11 @@ impl Slabs for Slabs8 {
                     _mm256_set1_ps(inv.x),
                     _mm256_set1_ps(inv.y),
                     _mm256_set1_ps(inv.z),
+                ],
+                inv_far: [
+                    _mm256_set1_ps(inv_far.x),
+                    _mm256_set1_ps(inv_far.y),
+                    _mm256_set1_ps(inv_far.z),
                 ],
                 near: near_planes(neg),
             }
@@ -403,6 +442,32 @@ impl Bvh {
         self.nodes.len()
     }
 
+    /// Ask the CPU to bring subtree `c` (a node, or a leaf's first packet) into its caches:
+    /// a hint only, which changes no result.
+    #[inline(always)]
+    fn prefetch(&self, c: ChildRef) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let p = if c & LEAF_BIT != 0 {
+                let (packets, _) = leaf_packets(c);
+                self.tris.as_ptr().wrapping_add(packets.start).cast::<i8>()
+            } else {
+                self.nodes.as_ptr().wrapping_add(c as usize).cast::<i8>()
+            };
+            // Four cache lines: a node's 224 bytes, a leaf's first packet and a half.
+            // SAFETY: a prefetch never faults, whatever the address.
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(p);
+                _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64));
+                _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(128));
+                _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(192));
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = c;
+    }
+
     /// Closest hit or any hit, by the kernel chosen at build.
     #[inline]
     fn traverse<const ANY: bool>(
@@ -492,7 +557,12 @@ impl Bvh {
                 // SAFETY: `flatten` made every node ref of a node it had pushed.
                 let n = unsafe { self.nodes.get_unchecked(cur as usize) };
                 box_tests += WIDTH as u64;
+                let sp = stack.sp;
                 if let Some(next) = slabs.visit(n, t_max, &mut stack) {
+                    if stack.sp > sp {
+                        // The subtree that pops next, fetched while this one is walked.
+                        self.prefetch(stack.top());
+                    }
                     cur = next;
                     continue;
                 }
@@ -665,6 +735,14 @@ impl<'a> Stack<'a> {
         self.mem.refs.get_unchecked(self.sp).assume_init()
     }
 
+    /// The entry that pops next; the stack must not be empty.
+    #[inline(always)]
+    fn top(&self) -> ChildRef {
+        debug_assert!(self.sp > 0);
+        // SAFETY: every entry below sp was written before sp passed it.
+        unsafe { self.mem.refs.get_unchecked(self.sp - 1).assume_init() }
+    }
+
     /// The next subtree entered at or before `t_max`, or `None` when there is none.
     #[inline(always)]
     pub(super) fn pop(&mut self, t_max: f32) -> Option<ChildRef> {
@@ -823,6 +901,98 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The slab test reports every box that holds a point of the ray no farther than
+    /// `t_max`, with `t_max` the point's own distance: boxes one f32 step around a point of
+    /// the ray (computed in f64, exact to far below that step), at random distances and
+    /// directions, some nearly parallel to a slab. Both kernels' tests give the same
+    /// distances and masks bit for bit.
+    #[test]
+    fn the_slab_test_never_misses_a_box_the_ray_reaches() {
+        let mut rng = crate::accel::bench::SplitMix64(11);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        let down = |q: f64| {
+            let f = q as f32;
+            if f64::from(f) > q {
+                f.next_down()
+            } else {
+                f
+            }
+        };
+        let up = |q: f64| {
+            let f = q as f32;
+            if f64::from(f) < q {
+                f.next_up()
+            } else {
+                f
+            }
+        };
+        for round in 0..20_000 {
+            let o = Vec3A::new(r(), r(), r()) * 10.0;
+            let mut d = Vec3A::new(r(), r(), r());
+            if round % 3 == 0 {
+                d.x *= 1e-6; // near-parallel to a slab
+            }
+            if d.cmpeq(Vec3A::ZERO).any() {
+                continue;
+            }
+            let inv = Vec3A::ONE / d;
+            let near = neg_of(inv);
+            let near = [0, 1, 2].map(|a| 2 * a + near[a]);
+            let t = (r().abs() * 100.0).max(1e-3);
+            let q = [0, 1, 2].map(|a| f64::from(o[a]) + f64::from(t) * f64::from(d[a]));
+            let (lo, hi) = (q.map(down), q.map(up));
+            let mut b = [Vec4::ZERO; 6];
+            for a in 0..3 {
+                // Lanes: the tight box, and boxes grown by one below, above and both.
+                b[2 * a] = Vec4::new(lo[a], lo[a] - 1.0, lo[a], lo[a] - 1.0);
+                b[2 * a + 1] = Vec4::new(hi[a], hi[a], hi[a] + 1.0, hi[a] + 1.0);
+            }
+            let far = near.map(|p| p ^ 1);
+            let s = Slabs4::new(o, inv, neg_of(inv));
+            let t_max = Vec4::splat(t * WIDEN);
+            let (_, mask) = slab4(
+                near.map(|p| b[p]),
+                far.map(|p| b[p]),
+                &s.o,
+                &s.inv,
+                &s.inv_far,
+                t_max,
+            );
+            assert_eq!(mask, 15, "o {o} d {d} t {t} box {lo:?}..{hi:?}");
+            #[cfg(target_arch = "x86_64")]
+            if Kernel::Avx2.is_supported() {
+                let node = Node {
+                    b: b.map(|v| [v, glam::Vec4Swizzles::zyxw(v)]),
+                    child: [0; WIDTH],
+                };
+                let (m4, t4) = s.test(&node, t);
+                // SAFETY: AVX2 was detected just above.
+                let (m8, t8) = unsafe { avx2_slab(o, inv, &node, t) };
+                assert_eq!((m4, t4.map(f32::to_bits)), (m8, t8.map(f32::to_bits)));
+            }
+        }
+    }
+
+    /// The signs of `inv` as [`Slabs::new`] takes them.
+    fn neg_of(inv: Vec3A) -> [usize; 3] {
+        let neg = inv.cmplt(Vec3A::ZERO);
+        [0, 1, 2].map(|a| neg.test(a) as usize)
+    }
+
+    /// [`Slabs8::slab`]'s mask and entry distances.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2_slab(o: Vec3A, inv: Vec3A, node: &Node, t_max: f32) -> (u32, [f32; WIDTH]) {
+        use std::arch::x86_64::*;
+        let (near, hit) = Slabs8::new(o, inv, neg_of(inv)).slab(node, t_max);
+        let mut t = [0.0; WIDTH];
+        _mm256_storeu_ps(t.as_mut_ptr(), near);
+        (_mm256_movemask_ps(hit) as u32, t)
     }
 
     #[test]

@@ -16,7 +16,7 @@ use std::mem::MaybeUninit;
 use glam::{Vec3A, Vec4};
 
 use super::bvh::{
-    leaf_packets, simd_kernels, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, STACK, WIDEN, WIDTH,
+    leaf_packets, simd_kernels, slab4, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, STACK, WIDEN, WIDTH,
 };
 use super::triangle::{self, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
@@ -126,6 +126,7 @@ impl Bvh {
             let v = [inv(0), inv(1), inv(2), inv(3)];
             [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
         });
+        let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
         let all: u16 = if n == PACKET_RAYS {
             u16::MAX
         } else {
@@ -211,21 +212,14 @@ impl Bvh {
                         let box_of = |plane: usize| Vec4::splat(node.b[plane][slot >> 2][slot & 3]);
                         let (bn, bf) = (near.map(box_of), far.map(box_of));
                         let mut inside = 0u16;
-                        for (g, inv) in lanes.iter().enumerate() {
+                        for (g, (inv, inv_far)) in lanes.iter().zip(&lanes_far).enumerate() {
                             if (active >> (4 * g)) & 15 == 0 {
                                 continue;
                             }
-                            // The single-ray test's operations in its order (`Slabs4`).
-                            let enter = ((bn[0] - o4[0]) * inv[0])
-                                .max((bn[1] - o4[1]) * inv[1])
-                                .max((bn[2] - o4[2]) * inv[2])
-                                .max(Vec4::ZERO);
-                            let leave = ((bf[0] - o4[0]) * inv[0])
-                                .min((bf[1] - o4[1]) * inv[1])
-                                .min((bf[2] - o4[2]) * inv[2])
-                                .min(Vec4::from_slice(&ray_t[4 * g..4 * g + 4]))
-                                * Vec4::splat(WIDEN);
-                            inside |= (enter.cmple(leave).bitmask() as u16) << (4 * g);
+                            // The single-ray test (`Slabs4`), four rays to a lane.
+                            let t = Vec4::from_slice(&ray_t[4 * g..4 * g + 4]) * WIDEN;
+                            let (_, m) = slab4(bn, bf, &o4, inv, inv_far, t);
+                            inside |= (m as u16) << (4 * g);
                         }
                         inside & active
                     } else {
