@@ -149,6 +149,31 @@ pub(super) trait Slabs {
     /// hit child, with the other hit children pushed on `stack` as [`Stack::descend`]
     /// pushes them; `None` when none is hit.
     fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef>;
+
+    /// The slab test of `ray`, for the triangle BVH and the patch BVH alike. A zero
+    /// direction component would give 0 * inf = NaN in the slab test; a tiny one gives the
+    /// same answer without it. One vector division, not three scalar ones (each lane rounds
+    /// as the scalar division would).
+    #[inline(always)]
+    fn of_ray(ray: &Ray) -> Self
+    where
+        Self: Sized,
+    {
+        let d = Vec3A::from(ray.d);
+        let d = Vec3A::select(
+            d.cmpeq(Vec3A::ZERO),
+            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
+            d,
+        );
+        let inv = Vec3A::ONE / d;
+        // The near plane per axis, chosen once by the direction's signs.
+        let neg = inv.cmplt(Vec3A::ZERO);
+        Self::new(
+            Vec3A::from(ray.o),
+            inv,
+            [0, 1, 2].map(|a| neg.test(a) as usize),
+        )
+    }
 }
 
 /// The slab test in two four-lane halves (SSE2 on x86-64).
@@ -500,24 +525,11 @@ impl Bvh {
         if self.root == EMPTY {
             return None;
         }
-        // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
-        // gives the same answer without it. One vector division, not three scalar ones
-        // (each lane rounds as the scalar division would).
-        let d = Vec3A::from(ray.d);
-        let d = Vec3A::select(
-            d.cmpeq(Vec3A::ZERO),
-            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
-            d,
-        );
-        let inv = Vec3A::ONE / d;
-        let o = Vec3A::from(ray.o);
         // No test of the whole tree's box first: the root node's test answers for it, and
         // most rays traced meet it. The triangle test's permutation and shear are made at
         // the first leaf, so a ray that meets none never pays for them.
         let mut pre: Option<RayPre4> = None;
-        // The near plane per axis, chosen once by the direction's signs.
-        let neg = inv.cmplt(Vec3A::ZERO);
-        let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
+        let slabs = S::of_ray(ray);
 
         let mut hit: Option<Hit> = None;
         let mut best_tri = u32::MAX;

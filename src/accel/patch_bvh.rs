@@ -381,18 +381,8 @@ impl PatchBvh {
         mut test: F,
     ) {
         let frame = RayFrame::new(ray);
-        // A zero direction component would give 0 * inf = NaN in the slab test; a tiny one
-        // gives the same answer without it.
-        let d = Vec3A::from(ray.d);
-        let d = Vec3A::select(
-            d.cmpeq(Vec3A::ZERO),
-            Vec3A::splat(f32::MIN_POSITIVE).copysign(d),
-            d,
-        );
-        let inv = Vec3A::ONE / d;
+        let slabs = S::of_ray(ray);
         let o = Vec3A::from(ray.o);
-        let neg = inv.cmplt(Vec3A::ZERO);
-        let slabs = S::new(o, inv, [0, 1, 2].map(|a| neg.test(a) as usize));
         let mut deferred = [0u32; DEFERRED];
         let mut deferred_len = 0;
         let mut mem = StackMem::new();
