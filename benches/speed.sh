@@ -124,10 +124,10 @@ for i in $(seq 5); do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
   echo "bench-bunny-coherent $side $("$L" bench "$B" --rays coherent --threads $t --stats json | python3 -c "import json,sys; print(1 / json.load(sys.stdin)['mrays_per_s'])")"
 done; done > "$W/two.txt"
-for i in $(seq 11); do for t in 2 1; do
+for i in $(seq 11); do for bin in "$S" "$L"; do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
-  echo "frame-bunny-512 $side $("$L" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json 2>/dev/null | j render_ms)"
-done; done >> "$W/two.txt"
+  echo "frame-bunny-512-$(label "$bin") $side $("$bin" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json 2>/dev/null | j render_ms)"
+done; done; done >> "$W/two.txt"
 # How much the two cores slow each other down with no sharing in lagrt at all: the
 # one-thread frame alone on core 1 (a) against the same frame on core 1 while a second
 # process renders it on core 0 (b). Near 1 when the cores are independent; what the
