@@ -759,7 +759,8 @@ pub fn run(e: &Experiment, opts: &RunOptions) -> Result<Summary> {
                         job: nth(p.index),
                         jobs: jobs_n,
                         label: p.label.clone(),
-                        median_total_ms: tables::median(&mut p.totals.clone()).unwrap_or(0.0),
+                        median_total_ms: crate::measure::median(&mut p.totals.clone())
+                            .unwrap_or(0.0),
                         elapsed_s: start.elapsed().as_secs_f64(),
                         eta_s: eta(runs_done, runs_left),
                     });

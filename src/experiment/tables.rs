@@ -13,22 +13,9 @@ use super::runner::{self, Job, Row, Set};
 use super::spec::{Experiment, Output};
 use crate::error::{Error, Result};
 use crate::flow::AccelKind;
+use crate::measure::median;
 use crate::measure::record;
 use crate::method::Method;
-
-/// The median of `v` (mean of the middle two for an even count); `None` when empty.
-pub fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
-}
 
 /// The increase of `v` over `base` in percent, the paper's measure: `(v - base) / base *
 /// 100`. Exactly 0 for `v == base`.
