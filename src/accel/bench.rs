@@ -21,6 +21,7 @@ use super::packet::PACKET_RAYS;
 use super::{Bvh, Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::Bounds;
+use crate::measure::median;
 use crate::mesh::PolyMesh;
 use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
 use crate::smoothing::TriMesh;
@@ -339,11 +340,6 @@ pub fn cpu_ns() -> Option<u64> {
     Some(total)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Build the BVH over `mesh` and measure closest-hit throughput as `cfg` says.
 pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     // Read the rays first: a bad file fails before the builds.
@@ -372,13 +368,22 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let mut bvh = Bvh::default();
     let mut build_cpu = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
+        // As the Embree harness times its builds: the previous tree released first, and the
+        // wall clock read where the build runs (on the pool's thread), so handing the job
+        // to that thread and waking it is no part of the build's time. CPU time is read
+        // outside: a running thread's own schedstat is not brought up to date.
+        drop(std::mem::take(&mut bvh));
         let cpu0 = cpu_ns();
-        let start = Instant::now();
-        bvh = pool.install(|| Bvh::build(&tris));
+        let (built, ms) = pool.install(|| {
+            let start = Instant::now();
+            let built = Bvh::build(&tris);
+            (built, start.elapsed().as_secs_f64() * 1e3)
+        });
+        bvh = built;
         if let Some(kernel) = cfg.kernel {
             bvh.set_kernel(kernel)?;
         }
-        builds.push(start.elapsed().as_secs_f64() * 1e3);
+        builds.push(ms);
         if let (Some(a), Some(b)) = (cpu0, cpu_ns()) {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
         }
@@ -415,19 +420,12 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
         threads,
         rays: rays.len() as u64,
         hits,
-        mrays_per_s: median(runs.clone()),
+        mrays_per_s: median(&mut runs.clone()).unwrap_or(0.0),
         runs_mrays_per_s: runs,
-        mrays_per_cpu_s: if cpu_runs.is_empty() {
-            0.0
-        } else {
-            median(cpu_runs)
-        },
-        bvh_build_ms: median(builds),
-        bvh_build_cpu_ms: if build_cpu.is_empty() {
-            0.0
-        } else {
-            median(build_cpu)
-        },
+        // 0 where the CPU time could not be read (no /proc).
+        mrays_per_cpu_s: median(&mut cpu_runs).unwrap_or(0.0),
+        bvh_build_ms: median(&mut builds).unwrap_or(0.0),
+        bvh_build_cpu_ms: median(&mut build_cpu).unwrap_or(0.0),
         bvh_nodes: bvh.node_count(),
         bvh_sah_cost: bvh.sah_cost(),
         kernel: bvh.kernel().name().to_string(),
