@@ -122,6 +122,24 @@ fn near_planes(neg: [usize; 3]) -> [usize; 3] {
 }
 
 impl Node {
+    /// A node of eight empty slots, whose boxes every ray misses.
+    pub(super) const EMPTY: Node = {
+        let (lo, hi) = ([Vec4::INFINITY; 2], [Vec4::NEG_INFINITY; 2]);
+        Node {
+            b: [lo, hi, lo, hi, lo, hi],
+            child: [EMPTY; WIDTH],
+        }
+    };
+
+    /// Slot `k`'s box: minima `lo`, maxima `hi`.
+    #[inline]
+    pub(super) fn set_box(&mut self, k: usize, lo: Vec3A, hi: Vec3A) {
+        for axis in 0..3 {
+            self.b[2 * axis][k / 4][k % 4] = lo[axis];
+            self.b[2 * axis + 1][k / 4][k % 4] = hi[axis];
+        }
+    }
+
     /// The plane at byte offset `off`, one of [`near_planes`]'s or its far plane.
     #[inline(always)]
     fn plane(&self, off: usize) -> &[Vec4; 2] {

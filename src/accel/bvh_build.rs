@@ -280,21 +280,9 @@ impl Bvh {
             len += 1;
         }
         let slots = &slots[..len];
-        let mut node = Node {
-            b: [0, 1, 2, 3, 4, 5].map(|i| {
-                [if i % 2 == 0 {
-                    Vec4::INFINITY
-                } else {
-                    Vec4::NEG_INFINITY
-                }; 2]
-            }),
-            child: [EMPTY; WIDTH],
-        };
+        let mut node = Node::EMPTY;
         for (k, c) in slots.iter().enumerate() {
-            for axis in 0..3 {
-                node.b[2 * axis][k / 4][k % 4] = c.bounds.lo[axis];
-                node.b[2 * axis + 1][k / 4][k % 4] = c.bounds.hi[axis];
-            }
+            node.set_box(k, c.bounds.lo, c.bounds.hi);
         }
         let index = self.nodes.len();
         self.nodes.push(node);

@@ -75,7 +75,7 @@ fn patch_ref(id: u32) -> u32 {
 /// The patch a child reference names.
 #[inline(always)]
 fn patch_id(r: u32) -> u32 {
-    (r & !LEAF_BIT) >> 4
+    bvh::leaf_packets(r).0.start as u32
 }
 
 /// A node of the binary build: two children, or one patch.
@@ -271,24 +271,10 @@ impl PatchBvh {
             len += 1;
         }
         let index = self.nodes.len();
-        let empty = |i: usize| {
-            let side = if i.is_multiple_of(2) {
-                f32::INFINITY
-            } else {
-                f32::NEG_INFINITY
-            };
-            [glam::Vec4::splat(side); 2]
-        };
-        let mut node = Node {
-            b: [0, 1, 2, 3, 4, 5].map(empty),
-            child: [EMPTY; WIDTH],
-        };
+        let mut node = Node::EMPTY;
         self.nodes.push(node);
         for (k, &s) in slots[..len].iter().enumerate() {
-            for axis in 0..3 {
-                node.b[2 * axis][k / 4][k % 4] = arena[s].lo[axis];
-                node.b[2 * axis + 1][k / 4][k % 4] = arena[s].hi[axis];
-            }
+            node.set_box(k, arena[s].lo, arena[s].hi);
             node.child[k] = self.flatten(arena, s);
         }
         self.nodes[index] = node;
