@@ -13,6 +13,7 @@ pub mod packet;
 pub mod patch;
 pub mod patch_bvh;
 pub mod patch_conic;
+mod patch_prism;
 pub mod triangle;
 
 use glam::Vec3;

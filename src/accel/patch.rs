@@ -212,10 +212,12 @@ pub struct RayFrame {
     /// coordinate of `to_frame (p - o)` is the ray parameter.
     to_frame: Mat3A,
     /// `|ez|`, the ray parameter per unit of distance along the ray.
-    ez_length: f32,
+    pub(super) ez_length: f32,
     /// The origin's largest coordinate magnitude.
-    o_max: f32,
-    o_a: Vec3A,
+    pub(super) o_max: f32,
+    /// The ray's origin and direction.
+    pub(super) o_a: Vec3A,
+    pub(super) d: Vec3A,
 }
 
 impl RayFrame {
@@ -228,6 +230,7 @@ impl RayFrame {
             ez_length: ez.length(),
             o_max: ray.o.abs().max_element(),
             o_a: Vec3A::from(ray.o),
+            d: Vec3A::from(ray.d),
         }
     }
 
@@ -747,7 +750,7 @@ pub fn hit_error(net: &Net, w: Vec3) -> Vec3 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// A curved net: a bump over the unit right triangle in the xy plane.
@@ -898,7 +901,7 @@ mod tests {
     /// The ray leaving `net` at barycentrics `w` along `d` (normalised, as the renderer's
     /// shadow and mirror rays are), its origin offset off
     /// the patch as the renderer offsets it.
-    fn leaving(net: &Net, w: Vec3, d: Vec3) -> Ray {
+    pub(in crate::accel) fn leaving(net: &Net, w: Vec3, d: Vec3) -> Ray {
         let (du, dv) = partials(net, w);
         let ng = du.cross(dv).normalize();
         let d = d.normalize();
@@ -1079,7 +1082,7 @@ mod tests {
 
     /// A random curved net: corners in the unit cube, edge points off the chord
     /// midpoints by up to `bend` (from 8 numbers in -1..1 and 9 in 0..1).
-    fn random_net(c: &[f32], bend: f32) -> Net {
+    pub(in crate::accel) fn random_net(c: &[f32], bend: f32) -> Net {
         let v = |k: usize| Vec3::new(c[k], c[k + 1], c[k + 2]);
         let [p0, p1, p2] = [v(0), v(3), v(6)];
         [
@@ -1094,7 +1097,7 @@ mod tests {
 
     /// A ray from `eye` (3 numbers in -1..1, pushed out to distance 3) through the point
     /// of `net` at the barycentrics of 2 numbers in 0..1, off it by `miss`.
-    fn ray_at(net: &Net, eye: &[f32], b: &[f32], miss: f32) -> (Ray, Vec3) {
+    pub(in crate::accel) fn ray_at(net: &Net, eye: &[f32], b: &[f32], miss: f32) -> (Ray, Vec3) {
         let (u, v) = if b[0] + b[1] > 1.0 {
             (1.0 - b[0], 1.0 - b[1])
         } else {

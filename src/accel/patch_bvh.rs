@@ -18,6 +18,7 @@ use glam::Vec3A;
 use super::bvh::Slabs8;
 use super::bvh::{self, Kernel, Node, Slabs, Slabs4, Stack, StackMem, EMPTY, LEAF_BIT};
 use super::patch::{intersect_patch, patch_bounds, Net, PatchHit, RayFrame};
+use super::patch_prism::Prism;
 use super::{Counters, Ray};
 use crate::geometry::gamma;
 
@@ -41,11 +42,13 @@ const MAX_PATCHES: usize = 1 << 27;
 trait PatchTest: FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32> {}
 impl<F: FnMut(&RayFrame, u32, f32, &mut Counters) -> Option<f32>> PatchTest for F {}
 
-/// The BVH over a set of patches. It holds nodes only; the nets stay with their owner and
-/// are passed to each query.
+/// The BVH over a set of patches. It holds the nodes and each patch's bounding prism; the
+/// nets stay with their owner and are passed to each query.
 #[derive(Debug, Clone)]
 pub struct PatchBvh {
     nodes: Vec<Node>,
+    /// Each patch's prism, tested before the patch itself ([`super::patch_prism`]).
+    prisms: Vec<Prism>,
     /// The root: a node, or (one patch) a patch reference; [`EMPTY`] with no patches.
     root: u32,
     /// Patches, when every ray is tested against every patch (no tree).
@@ -59,6 +62,7 @@ impl Default for PatchBvh {
     fn default() -> PatchBvh {
         PatchBvh {
             nodes: Vec::new(),
+            prisms: Vec::new(),
             root: EMPTY,
             brute: None,
             kernel: Kernel::best(),
@@ -226,6 +230,7 @@ impl PatchBvh {
                 (Vec3A::from(b.min) - pad, Vec3A::from(b.max) + pad)
             })
             .collect();
+        bvh.prisms = nets.iter().map(Prism::of).collect();
         let mut ids: Vec<u32> = (0..nets.len() as u32).collect();
         let mut arena = Vec::with_capacity(2 * nets.len());
         let root = build_binary(&boxes, &mut ids, 0, &mut arena);
@@ -239,6 +244,7 @@ impl PatchBvh {
     pub fn brute_force(nets: &[Net]) -> PatchBvh {
         PatchBvh {
             brute: Some(nets.len() as u32),
+            prisms: nets.iter().map(Prism::of).collect(),
             ..PatchBvh::default()
         }
     }
@@ -292,7 +298,7 @@ impl PatchBvh {
     ) -> Option<PatchHit> {
         let mut best = None;
         self.traverse::<false, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
-            let (t, b) = intersect_patch(frame, &nets[id as usize], t_max, false, c)?;
+            let (t, b) = self.test(nets, frame, id, t_max, false, c)?;
             best = Some(PatchHit { t, patch: id, b });
             Some(t)
         });
@@ -303,11 +309,30 @@ impl PatchBvh {
     pub fn occluded(&self, nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
         let mut hit = false;
         self.traverse::<true, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
-            intersect_patch(frame, &nets[id as usize], t_max, true, c)?;
+            self.test(nets, frame, id, t_max, true, c)?;
             hit = true;
             Some(0.0)
         });
         hit
+    }
+
+    /// The ray's hit on patch `id` (closest, or with `any` the first found): none where its
+    /// prism shows the ray misses it (counted as a box test), else the patch test.
+    #[inline(always)]
+    fn test(
+        &self,
+        nets: &[Net],
+        frame: &RayFrame,
+        id: u32,
+        t_max: f32,
+        any: bool,
+        c: &mut Counters,
+    ) -> Option<(f32, glam::Vec3)> {
+        c.box_tests += 1;
+        if self.prisms[id as usize].misses(frame, t_max) {
+            return None;
+        }
+        intersect_patch(frame, &nets[id as usize], t_max, any, c)
     }
 
     /// Visit the patches whose boxes the ray enters before `t_max` (closest-hit: nearest
