@@ -11,10 +11,10 @@ use std::ops::{Deref, DerefMut};
 use std::ptr::NonNull;
 
 /// Size (and alignment) of a huge page; smaller allocations stay ordinary.
-const HUGE: usize = 2 << 20;
+pub(crate) const HUGE: usize = 2 << 20;
 
 /// A `Vec` of `Copy` values for the BVH's large arrays (see the module doc).
-pub(super) struct PageVec<T: Copy> {
+pub(crate) struct PageVec<T: Copy> {
     ptr: NonNull<T>,
     len: usize,
     cap: usize,
@@ -26,7 +26,7 @@ unsafe impl<T: Copy + Send> Send for PageVec<T> {}
 unsafe impl<T: Copy + Sync> Sync for PageVec<T> {}
 
 impl<T: Copy> PageVec<T> {
-    pub(super) const fn new() -> PageVec<T> {
+    pub(crate) const fn new() -> PageVec<T> {
         PageVec {
             ptr: NonNull::dangling(),
             len: 0,
@@ -47,7 +47,7 @@ impl<T: Copy> PageVec<T> {
     }
 
     /// Make room for `extra` more values.
-    pub(super) fn reserve(&mut self, extra: usize) {
+    pub(crate) fn reserve(&mut self, extra: usize) {
         let need = self
             .len
             .checked_add(extra)
@@ -74,7 +74,7 @@ impl<T: Copy> PageVec<T> {
         self.cap = cap;
     }
 
-    pub(super) fn push(&mut self, value: T) {
+    pub(crate) fn push(&mut self, value: T) {
         if self.len == self.cap {
             self.reserve(1);
         }
@@ -83,7 +83,7 @@ impl<T: Copy> PageVec<T> {
         self.len += 1;
     }
 
-    pub(super) fn extend_from_slice(&mut self, values: &[T]) {
+    pub(crate) fn extend_from_slice(&mut self, values: &[T]) {
         self.reserve(values.len());
         // SAFETY: the reserve made room for `values` after the `len` values; a slice
         // borrowed from elsewhere cannot overlap this buffer's spare room.

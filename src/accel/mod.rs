@@ -7,7 +7,7 @@ pub mod bench;
 pub mod brute;
 pub mod bvh;
 mod bvh_build;
-mod bvh_pages;
+pub(crate) mod bvh_pages;
 pub mod offset;
 pub mod packet;
 pub mod patch;

@@ -37,6 +37,7 @@ use glam::Vec3;
 
 use super::phong::{normalize_or_else, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
+use crate::accel::bvh_pages::{PageVec, HUGE};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
 use crate::method::{MidEdgeRule, NormalWeight};
@@ -48,8 +49,11 @@ pub struct LagrangeQuadraticField {
     pub phong: PhongField,
     /// Per triangle, the unit mid-edge normals of its edges from corner 0 to 1, 1 to 2 and
     /// 2 to 0, [`encode_normal`]d: the same value in every triangle on an edge, except where
-    /// the face normals across it cancel and each triangle keeps its own.
-    pub mid_edge_normals: Vec<[QNormal; 3]>,
+    /// the face normals across it cancel and each triangle keeps its own. In memory offered
+    /// for transparent huge pages: 18 bytes a triangle are 5.9 MB of fresh memory on 327,680
+    /// triangles, whose first touches as 4 KB pages (1,440 page faults) were a measurable
+    /// share of the preparation, as they were of the BVH build.
+    pub(crate) mid_edge_normals: PageVec<[QNormal; 3]>,
 }
 
 /// A unit normal quantised to three 16-bit snorm components (`i16::MAX` is 1).
@@ -113,18 +117,17 @@ impl LagrangeQuadraticField {
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
         let vn = &phong.vertex_normals;
-        let mut mid_edge_normals = vec![[[0i16; 3]; 3]; tri.tris.len()];
+        let mut mid_edge_normals = PageVec::new();
+        mid_edge_normals.reserve(whole_huge_pages(tri.tris.len()));
         let mut needs_faces = Vec::new();
         // The `faces` rule needs the edge map for every edge: no batches.
         let batched = match rule {
             MidEdgeRule::Faces => 0,
             _ => tri.tris.len() / BATCH_TRIS * BATCH_TRIS,
         };
-        for (t0, out) in (0..batched)
-            .step_by(BATCH_TRIS)
-            .zip(mid_edge_normals.chunks_exact_mut(BATCH_TRIS))
-        {
+        for t0 in (0..batched).step_by(BATCH_TRIS) {
             let lanes = EdgeLanes::gather(tri, vn, t0);
+            let mut out = [[[0i16; 3]; 3]; BATCH_TRIS];
             for k in 0..3 {
                 let (q, fast) = lanes.encoded(k, rule);
                 for (t, out) in out.iter_mut().enumerate() {
@@ -135,9 +138,12 @@ impl LagrangeQuadraticField {
                     };
                 }
             }
+            mid_edge_normals.extend_from_slice(&out);
         }
-        for (t, out) in mid_edge_normals.iter_mut().enumerate().skip(batched) {
-            *out = std::array::from_fn(|k| corner_normal(tri, vn, t, k, rule, &mut needs_faces));
+        for t in batched..tri.tris.len() {
+            let out: [QNormal; 3] =
+                std::array::from_fn(|k| corner_normal(tri, vn, t, k, rule, &mut needs_faces));
+            mid_edge_normals.push(out);
         }
         if !needs_faces.is_empty() {
             let edges = tri.edge_map();
@@ -156,6 +162,18 @@ impl LagrangeQuadraticField {
             phong,
             mid_edge_normals,
         }
+    }
+}
+
+/// Room for `n` triangles' mid-edge normals, rounded up to whole huge pages once they
+/// span one: the kernel backs a 2 MB range with a huge page only where the allocation
+/// covers all of it, so the last, partial range would be faulted in 4 KB at a time.
+fn whole_huge_pages(n: usize) -> usize {
+    let bytes = n * size_of::<[QNormal; 3]>();
+    if bytes < HUGE {
+        n
+    } else {
+        bytes.div_ceil(HUGE) * HUGE / size_of::<[QNormal; 3]>()
     }
 }
 
@@ -244,14 +262,19 @@ impl EdgeLanes {
             let dd = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2];
             let ds = (d[0] * s[0] + d[1] * s[1]) + d[2] * s[2];
             let v = 2.0 * ds / dd;
-            let pn = [0, 1, 2].map(|c| (s[c] - v * d[c]) / len);
-            let mean = [0, 1, 2].map(|c| s[c] / len);
-            let pn_finite = pn[0].is_finite() && pn[1].is_finite() && pn[2].is_finite();
-            let m = if rule == MidEdgeRule::Pn && pn_finite {
-                pn
+            let r = [0, 1, 2].map(|c| s[c] - v * d[c]);
+            let r_finite = r[0].is_finite() && r[1].is_finite() && r[2].is_finite();
+            // The numerator is chosen before the one division by `len` (the scalar code
+            // divides both and then chooses). Where `len` is finite and above 2e-4, as on
+            // every lane kept, `r / len` is not finite only where `r` is not, or where it
+            // overflows, which makes the result not unit and sends the lane to the scalar
+            // code: on every kept lane the choice and so the bits are the scalar ones.
+            let num = if rule == MidEdgeRule::Pn && r_finite {
+                r
             } else {
-                mean
+                s
             };
+            let m = num.map(|x| x / len);
             let unit = (((m[0] * m[0] + m[1] * m[1]) + m[2] * m[2]) - 1.0).abs() < 1e-6;
             fast[i] = present(ni) && present(nj) && len.is_finite() && len > 2e-4 && unit;
             for c in 0..3 {
@@ -632,7 +655,7 @@ mod tests {
                 let tri = TriMesh::from_poly(&mesh);
                 let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
                 let want = by_edge_map(&tri, &f.phong.vertex_normals, rule);
-                assert_eq!(f.mid_edge_normals, want, "{} {rule:?}", mesh.name);
+                assert_eq!(f.mid_edge_normals[..], want[..], "{} {rule:?}", mesh.name);
             }
         }
     }
