@@ -35,7 +35,7 @@
 
 use glam::Vec3;
 
-use super::phong::{normalize_or_else, PhongField};
+use super::phong::{normalize_or_else, shadow_point_from, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
 use crate::accel::bvh_pages::{PageVec, HUGE};
 use crate::mesh::topology::EdgeMap;
@@ -54,6 +54,10 @@ pub struct LagrangeQuadraticField {
     /// triangles, whose first touches as 4 KB pages (1,440 page faults) were a measurable
     /// share of the preparation, as they were of the BVH build.
     pub(crate) mid_edge_normals: PageVec<[QNormal; 3]>,
+    /// Whether a vertex normal of a traced triangle cancelled (is zero), so that a hit must
+    /// check its corners for the face-normal fallback; where none did (every closed smooth
+    /// mesh), a hit reads its three vertex normals as they are.
+    cancelled: bool,
 }
 
 /// A unit normal quantised to three 16-bit snorm components (`i16::MAX` is 1).
@@ -145,7 +149,11 @@ impl LagrangeQuadraticField {
                 std::array::from_fn(|k| corner_normal(tri, vn, t, k, rule, &mut needs_faces));
             mid_edge_normals.push(out);
         }
-        if !needs_faces.is_empty() {
+        // A cancelled vertex normal makes both edges of its triangle at that vertex need
+        // their faces (in the lanes too: such a lane is not kept), so where none is pushed,
+        // no traced triangle has one.
+        let cancelled = !needs_faces.is_empty();
+        if cancelled {
             let edges = tri.edge_map();
             for corner in needs_faces {
                 let e = edges.corner_edges[corner] as usize;
@@ -161,7 +169,20 @@ impl LagrangeQuadraticField {
         LagrangeQuadraticField {
             phong,
             mid_edge_normals,
+            cancelled,
         }
+    }
+
+    /// [`PhongField::corner_normals`] of `tri`: the vertex normals as they are where none
+    /// cancelled (the same values, without the face normal's load and three selects).
+    #[inline(always)]
+    fn corner_normals(&self, mesh: &TriMesh, tri: u32) -> [Vec3; 3] {
+        if self.cancelled {
+            return self.phong.corner_normals(mesh, tri);
+        }
+        let [a, b, c] = mesh.tris[tri as usize];
+        let n = &self.phong.vertex_normals;
+        [n[a as usize], n[b as usize], n[c as usize]]
     }
 }
 
@@ -376,7 +397,7 @@ fn mid_edge_normal(
 impl ShadingField for LagrangeQuadraticField {
     #[inline(always)]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        let n = self.phong.corner_normals(mesh, hit.tri);
+        let n = self.corner_normals(mesh, hit.tri);
         let [m0, m1, m2] = &self.mid_edge_normals[hit.tri as usize];
         let m = [raw(*m0), raw(*m1), raw(*m2)];
         normalize_or_else(p2_scaled(hit.b, n, m, 4.0 / Q_SCALE).into(), || {
@@ -387,7 +408,7 @@ impl ShadingField for LagrangeQuadraticField {
     #[inline(always)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
         // The curved surface the vertex normals imply is phong's.
-        self.phong.shadow_point(mesh, hit, back_facing)
+        shadow_point_from(mesh, hit, self.corner_normals(mesh, hit.tri), back_facing)
     }
 }
 
@@ -656,6 +677,27 @@ mod tests {
                 let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
                 let want = by_edge_map(&tri, &f.phong.vertex_normals, rule);
                 assert_eq!(f.mid_edge_normals[..], want[..], "{} {rule:?}", mesh.name);
+            }
+        }
+    }
+
+    #[test]
+    fn corner_normals_are_phongs() {
+        // A closed mesh, where no vertex normal cancels, and a double-sided sheet, where
+        // every one does: the hit's corner normals are phong's either way.
+        let sheet = PolyMesh::from_faces(
+            "sheet",
+            vec![Vec3::ZERO, Vec3::X, Vec3::Z],
+            &[vec![0, 1, 2], vec![0, 2, 1]],
+        );
+        for (mesh, cancelled) in [(primitives::torus(12, 8), false), (sheet, true)] {
+            let tri = TriMesh::from_poly(&mesh);
+            for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
+                let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
+                assert_eq!(f.cancelled, cancelled, "{} {rule:?}", mesh.name);
+                for t in 0..tri.tris.len() as u32 {
+                    assert_eq!(f.corner_normals(&tri, t), f.phong.corner_normals(&tri, t));
+                }
             }
         }
     }

@@ -84,6 +84,25 @@ pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3
     p + offset
 }
 
+/// [`ShadingField::shadow_point`] of a field whose curved surface is the one the corner
+/// normals `normals` of `hit`'s triangle imply (as wound): phong's, and lagrange-quadratic's,
+/// which reads its corner normals its own way.
+#[inline(always)]
+pub fn shadow_point_from(
+    mesh: &TriMesh,
+    hit: &SurfacePoint,
+    normals: [Vec3; 3],
+    back_facing: bool,
+) -> Vec3 {
+    let side = if back_facing { -1.0 } else { 1.0 };
+    terminator_point(
+        mesh.corners(hit.tri),
+        normals.map(|n| n * side),
+        hit.b,
+        hit.p,
+    )
+}
+
 impl ShadingField for PhongField {
     #[inline]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
@@ -96,13 +115,6 @@ impl ShadingField for PhongField {
 
     #[inline]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        let normals = self.corner_normals(mesh, hit.tri);
-        let side = if back_facing { -1.0 } else { 1.0 };
-        terminator_point(
-            mesh.corners(hit.tri),
-            normals.map(|n| n * side),
-            hit.b,
-            hit.p,
-        )
+        shadow_point_from(mesh, hit, self.corner_normals(mesh, hit.tri), back_facing)
     }
 }
