@@ -662,6 +662,7 @@ mod tests {
         let hard = concat(&[
             &sheet, &fin, &along, &sheet, &fin, &along, &sheet, &fin, &along, &along,
         ]);
+        let mut unchecked_corners = 0;
         for mesh in [
             primitives::torus(12, 8),
             primitives::uv_sphere(8, 6, Vec3::ONE),
@@ -677,29 +678,17 @@ mod tests {
                 let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
                 let want = by_edge_map(&tri, &f.phong.vertex_normals, rule);
                 assert_eq!(f.mid_edge_normals[..], want[..], "{} {rule:?}", mesh.name);
-            }
-        }
-    }
-
-    #[test]
-    fn corner_normals_are_phongs() {
-        // A closed mesh, where no vertex normal cancels, and a double-sided sheet, where
-        // every one does: the hit's corner normals are phong's either way.
-        let sheet = PolyMesh::from_faces(
-            "sheet",
-            vec![Vec3::ZERO, Vec3::X, Vec3::Z],
-            &[vec![0, 1, 2], vec![0, 2, 1]],
-        );
-        for (mesh, cancelled) in [(primitives::torus(12, 8), false), (sheet, true)] {
-            let tri = TriMesh::from_poly(&mesh);
-            for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
-                let f = LagrangeQuadraticField::new(&mesh, &tri, rule);
-                assert_eq!(f.cancelled, cancelled, "{} {rule:?}", mesh.name);
+                // A hit's corner normals are phong's, with the fallback checked wherever
+                // a vertex normal cancelled (the sheet's all do).
+                let zero = f.phong.vertex_normals.contains(&Vec3::ZERO);
+                assert!(f.cancelled || !zero, "{} {rule:?}", mesh.name);
+                unchecked_corners += usize::from(!f.cancelled);
                 for t in 0..tri.tris.len() as u32 {
                     assert_eq!(f.corner_normals(&tri, t), f.phong.corner_normals(&tri, t));
                 }
             }
         }
+        assert!(unchecked_corners > 0);
     }
 
     #[test]
