@@ -579,6 +579,13 @@ impl PatchSearch {
         if w.min_element() < -self.margin() {
             return CellResult::Empty;
         }
+        // A root found just outside the patch must lie ahead of the origin as found:
+        // clamping it onto the patch moves it along the edge, which for a ray leaving the
+        // patch next to that edge can carry the point it left past the origin (a false
+        // self-hit).
+        if w.min_element() < 0.0 && eval(&self.net, w).z <= self.t_min {
+            return CellResult::Empty;
+        }
         let w = w.max(Vec3::ZERO);
         let w = w / (w.x + w.y + w.z);
         let t = eval(&self.net, w).z;
@@ -699,6 +706,93 @@ fn inside(d: &[Vec2; 3], uv: Vec2, margin: f32) -> bool {
     let b1 = q.perp_dot(e2) / det;
     let b2 = e1.perp_dot(q) / det;
     b1 >= -margin && b2 >= -margin && 1.0 - b1 - b2 >= -margin
+}
+
+/// True when a ray leaving the patch `net` from its point at barycentrics `w` (a shadow or
+/// mirror ray spawned at a hit there, its origin offset off the patch) provably has no
+/// root on it ahead of its origin: then the patch test of that ray and patch can be skipped.
+/// The proof costs no solve, where the full test of the patch the ray starts on is the most
+/// expensive one a secondary ray runs (the cull cannot reject it, and it ends in Newton's
+/// method or [`PatchSearch::left_behind`]).
+///
+/// At `w` the patch has unit normal `n`, turned to the ray (`n . dir > 0`). Since `P` is
+/// quadratic, `P(w + d) = P(w) + J d + Q(d)` exactly, so every point of the patch (and of
+/// the sliver just outside it where a root is still accepted) lies at height
+/// `n . J d + d^T A d` over the tangent plane ([`PatchSearch::left_behind`] names the
+/// terms): at most `rise` (`n` is normal to the computed `J` only up to its rounding, and
+/// that `J` to the exact one only up to its own) where the largest eigenvalue of `A`,
+/// plus its rounding, is not positive: the patch curves away from the ray's side. The ray
+/// climbs from its origin's height `h` over the plane, so for `t > 0` it stays more than
+/// `h - rise` from every point of the patch (`rise` also covers the climb's rounding over
+/// the patch's reach), and a root needs it within `sqrt 2` tolerances of one (the residual
+/// `search` accepts, at the tolerance it sets for this ray and patch; a root found just
+/// outside the patch must lie ahead of the origin before it is clamped, see
+/// [`PatchSearch::accept`]). Where `h - rise > 2` tolerances, there is none. (The one
+/// point the full test takes without a residual, a cell's at the search's depth limit, is
+/// not a root: a ray that reaches it there may be told of it by the full test, not by
+/// this proof.)
+///
+/// The work is done on the net moved by its first corner, so that every rounding error
+/// scales with the patch's size, not with its distance from the world's origin; the move
+/// itself rounds each difference by at most one unit in its last place.
+pub fn curves_away(net: &Net, w: Vec3, ray: &Ray) -> bool {
+    let base = net[0];
+    let n = net.map(|p| p - base);
+    let (du, dv) = partials(&n, w);
+    let cross = du.cross(dv);
+    let normal = cross.normalize_or_zero();
+    let normal = if normal.dot(ray.d) < 0.0 {
+        -normal
+    } else {
+        normal
+    };
+    let climb = normal.dot(ray.d);
+    if climb <= 0.0 || climb.is_nan() {
+        return false;
+    }
+    // A = [[a, b], [b, c]], as in `left_behind`, and its rounding.
+    let d01 = n[3] * 2.0 - n[0] - n[1];
+    let d20 = n[5] * 2.0 - n[2] - n[0];
+    let e = n[4] - n[3] - n[5] + n[0];
+    let (a, b, c) = (-normal.dot(d01), normal.dot(e), -normal.dot(d20));
+    let (ldu, ldv) = (du.length(), dv.length());
+    let normal_error = gamma(8) * (1.0 + ldu * ldv / cross.length());
+    let curve_error = normal_error * (d01.length() + d20.length() + 2.0 * e.length());
+    let lambda = (a + c) * 0.5 + ((a - c) * (a - c) * 0.25 + b * b).sqrt() + curve_error;
+    if lambda > 0.0 || lambda.is_nan() {
+        return false;
+    }
+    // The farthest any accepted root lies from `w` in (u, v): the domain's far corner,
+    // and a margin for the roots accepted just outside it.
+    let uv = Vec2::new(w.y, w.z);
+    let reach = [Vec2::ZERO, Vec2::X, Vec2::Y]
+        .map(|corner| (corner - uv).length())
+        .into_iter()
+        .fold(0.0, f32::max)
+        + 0.01;
+    // The moved net's largest coordinate: the scale of the rounding of the move, of `J`
+    // (each partial sums four products of net points and weights at most 1) and of the
+    // climb over the patch's reach (its box, twice over).
+    let size = n.iter().fold(0.0, |m: f32, p| m.max(p.abs().max_element()));
+    let rise = (normal_error * (ldu + ldv) + gamma(5) * 14.0 * size) * reach
+        + (normal_error + gamma(3)) * 4.0 * size
+        + gamma(2) * size;
+    // The origin's height over the tangent plane at the patch's point (not its rounded
+    // evaluation: less that error), less the rounding of the move and of the product.
+    let lift = (ray.o - base) - eval(&n, w);
+    let height = normal.dot(lift)
+        - normal.abs().dot(eval_error(&n, w))
+        - (gamma(4) + normal_error)
+            * (lift.abs().element_sum() + (ray.o - base).abs().element_sum());
+    // The tolerance `search` sets for this ray and patch (see `RayFrame::transform`).
+    let o = Vec3A::from(ray.o);
+    let mut r = o.abs();
+    for q in net {
+        let q = Vec3A::from(*q);
+        r = r.max(q.abs()).max((q - o).abs());
+    }
+    let tol = RELATIVE_TOLERANCE * r.max_element();
+    height - rise > 2.0 * tol * (1.0 + gamma(4))
 }
 
 /// Intersect `ray` (in its `frame`) with the patch `net`.
@@ -1228,6 +1322,94 @@ pub(super) mod tests {
         assert!(behind * 100 >= tried * 60, "{behind} of {tried}");
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+
+        /// A ray leaving a patch that `curves_away` lets go has no root ahead of its
+        /// origin by the exhaustive search, nor any hit by the patch test, at any place and
+        /// scale.
+        #[test]
+        fn a_patch_curving_away_has_no_root_ahead(
+            c in proptest::collection::vec(-1f32..1.0, 18),
+            dir in proptest::collection::vec(-1f32..1.0, 3),
+            b in proptest::collection::vec(0f32..1.0, 2),
+            bend in 0f32..1.5,
+            size in 0.001f32..1.0,
+            shift in 0f32..100.0,
+        ) {
+            let net = random_net(&c, bend).map(|p| p * size + Vec3::new(1.0, -2.0, 3.0) * shift);
+            let (_, w) = ray_at(&net, &[0.0; 3], &b, 0.0);
+            let d = Vec3::new(dir[0], dir[1], dir[2]).normalize_or(Vec3::Z);
+            let ray = leaving(&net, w, d);
+            if curves_away(&net, w, &ray) {
+                let frame = RayFrame::new(&ray);
+                let mut k = Counters::default();
+                let hit = search(&frame, &net, f32::INFINITY, false, false, &mut k);
+                let root = hit.filter(|&(_, b)| on_ray(&net, &ray, b));
+                proptest::prop_assert!(root.is_none(), "{:?}", root);
+                let hit = intersect_patch(&frame, &net, f32::INFINITY, false, &mut k);
+                proptest::prop_assert!(hit.is_none(), "{:?}", hit);
+            }
+        }
+    }
+
+    /// A ray leaving a sheared, nearly flat patch just inside an edge, whose root lies just
+    /// outside the patch behind the origin: clamped onto the patch, that root's point
+    /// would lie ahead of the origin, a self-hit `accept` refuses (found by a review's
+    /// float32 emulation; `curves_away` lets the ray go, and the patch test must agree).
+    #[test]
+    fn a_root_behind_the_origin_is_not_clamped_ahead_of_it() {
+        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let net = [
+            v(9.146122, 2.012478, 1.997987),
+            v(10.146122, 2.012478, 1.997987),
+            v(11.012049, 2.427258, 1.997987),
+            v(9.646122, 2.012478, 2.001408),
+            v(10.579085, 2.219868, 2.001408),
+            v(10.079085, 2.219868, 2.001408),
+        ];
+        let w = v(0.658249, 0.341721, 2.98e-5);
+        let ray = leaving(&net, w, v(0.851950, 0.391111, 0.348157));
+        let frame = RayFrame::new(&ray);
+        let hit = intersect_patch(&frame, &net, f32::INFINITY, false, &mut Counters::default());
+        assert!(hit.is_none(), "{hit:?}");
+        assert!(curves_away(&net, w, &ray));
+    }
+
+    /// Rays leaving the convex side of the dome (up) or of the bowl, its mirror image
+    /// (down), are all let go by `curves_away`; rays leaving their concave sides never.
+    /// Both sit away from the world's origin, as a mesh's patches do, small against their
+    /// coordinates (the ray offsets scale with those, the proof's rounding with the size).
+    #[test]
+    fn rays_leaving_the_convex_side_are_let_go_and_the_concave_side_never() {
+        let away = Vec3::new(10.0, 20.0, 30.0);
+        let dome = bump().map(|p| p + away);
+        let bowl = bump().map(|p| Vec3::new(p.x, p.y, -p.z) + away);
+        let dirs = [Vec3::new(0.3, 0.2, 1.0), Vec3::new(-0.5, 0.4, 0.6), Vec3::Z];
+        let (mut convex, mut tried) = (0, 0);
+        for (net, up_is_convex) in [(dome, true), (bowl, false)] {
+            for w in grid().filter(|w| w.min_element() > 0.05) {
+                let (du, dv) = partials(&net, w);
+                let ng = du.cross(dv).normalize();
+                for d in dirs.into_iter().flat_map(|d| [d, -d]) {
+                    let side = ng.dot(d.normalize());
+                    if side.abs() < 0.1 {
+                        continue;
+                    }
+                    let away = curves_away(&net, w, &leaving(&net, w, d));
+                    if (side > 0.0) == up_is_convex {
+                        tried += 1;
+                        convex += away as u32;
+                    } else {
+                        assert!(!away, "concave side let go at {w} along {d}");
+                    }
+                }
+            }
+        }
+        assert_eq!(convex, tried);
+        assert!(tried > 100, "{tried}");
+    }
+
     /// The roots of `ray` with `net` the exhaustive search finds, each next one searched
     /// beyond the last (so roots closer than that step count once), true roots only.
     fn exhaustive_roots(net: &Net, ray: &Ray) -> Vec<f32> {
@@ -1367,7 +1549,7 @@ pub(super) mod tests {
                         on_ray(n, &ray, b).then_some(t)
                     })
                     .min_by(f32::total_cmp);
-                let got = bvh.intersect(nets, &ray, f32::INFINITY, &mut k);
+                let got = bvh.intersect(nets, &ray, f32::INFINITY, None, &mut k);
                 if let Some(t) = want {
                     checked += 1;
                     let h = got.unwrap_or_else(|| panic!("pixel ({x}, {y}) misses a root at {t}"));
@@ -1401,12 +1583,12 @@ pub(super) mod tests {
                     .enumerate()
                     .filter_map(|(k, n)| closest(n, &ray).map(|(t, _)| (t, k)))
                     .min_by(|a, b| a.0.total_cmp(&b.0));
-                let got = bvh.intersect(&nets, &ray, f32::INFINITY, &mut c);
-                let all = brute.intersect(&nets, &ray, f32::INFINITY, &mut c);
+                let got = bvh.intersect(&nets, &ray, f32::INFINITY, None, &mut c);
+                let all = brute.intersect(&nets, &ray, f32::INFINITY, None, &mut c);
                 assert_eq!(got.map(|h| h.patch as usize), want.map(|w| w.1));
                 assert_eq!(all.map(|h| h.patch), got.map(|h| h.patch));
                 assert_eq!(
-                    bvh.occluded(&nets, &ray, f32::INFINITY, &mut c),
+                    bvh.occluded(&nets, &ray, f32::INFINITY, None, &mut c),
                     want.is_some()
                 );
             }

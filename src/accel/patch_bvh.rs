@@ -288,37 +288,49 @@ impl PatchBvh {
     }
 
     /// The closest hit with `0 < t < t_max` on the patches `nets` (the ones the BVH was
-    /// built over).
+    /// built over), the patch `skip` not tested: the caller has shown the ray has no root
+    /// on it (a ray leaving it, [`super::patch::curves_away`]).
     pub fn intersect(
         &self,
         nets: &[Net],
         ray: &Ray,
         t_max: f32,
+        skip: Option<u32>,
         c: &mut Counters,
     ) -> Option<PatchHit> {
         let mut best = None;
         self.traverse::<false, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
-            let (t, b) = self.test(nets, frame, id, t_max, false, c)?;
+            let (t, b) = self.test(nets, frame, id, t_max, false, skip, c)?;
             best = Some(PatchHit { t, patch: id, b });
             Some(t)
         });
         best
     }
 
-    /// True when any of `nets` is hit with `0 < t < t_max`.
-    pub fn occluded(&self, nets: &[Net], ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+    /// True when any of `nets` but `skip` (as in [`Self::intersect`]) is hit with
+    /// `0 < t < t_max`.
+    pub fn occluded(
+        &self,
+        nets: &[Net],
+        ray: &Ray,
+        t_max: f32,
+        skip: Option<u32>,
+        c: &mut Counters,
+    ) -> bool {
         let mut hit = false;
         self.traverse::<true, _>(nets, ray, t_max, c, |frame, id, t_max, c| {
-            self.test(nets, frame, id, t_max, true, c)?;
+            self.test(nets, frame, id, t_max, true, skip, c)?;
             hit = true;
             Some(0.0)
         });
         hit
     }
 
-    /// The ray's hit on patch `id` (closest, or with `any` the first found): none where its
-    /// prism shows the ray misses it (counted as a box test), else the patch test.
+    /// The ray's hit on patch `id` (closest, or with `any` the first found): none where it
+    /// is `skip` or its prism shows the ray misses it (counted as a box test), else the
+    /// patch test.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn test(
         &self,
         nets: &[Net],
@@ -326,8 +338,12 @@ impl PatchBvh {
         id: u32,
         t_max: f32,
         any: bool,
+        skip: Option<u32>,
         c: &mut Counters,
     ) -> Option<(f32, glam::Vec3)> {
+        if skip == Some(id) {
+            return None;
+        }
         c.box_tests += 1;
         if self.prisms[id as usize].misses(frame, t_max) {
             return None;
@@ -510,12 +526,12 @@ mod tests {
                 d: -Vec3::Z,
             };
             let hit = bvh
-                .intersect(&nets, &ray, f32::INFINITY, &mut c)
+                .intersect(&nets, &ray, f32::INFINITY, None, &mut c)
                 .expect("hit");
             assert_eq!(hit.patch as usize, k);
             assert!((hit.t - 1.0).abs() < 1e-5, "{}", hit.t);
-            assert!(bvh.occluded(&nets, &ray, f32::INFINITY, &mut c));
-            assert!(!bvh.occluded(&nets, &ray, 0.99, &mut c));
+            assert!(bvh.occluded(&nets, &ray, f32::INFINITY, None, &mut c));
+            assert!(!bvh.occluded(&nets, &ray, 0.99, None, &mut c));
         }
     }
 
@@ -552,8 +568,8 @@ mod tests {
                 bvh.kernel = k;
                 rays.iter()
                     .map(|r| {
-                        let hit = bvh.intersect(&nets, r, f32::INFINITY, &mut c);
-                        (hit, bvh.occluded(&nets, r, 20.0, &mut c))
+                        let hit = bvh.intersect(&nets, r, f32::INFINITY, None, &mut c);
+                        (hit, bvh.occluded(&nets, r, 20.0, None, &mut c))
                     })
                     .collect()
             })
@@ -580,19 +596,19 @@ mod tests {
         let both = [dome, lid];
         let bvh = PatchBvh::build(&both);
         let mut c = Counters::default();
-        assert!(bvh.occluded(&both, &up(inside), f32::INFINITY, &mut c));
+        assert!(bvh.occluded(&both, &up(inside), f32::INFINITY, None, &mut c));
         assert_eq!(c.triangle_tests, 1);
         // The dome alone: put off, then tested, and hit from below.
         let alone = [dome];
         let bvh = PatchBvh::build(&alone);
         let mut c = Counters::default();
-        assert!(bvh.occluded(&alone, &up(inside), f32::INFINITY, &mut c));
+        assert!(bvh.occluded(&alone, &up(inside), f32::INFINITY, None, &mut c));
         assert_eq!(c.triangle_tests, 1);
         // Stopped short of the dome, or starting above it: no hit.
-        assert!(!bvh.occluded(&alone, &up(inside), 0.05, &mut c));
-        assert!(!bvh.occluded(&alone, &up(Vec3::new(0.25, 0.25, 0.19)), 1.0, &mut c));
+        assert!(!bvh.occluded(&alone, &up(inside), 0.05, None, &mut c));
+        assert!(!bvh.occluded(&alone, &up(Vec3::new(0.25, 0.25, 0.19)), 1.0, None, &mut c));
         // Closest-hit agrees.
-        let hit = bvh.intersect(&alone, &up(inside), f32::INFINITY, &mut c);
+        let hit = bvh.intersect(&alone, &up(inside), f32::INFINITY, None, &mut c);
         assert!(hit.is_some_and(|h| h.t > 0.05 && h.t < 0.2));
     }
 }

@@ -18,11 +18,12 @@
 //!
 //! - a root found just outside the patch (within the solver's domain margin, at most 1e-3
 //!   in the barycentrics, then clamped onto it) is within `4e-3` of the net's diagonal of
-//!   the patch, and a cell at the search's depth limit within `1e-3`: [`REACH`] covers
-//!   both with room;
-//! - a root is accepted up to the solver's tolerance across the ray (relative to the
-//!   largest coordinate of the ray's origin and the net), and the prism's own numbers and
-//!   the ray's test round at that scale: [`PER_SCALE`] covers both, ten times over.
+//!   the patch, and the point of a cell at the search's depth limit within its box's
+//!   diagonal, `2.8e-3` of it: [`REACH`] covers either with room (the two never add);
+//! - a root is accepted up to the solver's tolerance across the ray (`sqrt 2` times
+//!   `2e-6` of the largest coordinate of the ray's origin and the net), and the prism's
+//!   own numbers and the ray's test round at that scale: [`PER_SCALE`] covers both, about
+//!   seven times over.
 //!
 //! A culled patch is one the full test would have found no root on, so the frames are
 //! the same bit for bit (a proptest holds the prism to the patch test).

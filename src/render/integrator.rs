@@ -146,6 +146,8 @@ impl<S: Surface> Integrator<'_, S> {
         let mut colour = self.scene.ambient * m.ka;
         // Where shadow rays start, computed at the first light that needs a shadow ray.
         let mut shadow_from = None;
+        // The hit as the surface's own, for the rays it spawns (the ground is not).
+        let on_surface = (hit.face != GROUND_FACE).then_some(hit);
         for light in &self.scene.lights {
             let to_light = light.position - hit.p;
             let d = to_light.length();
@@ -168,10 +170,14 @@ impl<S: Surface> Integrator<'_, S> {
                 let dist = to.length();
                 n.shadow += 1;
                 let shadow = Ray { o, d: to / dist };
-                if self
-                    .surface
-                    .occluded(&shadow, dist * (1.0 - SHADOW_EPSILON), &mut n.accel)
-                {
+                let t_max = dist * (1.0 - SHADOW_EPSILON);
+                let occluded = match on_surface {
+                    Some(from) => self
+                        .surface
+                        .occluded_from(from, &shadow, t_max, &mut n.accel),
+                    None => self.surface.occluded(&shadow, t_max, &mut n.accel),
+                };
+                if occluded {
                     continue;
                 }
             }
@@ -190,9 +196,21 @@ impl<S: Surface> Integrator<'_, S> {
         // each bounce is a stack frame.
         if REFLECT && m.reflectivity > 0.0 && depth < self.scene.max_depth.min(MAX_DEPTH) {
             let d = (ray.d - 2.0 * ray.d.dot(ns) * ns).normalize();
-            let o = offset_ray_origin(hit.p, hit.p_error, ng, d);
+            let mirror = Ray {
+                o: offset_ray_origin(hit.p, hit.p_error, ng, d),
+                d,
+            };
             n.reflection += 1;
-            let (seen, _) = self.trace::<SHADOWS, SPECULAR, REFLECT>(&Ray { o, d }, depth + 1, n);
+            let found = match on_surface {
+                Some(from) => {
+                    self.surface
+                        .intersect_from(from, &mirror, f32::INFINITY, &mut n.accel)
+                }
+                None => self.surface.intersect(&mirror, f32::INFINITY, &mut n.accel),
+            };
+            let seen_hit = self.with_ground(&mirror, found);
+            let (seen, _) =
+                self.trace_hit::<SHADOWS, SPECULAR, REFLECT>(&mirror, seen_hit, depth + 1, n);
             colour += m.reflectivity * seen;
         }
         colour

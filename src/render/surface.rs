@@ -35,6 +35,24 @@ pub struct SurfaceHit {
 pub trait Surface: Sync {
     fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit>;
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool;
+    /// [`Surface::intersect`] of a ray spawned at `from`, a hit on this surface (a mirror
+    /// ray): the same answer, which a surface may find faster knowing where the ray starts.
+    fn intersect_from(
+        &self,
+        from: &SurfaceHit,
+        ray: &Ray,
+        t_max: f32,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
+        let _ = from;
+        self.intersect(ray, t_max, c)
+    }
+    /// [`Surface::occluded`] of a ray spawned at `from`, a hit on this surface (a shadow
+    /// ray), as [`Surface::intersect_from`].
+    fn occluded_from(&self, from: &SurfaceHit, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        let _ = from;
+        self.occluded(ray, t_max, c)
+    }
     /// Where shadow rays from `hit` start (before the offset off the surface);
     /// `back_facing` when the viewer sees the side opposite the winding.
     fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3;
@@ -137,7 +155,64 @@ pub struct PatchSurface<'a> {
 impl Surface for PatchSurface<'_> {
     #[inline]
     fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
-        let h = self.accel.intersect(&self.field.patches, ray, t_max, c)?;
+        self.intersect_skipping(ray, t_max, None, c)
+    }
+
+    #[inline]
+    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        self.accel
+            .occluded(&self.field.patches, ray, t_max, None, c)
+    }
+
+    /// The ray leaves the patch of `from`: that patch's test is skipped where it provably
+    /// has no root ([`patch::curves_away`]), which spares most mirror rays the costliest
+    /// patch test they would run.
+    #[inline]
+    fn intersect_from(
+        &self,
+        from: &SurfaceHit,
+        ray: &Ray,
+        t_max: f32,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
+        self.intersect_skipping(ray, t_max, self.leaving(from, ray), c)
+    }
+
+    /// As [`Self::intersect_from`], for shadow rays.
+    #[inline]
+    fn occluded_from(&self, from: &SurfaceHit, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
+        let skip = self.leaving(from, ray);
+        self.accel
+            .occluded(&self.field.patches, ray, t_max, skip, c)
+    }
+
+    /// The hit itself: it is on the curved surface already.
+    #[inline]
+    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
+        hit.p
+    }
+}
+
+impl PatchSurface<'_> {
+    /// The patch of `from` where `ray`, leaving it, provably meets it nowhere ahead.
+    #[inline]
+    fn leaving(&self, from: &SurfaceHit, ray: &Ray) -> Option<u32> {
+        let net = self.field.patches.get(from.tri as usize)?;
+        patch::curves_away(net, from.b, ray).then_some(from.tri)
+    }
+
+    /// [`Surface::intersect`], the patch `skip` not tested.
+    #[inline]
+    fn intersect_skipping(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        skip: Option<u32>,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
+        let h = self
+            .accel
+            .intersect(&self.field.patches, ray, t_max, skip, c)?;
         let net = &self.field.patches[h.patch as usize];
         let sp = SurfacePoint {
             tri: h.patch,
@@ -156,16 +231,5 @@ impl Surface for PatchSurface<'_> {
             face: self.mesh.tri_face[h.patch as usize],
             material: self.mesh.material(h.patch),
         })
-    }
-
-    #[inline]
-    fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
-        self.accel.occluded(&self.field.patches, ray, t_max, c)
-    }
-
-    /// The hit itself: it is on the curved surface already.
-    #[inline]
-    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
-        hit.p
     }
 }
