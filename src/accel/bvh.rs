@@ -820,6 +820,17 @@ impl Intersect for Bvh {
     ) {
         self.trace_packet(rays, t_max, hits, counters)
     }
+
+    #[inline]
+    fn occluded_packet(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32],
+        occluded: &mut [bool],
+        counters: &mut Counters,
+    ) {
+        self.occlude_packet(rays, t_max, occluded, counters)
+    }
 }
 
 #[cfg(test)]

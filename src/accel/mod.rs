@@ -66,4 +66,18 @@ pub trait Intersect: Sync {
             *hit = self.intersect(ray, t_max, counters);
         }
     }
+    /// [`Intersect::occluded`] of each of `rays` (at most [`packet::PACKET_RAYS`], the
+    /// shadow rays of a tile toward one light) with its own `t_max[i]`, into `occluded`,
+    /// with the same answers; one by one unless the structure traces packets.
+    fn occluded_packet(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32],
+        occluded: &mut [bool],
+        counters: &mut Counters,
+    ) {
+        for ((ray, &t), o) in rays.iter().zip(t_max).zip(occluded) {
+            *o = self.occluded(ray, t, counters);
+        }
+    }
 }

@@ -1,15 +1,18 @@
-//! Coherent rays traced together: a packet of up to [`PACKET_RAYS`] rays that share an
-//! origin and the signs of their direction components (a 4x4 tile of primary rays) walks
-//! the BVH once. Each node is tested against the packet's interval of inverse directions
-//! (Wald, Boulos and Shirley's interval culling, 2007): a child is skipped only when every
-//! ray of the packet misses it. A leaf's box is then tested against each ray of the
-//! packet by the single-ray slab test, and only the rays that enter it test its
-//! triangles: near the silhouette, and wherever a tile spans several leaves, most rays of
-//! a packet miss most of the leaves it visits. The slab test is conservative, so no ray
-//! skips a leaf that could hold a hit at or before its closest so far, and the closest
-//! hits are those of single rays (ties at equal `t` go to the lower triangle index on
-//! both paths). Packets that do not share
-//! an origin or direction signs fall back to single rays.
+//! Coherent rays traced together: a packet of up to [`PACKET_RAYS`] rays whose direction
+//! components share their signs walks the BVH once. Two kinds are traced: a 4x4 tile of
+//! primary rays, which share an origin, for closest hits; and the shadow rays of such a
+//! tile toward one light, which start at the tile's hit points and converge on the light,
+//! for any hit. Each node is tested against the packet's interval of inverse directions
+//! (Wald, Boulos and Shirley's interval culling, 2007) and, where the origins differ, the
+//! box of its origins: a child is skipped only when every ray of the packet misses it. A
+//! leaf's box is then tested against each ray of the packet by the single-ray slab test,
+//! and only the rays that enter it test its triangles: near the silhouette, and wherever
+//! a tile spans several leaves, most rays of a packet miss most of the leaves it visits.
+//! The slab test is conservative, so no ray skips a leaf that could hold a hit at or
+//! before its closest so far, and the closest hits are those of single rays (ties at
+//! equal `t` go to the lower triangle index on both paths); an occluded ray leaves the
+//! packet, which stops when none is left. Packets whose direction signs differ fall back
+//! to single rays.
 
 use std::mem::MaybeUninit;
 
@@ -24,35 +27,45 @@ use super::{Counters, Hit, Intersect, Ray};
 /// Most rays in a packet: a 4x4 tile.
 pub const PACKET_RAYS: usize = 16;
 
-/// What the rays of a packet share.
+/// What bounds the rays of a packet: the box of their origins and, per axis, the least and
+/// greatest inverse direction component (whose signs they share).
 struct Frame {
-    o: Vec3A,
-    /// Per axis, the least and greatest inverse direction component.
+    o_lo: Vec3A,
+    o_hi: Vec3A,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
 }
 
-/// The shared frame of `rays`, or `None` when they differ in origin or in a direction
-/// component's sign, or have a zero component.
-fn shared_frame(rays: &[Ray]) -> Option<Frame> {
-    let first = rays.first()?;
-    let mut inv_lo = Vec3A::splat(f32::INFINITY);
-    let mut inv_hi = Vec3A::splat(f32::NEG_INFINITY);
-    let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
-    for r in rays {
-        let d = Vec3A::from(r.d);
-        if r.o != first.o || d.cmpeq(Vec3A::ZERO).any() || d.cmplt(Vec3A::ZERO) != neg {
-            return None;
+impl Frame {
+    /// The frame of `rays`, or `None` when they differ in a direction component's sign or
+    /// have a zero component.
+    fn of(rays: &[Ray]) -> Option<Frame> {
+        let first = rays.first()?;
+        let mut f = Frame {
+            o_lo: Vec3A::from(first.o),
+            o_hi: Vec3A::from(first.o),
+            inv_lo: Vec3A::splat(f32::INFINITY),
+            inv_hi: Vec3A::splat(f32::NEG_INFINITY),
+        };
+        let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
+        for r in rays {
+            let d = Vec3A::from(r.d);
+            if d.cmpeq(Vec3A::ZERO).any() || d.cmplt(Vec3A::ZERO) != neg {
+                return None;
+            }
+            let inv = Vec3A::ONE / d;
+            f.inv_lo = f.inv_lo.min(inv);
+            f.inv_hi = f.inv_hi.max(inv);
+            f.o_lo = f.o_lo.min(Vec3A::from(r.o));
+            f.o_hi = f.o_hi.max(Vec3A::from(r.o));
         }
-        let inv = Vec3A::ONE / d;
-        inv_lo = inv_lo.min(inv);
-        inv_hi = inv_hi.max(inv);
+        Some(f)
     }
-    Some(Frame {
-        o: Vec3A::from(first.o),
-        inv_lo,
-        inv_hi,
-    })
+
+    /// True when every ray starts at one point.
+    fn shares_origin(&self) -> bool {
+        self.o_lo == self.o_hi
+    }
 }
 
 impl Bvh {
@@ -68,44 +81,94 @@ impl Bvh {
     ) {
         assert!(rays.len() <= PACKET_RAYS && hits.len() == rays.len());
         // One ray alone is faster by itself.
-        let Some(frame) = shared_frame(rays).filter(|_| rays.len() > 1) else {
+        let Some(frame) = Frame::of(rays).filter(|f| rays.len() > 1 && f.shares_origin()) else {
             for (ray, hit) in rays.iter().zip(hits) {
                 *hit = self.intersect(ray, t_max, counters);
             }
             return;
         };
-        match self.kernel {
-            // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { self.packet_avx2(rays, &frame, t_max, hits, counters) },
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { self.packet_avx512(rays, &frame, t_max, hits, counters) },
-            _ => self.packet_body(rays, &frame, t_max, hits, counters),
+        self.packet::<false, false>(rays, &frame, [t_max; PACKET_RAYS], hits, counters);
+    }
+
+    /// Whether each of `rays` (at most [`PACKET_RAYS`]) hits anything with `0 < t <
+    /// t_max[i]`, into `occluded`, traced as one packet where their direction signs agree:
+    /// [`Intersect::occluded_packet`] of the BVH.
+    pub(super) fn occlude_packet(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32],
+        occluded: &mut [bool],
+        counters: &mut Counters,
+    ) {
+        let n = rays.len();
+        assert!(n <= PACKET_RAYS && t_max.len() == n && occluded.len() == n);
+        let Some(frame) = Frame::of(rays).filter(|_| n > 1) else {
+            for ((ray, &t), o) in rays.iter().zip(t_max).zip(occluded) {
+                *o = self.occluded(ray, t, counters);
+            }
+            return;
+        };
+        let mut t = [0.0; PACKET_RAYS];
+        t[..n].copy_from_slice(t_max);
+        let mut hits = [None; PACKET_RAYS];
+        let hits = &mut hits[..n];
+        self.packet::<true, true>(rays, &frame, t, hits, counters);
+        for (o, h) in occluded.iter_mut().zip(hits) {
+            *o = h.is_some();
         }
     }
 
-    simd_kernels!(packet_avx2, packet_avx512: [] packet_body::<>(
+    /// [`Self::packet_body`] on the kernel the BVH runs.
+    #[inline]
+    fn packet<const ANY: bool, const SPREAD: bool>(
+        &self,
         rays: &[Ray],
         frame: &Frame,
-        t_max: f32,
+        t_max: [f32; PACKET_RAYS],
+        hits: &mut [Option<Hit>],
+        counters: &mut Counters,
+    ) {
+        match self.kernel {
+            // SAFETY: `set_kernel` and `Kernel::best` admit AVX2 only where the CPU has it.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe {
+                self.packet_avx2::<ANY, SPREAD>(rays, frame, t_max, hits, counters)
+            },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe {
+                self.packet_avx512::<ANY, SPREAD>(rays, frame, t_max, hits, counters)
+            },
+            _ => self.packet_body::<ANY, SPREAD>(rays, frame, t_max, hits, counters),
+        }
+    }
+
+    simd_kernels!(packet_avx2, packet_avx512: [const ANY: bool, const SPREAD: bool]
+        packet_body::<ANY, SPREAD>(
+        rays: &[Ray],
+        frame: &Frame,
+        t_max: [f32; PACKET_RAYS],
         hits: &mut [Option<Hit>],
         counters: &mut Counters
     ));
 
-    /// The packet traversal. Each node is tested once for the whole packet against its
-    /// interval of inverse directions; a leaf child that passes is then tested against
-    /// each ray still active in the packet (pbrt's conservative slab test, four rays to a
-    /// SIMD operation, each lane the single-ray test bit for bit), and only the rays that
-    /// enter its box test its triangles. A subtree carries the mask of the packet's rays
-    /// that may still hit in it. Counts one box test per child slot per node visit (the
-    /// interval test), one per ray per leaf box tested, and one triangle test per ray and
-    /// triangle.
+    /// The packet traversal: each ray's closest hit with `0 < t < t_max[i]` into `hits`,
+    /// or with `ANY`, a hit (any) of each ray that has one. `SPREAD` when the origins
+    /// differ (`frame`'s box of origins is then part of the node test), false when they
+    /// are one point.
+    ///
+    /// Each node is tested once for the whole packet against its interval of inverse
+    /// directions; a leaf child that passes is then tested against each ray still active
+    /// in the packet (pbrt's conservative slab test, four rays to a SIMD operation, each
+    /// lane the single-ray test bit for bit), and only the rays that enter its box test
+    /// its triangles. A subtree carries the mask of the packet's rays that may still hit
+    /// in it. Counts one box test per child slot per node visit (the interval test), one
+    /// per ray per leaf box tested, and one triangle test per ray and triangle.
     #[inline(always)]
-    fn packet_body(
+    fn packet_body<const ANY: bool, const SPREAD: bool>(
         &self,
         rays: &[Ray],
         frame: &Frame,
-        t_max: f32,
+        t_max: [f32; PACKET_RAYS],
         hits: &mut [Option<Hit>],
         counters: &mut Counters,
     ) {
@@ -119,29 +182,38 @@ impl Bvh {
         // copied up front.
         let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
-        // Each ray's inverse direction, four rays to a lane group (spare lanes repeat the
-        // last ray and are never active).
-        let lanes: [[Vec4; 3]; GROUPS] = std::array::from_fn(|g| {
-            let inv = |i: usize| Vec3A::ONE / Vec3A::from(rays[(4 * g + i).min(n - 1)].d);
-            let v = [inv(0), inv(1), inv(2), inv(3)];
-            [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
-        });
+        // Each ray's inverse direction (and, when they differ, origin), four rays to a
+        // lane group (spare lanes repeat the last ray and are never active).
+        let lanes: [[Vec4; 3]; GROUPS] =
+            std::array::from_fn(|g| lane_group(rays, g, |r| Vec3A::ONE / Vec3A::from(r.d)));
         let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
+        let origins: [[Vec4; 3]; GROUPS] = if SPREAD {
+            std::array::from_fn(|g| lane_group(rays, g, |r| Vec3A::from(r.o)))
+        } else {
+            [[Vec4::ZERO; 3]; GROUPS]
+        };
         let all: u16 = if n == PACKET_RAYS {
             u16::MAX
         } else {
             (1 << n) - 1
         };
-        let mut ray_t = [t_max; PACKET_RAYS];
+        let mut ray_t = t_max;
         let mut ray_tri = [u32::MAX; PACKET_RAYS];
-        // The farthest any ray of the packet may still hit.
-        let mut packet_t = t_max;
-        let o = frame.o;
+        // The rays still looking for a hit: all but those found occluded (`ANY`).
+        let mut live = all;
+        // The farthest any live ray of the packet may still hit.
+        let farthest = |ray_t: &[f32; PACKET_RAYS], live: u16| {
+            let t = ray_t[..n].iter().enumerate();
+            t.filter(|&(i, _)| !ANY || live & (1 << i) != 0)
+                .fold(f32::NEG_INFINITY, |a, (_, &t)| a.max(t))
+        };
+        let mut packet_t = farthest(&ray_t, live);
         // The near plane of each axis, shared because the direction signs are.
         let neg = frame.inv_lo.cmplt(Vec3A::ZERO);
         let near = [0, 1, 2].map(|a| 2 * a + (neg.test(a) as usize & 1));
         let far = near.map(|i| i ^ 1);
-        let o4 = [o.x, o.y, o.z].map(Vec4::splat);
+        let o_lo4 = [frame.o_lo.x, frame.o_lo.y, frame.o_lo.z].map(Vec4::splat);
+        let o_hi4 = [frame.o_hi.x, frame.o_hi.y, frame.o_hi.z].map(Vec4::splat);
         let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
         let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
@@ -171,31 +243,39 @@ impl Bvh {
                                 ray_t[r] = t;
                                 ray_tri[r] = tri;
                                 hits[r] = Some(Hit { t, tri, b });
+                                if ANY {
+                                    live &= !(1 << r);
+                                    break;
+                                }
                             }
                         }
                     }
                 }
-                packet_t = ray_t[..n].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                if ANY && live == 0 {
+                    break;
+                }
+                packet_t = farthest(&ray_t, live);
             } else {
                 let node = &self.nodes[cur as usize];
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];
                 for h in 0..2 {
-                    // Each ray's slab distance (b - o) / d lies between the products with
-                    // the least and the greatest inverse; rounding keeps that order.
+                    // Each ray's slab distance (b - o) / d lies between the products of
+                    // the extremes of b - o and of the inverse; rounding keeps that order.
                     let bound = |plane: usize, a: usize| {
-                        let d = node.b[plane][h] - o4[a];
-                        (d * lo4[a], d * hi4[a])
+                        let b = node.b[plane][h];
+                        let (d_lo, d_hi) = (b - o_hi4[a], b - o_lo4[a]);
+                        let (p, q) = (d_lo * lo4[a], d_lo * hi4[a]);
+                        if SPREAD {
+                            let (r, s) = (d_hi * lo4[a], d_hi * hi4[a]);
+                            (p.min(q).min(r.min(s)), p.max(q).max(r.max(s)))
+                        } else {
+                            (p.min(q), p.max(q))
+                        }
                     };
-                    let entry = |a: usize| {
-                        let (p, q) = bound(near[a], a);
-                        p.min(q)
-                    };
-                    let exit = |a: usize| {
-                        let (p, q) = bound(far[a], a);
-                        p.max(q)
-                    };
+                    let entry = |a: usize| bound(near[a], a).0;
+                    let exit = |a: usize| bound(far[a], a).1;
                     let enter = entry(0).max(entry(1)).max(entry(2)).max(Vec4::ZERO);
                     let leave =
                         exit(0).min(exit(1)).min(exit(2)).min(Vec4::splat(packet_t)) * WIDEN;
@@ -217,8 +297,9 @@ impl Bvh {
                                 continue;
                             }
                             // The single-ray test (`Slabs4`), four rays to a lane.
+                            let o = if SPREAD { &origins[g] } else { &o_lo4 };
                             let t = Vec4::from_slice(&ray_t[4 * g..4 * g + 4]) * WIDEN;
-                            let (_, m) = slab4(bn, bf, &o4, inv, inv_far, t);
+                            let (_, m) = slab4(bn, bf, o, inv, inv_far, t);
                             inside |= (m as u16) << (4 * g);
                         }
                         inside & active
@@ -234,7 +315,7 @@ impl Bvh {
                     continue;
                 }
             }
-            match stack.pop(packet_t) {
+            match stack.pop::<ANY>(packet_t, live) {
                 Some((next, rays_in)) => (cur, active) = (next, rays_in),
                 None => break,
             }
@@ -246,6 +327,14 @@ impl Bvh {
 
 /// Lane groups of four rays in a packet.
 const GROUPS: usize = PACKET_RAYS / 4;
+
+/// `of` of the rays of lane group `g` of `rays` (not empty), transposed: lane `i` of axis
+/// `a` is component `a` of ray `4 g + i`, or of the last ray where there are fewer.
+#[inline(always)]
+fn lane_group(rays: &[Ray], g: usize, of: impl Fn(&Ray) -> Vec3A) -> [Vec4; 3] {
+    let v: [Vec3A; 4] = std::array::from_fn(|i| of(&rays[(4 * g + i).min(rays.len() - 1)]));
+    [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
+}
 
 /// One entry of a [`PacketStack`]: a subtree, the distance at which the packet's interval
 /// enters it, and the mask of the packet's rays that may hit in it.
@@ -305,14 +394,16 @@ impl<'a> PacketStack<'a> {
     }
 
     /// The next subtree entered at or before `t_max` and its rays, or `None` when there
-    /// is none.
+    /// is none. With `ANY`, only the rays of `live` count (the others are occluded
+    /// already), and a subtree none of them may hit in is passed over.
     #[inline(always)]
-    fn pop(&mut self, t_max: f32) -> Option<(ChildRef, u16)> {
+    fn pop<const ANY: bool>(&mut self, t_max: f32, live: u16) -> Option<(ChildRef, u16)> {
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
             let (child, t, rays) = unsafe { self.entries[self.sp].assume_init() };
-            if t <= t_max {
+            let rays = if ANY { rays & live } else { rays };
+            if t <= t_max && (!ANY || rays != 0) {
                 return Some((child, rays));
             }
         }
@@ -347,7 +438,7 @@ mod tests {
             for (k, rays) in tiles.chain(mixed).enumerate() {
                 let rays: Vec<Ray> = rays;
                 let t_max = if k % 3 == 0 { 2.5 } else { f32::INFINITY };
-                shared += shared_frame(&rays).is_some() as usize;
+                shared += Frame::of(&rays).is_some_and(|f| f.shares_origin()) as usize;
                 let mut hits = vec![None; rays.len()];
                 bvh.trace_packet(&rays, t_max, &mut hits, &mut c);
                 for (ray, got) in rays.iter().zip(&hits) {
@@ -356,5 +447,54 @@ mod tests {
             }
         }
         assert!(shared > 50, "{shared} packets traced together");
+    }
+
+    /// Packets of shadow rays (from the hit points of a tile toward one light, each with
+    /// its own `t_max`) find each ray's single-ray any-hit answer, on every kernel.
+    #[test]
+    fn shadow_packets_find_what_single_rays_find() {
+        let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
+        let tris = bench::corners(&mesh);
+        let mut bvh = Bvh::build(&tris);
+        let (w, h) = (48, 32);
+        let coherent = bench::rays(RayKind::Coherent, &mesh.view_bounds(), w, h);
+        let mut c = Counters::default();
+        let lights = [Vec3A::new(3.0, 4.0, 2.5), Vec3A::new(-0.2, 0.1, 0.3)];
+        let (mut spread, mut blocked, mut lit) = (0, 0, 0);
+        for kernel in Kernel::ALL {
+            if !kernel.is_supported() {
+                continue;
+            }
+            bvh.set_kernel(kernel).unwrap();
+            for (k, tile) in bench::tiles(w, h).enumerate() {
+                let light = lights[k % 2];
+                let (mut rays, mut t_max) = (Vec::new(), Vec::new());
+                for i in tile {
+                    let r = coherent[i];
+                    // Just short of the hit, or a point beyond the sphere on a miss.
+                    let t = bvh
+                        .intersect(&r, f32::INFINITY, &mut c)
+                        .map_or(3.0, |h| h.t);
+                    let o = Vec3A::from(r.o + r.d * (t * 0.999));
+                    let to = light - o;
+                    let dist = to.length();
+                    rays.push(Ray {
+                        o: o.into(),
+                        d: (to / dist).into(),
+                    });
+                    t_max.push(if i % 5 == 0 { dist * 0.3 } else { dist });
+                }
+                spread += Frame::of(&rays).is_some() as usize;
+                let mut occluded = vec![false; rays.len()];
+                bvh.occlude_packet(&rays, &t_max, &mut occluded, &mut c);
+                for ((ray, &t), &got) in rays.iter().zip(&t_max).zip(&occluded) {
+                    assert_eq!(got, bvh.occluded(ray, t, &mut c), "{ray:?} {t}");
+                    blocked += got as usize;
+                    lit += !got as usize;
+                }
+            }
+        }
+        assert!(spread > 50, "{spread} packets traced together");
+        assert!(blocked > 100 && lit > 100, "{blocked} occluded, {lit} not");
     }
 }

@@ -4,9 +4,10 @@
 
 use glam::Vec3;
 
-use super::scene::{Material, Scene, MAX_DEPTH};
+use super::scene::{Light, Material, Scene, MAX_DEPTH};
 use super::surface::{Surface, SurfaceHit};
 use crate::accel::offset::offset_ray_origin;
+use crate::accel::packet::PACKET_RAYS;
 use crate::accel::{Counters, Ray};
 
 /// Polygon id reported for hits on the ground plane.
@@ -132,46 +133,19 @@ impl<S: Surface> Integrator<'_, S> {
         if m.unlit {
             return m.kd;
         }
-        let v = -ray.d;
-        // Face both normals to the viewer: open and inconsistently wound meshes show their
-        // back sides lit like their front sides.
-        let back_facing = hit.ng.dot(v) < 0.0;
-        let ng = if back_facing { -hit.ng } else { hit.ng };
-        let ns = if hit.ns.dot(ng) < 0.0 {
-            -hit.ns
-        } else {
-            hit.ns
-        };
+        let f = Facing::of(ray, hit);
         // Equation 1: ambient.
         let mut colour = self.scene.ambient * m.ka;
         // Where shadow rays start, computed at the first light that needs a shadow ray.
         let mut shadow_from = None;
-        // The hit as the surface's own, for the rays it spawns (the ground is not).
-        let on_surface = (hit.face != GROUND_FACE).then_some(hit);
         for light in &self.scene.lights {
-            let to_light = light.position - hit.p;
-            let d = to_light.length();
-            let l = to_light / d;
-            let n_dot_l = ns.dot(l);
-            if n_dot_l <= 0.0 || !n_dot_l.is_finite() {
+            let Some(to) = Towards::light(hit, &f, light) else {
                 continue;
-            }
+            };
             if SHADOWS && light.casts_shadows {
-                let shadow_from = *shadow_from.get_or_insert_with(|| {
-                    if self.shadow_terminator && hit.face != GROUND_FACE {
-                        self.surface.shadow_point(hit, back_facing)
-                    } else {
-                        hit.p
-                    }
-                });
-                let o =
-                    offset_ray_origin(shadow_from, hit.p_error, ng, light.position - shadow_from);
-                let to = light.position - o;
-                let dist = to.length();
+                let (shadow, t_max) = self.shadow_ray(hit, &f, light, &mut shadow_from);
                 n.shadow += 1;
-                let shadow = Ray { o, d: to / dist };
-                let t_max = dist * (1.0 - SHADOW_EPSILON);
-                let occluded = match on_surface {
+                let occluded = match on_surface(hit) {
                     Some(from) => self
                         .surface
                         .occluded_from(from, &shadow, t_max, &mut n.accel),
@@ -181,27 +155,153 @@ impl<S: Surface> Integrator<'_, S> {
                     continue;
                 }
             }
-            let radiance = light.radiance * self.scene.falloff.factor(d);
-            // Equation 2: Lambert.
-            colour += radiance * m.kd * n_dot_l;
-            // Equation 3: Phong highlight, R = -S + 2 (S.N) N.
-            if SPECULAR && m.has_specular() {
-                let r = -l + 2.0 * n_dot_l * ns;
-                let r_dot_v = r.dot(v).max(0.0);
-                colour += radiance * m.ks * r_dot_v.powf(m.n);
+            self.add_direct::<SPECULAR>(&mut colour, m, &f, light, &to);
+        }
+        if REFLECT {
+            self.add_reflection::<SHADOWS, SPECULAR, REFLECT>(
+                &mut colour,
+                ray,
+                hit,
+                m,
+                &f,
+                depth,
+                n,
+            );
+        }
+        colour
+    }
+
+    /// [`Integrator::trace_hit`] at depth 0 of each of `rays` (at most [`PACKET_RAYS`], a
+    /// tile of primary rays) and its closest hit `hits[i]`, into `out`: the same colours
+    /// and polygons bit for bit, with the shadow rays of the tile toward each light traced
+    /// as one packet.
+    pub fn shade_packet<const SHADOWS: bool, const SPECULAR: bool, const REFLECT: bool>(
+        &self,
+        rays: &[Ray],
+        hits: &[Option<(SurfaceHit, Material)>],
+        out: &mut [(Vec3, u32)],
+        n: &mut RayCounts,
+    ) {
+        assert!(rays.len() <= PACKET_RAYS && hits.len() == rays.len() && out.len() == rays.len());
+        // The lit pixels' facing; the others are final at once.
+        let mut facing = [None; PACKET_RAYS];
+        for ((ray, hit), (o, f)) in rays.iter().zip(hits).zip(out.iter_mut().zip(&mut facing)) {
+            *o = match hit {
+                None => (self.scene.background, NO_FACE),
+                Some((h, m)) if m.unlit => (m.kd, h.face),
+                Some((h, m)) => {
+                    *f = Some(Facing::of(ray, h));
+                    // Equation 1: ambient.
+                    (self.scene.ambient * m.ka, h.face)
+                }
+            };
+        }
+        let mut shadow_from = [None; PACKET_RAYS];
+        for light in &self.scene.lights {
+            let mut to = [None; PACKET_RAYS];
+            // The shadow rays toward this light, and the pixel of each.
+            let mut batch = ShadowBatch::default();
+            for (i, (hit, f)) in hits.iter().zip(&facing).enumerate() {
+                let (Some((h, _)), Some(f)) = (hit, f) else {
+                    continue;
+                };
+                to[i] = Towards::light(h, f, light);
+                if SHADOWS && light.casts_shadows && to[i].is_some() {
+                    let (ray, t_max) = self.shadow_ray(h, f, light, &mut shadow_from[i]);
+                    batch.push(i, on_surface(h), ray, t_max);
+                }
+            }
+            let blocked = batch.trace(self.surface, n);
+            for (i, ((to, hit), (o, f))) in to
+                .iter()
+                .zip(hits)
+                .zip(out.iter_mut().zip(&facing))
+                .enumerate()
+            {
+                if let (Some(to), Some((_, m)), Some(f)) = (to, hit, f) {
+                    if blocked & (1 << i) == 0 {
+                        self.add_direct::<SPECULAR>(&mut o.0, m, f, light, to);
+                    }
+                }
             }
         }
-        // Equation 4: the mirror ray.
+        if REFLECT {
+            for ((ray, hit), (o, f)) in rays.iter().zip(hits).zip(out.iter_mut().zip(&facing)) {
+                if let (Some((h, m)), Some(f)) = (hit, f) {
+                    self.add_reflection::<SHADOWS, SPECULAR, REFLECT>(&mut o.0, ray, h, m, f, 0, n);
+                }
+            }
+        }
+    }
+
+    /// The shadow ray from `hit` toward `light` and its `t_max`; `shadow_from` caches
+    /// where the hit's shadow rays start, found at its first light that needs one.
+    #[inline]
+    fn shadow_ray(
+        &self,
+        hit: &SurfaceHit,
+        f: &Facing,
+        light: &Light,
+        shadow_from: &mut Option<Vec3>,
+    ) -> (Ray, f32) {
+        let shadow_from = *shadow_from.get_or_insert_with(|| {
+            if self.shadow_terminator && hit.face != GROUND_FACE {
+                self.surface.shadow_point(hit, f.back_facing)
+            } else {
+                hit.p
+            }
+        });
+        let o = offset_ray_origin(shadow_from, hit.p_error, f.ng, light.position - shadow_from);
+        let to = light.position - o;
+        let dist = to.length();
+        let shadow = Ray { o, d: to / dist };
+        (shadow, dist * (1.0 - SHADOW_EPSILON))
+    }
+
+    /// Equations 2 and 3: `light`'s Lambert term and Phong highlight at a hit it reaches.
+    #[inline]
+    fn add_direct<const SPECULAR: bool>(
+        &self,
+        colour: &mut Vec3,
+        m: &Material,
+        f: &Facing,
+        light: &Light,
+        to: &Towards,
+    ) {
+        let radiance = light.radiance * self.scene.falloff.factor(to.d);
+        // Equation 2: Lambert.
+        *colour += radiance * m.kd * to.n_dot_l;
+        // Equation 3: Phong highlight, R = -S + 2 (S.N) N.
+        if SPECULAR && m.has_specular() {
+            let r = -to.l + 2.0 * to.n_dot_l * f.ns;
+            let r_dot_v = r.dot(f.v).max(0.0);
+            *colour += radiance * m.ks * r_dot_v.powf(m.n);
+        }
+    }
+
+    /// Equation 4: the mirror ray's colour, weighted by the reflectivity.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn add_reflection<const SHADOWS: bool, const SPECULAR: bool, const REFLECT: bool>(
+        &self,
+        colour: &mut Vec3,
+        ray: &Ray,
+        hit: &SurfaceHit,
+        m: &Material,
+        f: &Facing,
+        depth: u32,
+        n: &mut RayCounts,
+    ) {
         // The depth is capped here too: a scene built in code skips the file's check, and
         // each bounce is a stack frame.
-        if REFLECT && m.reflectivity > 0.0 && depth < self.scene.max_depth.min(MAX_DEPTH) {
-            let d = (ray.d - 2.0 * ray.d.dot(ns) * ns).normalize();
+        if m.reflectivity > 0.0 && depth < self.scene.max_depth.min(MAX_DEPTH) {
+            let d = (ray.d - 2.0 * ray.d.dot(f.ns) * f.ns).normalize();
             let mirror = Ray {
-                o: offset_ray_origin(hit.p, hit.p_error, ng, d),
+                o: offset_ray_origin(hit.p, hit.p_error, f.ng, d),
                 d,
             };
             n.reflection += 1;
-            let found = match on_surface {
+            let found = match on_surface(hit) {
                 Some(from) => {
                     self.surface
                         .intersect_from(from, &mirror, f32::INFINITY, &mut n.accel)
@@ -211,9 +311,108 @@ impl<S: Surface> Integrator<'_, S> {
             let seen_hit = self.with_ground(&mirror, found);
             let (seen, _) =
                 self.trace_hit::<SHADOWS, SPECULAR, REFLECT>(&mirror, seen_hit, depth + 1, n);
-            colour += m.reflectivity * seen;
+            *colour += m.reflectivity * seen;
         }
-        colour
+    }
+}
+
+/// The hit as the surface's own, for the rays it spawns (the ground is not).
+#[inline]
+fn on_surface(hit: &SurfaceHit) -> Option<&SurfaceHit> {
+    (hit.face != GROUND_FACE).then_some(hit)
+}
+
+/// A hit's view direction and normals faced to the viewer: open and inconsistently wound
+/// meshes show their back sides lit like their front sides.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Facing {
+    v: Vec3,
+    pub(super) ng: Vec3,
+    pub(super) ns: Vec3,
+    /// The viewer sees the side opposite the winding.
+    back_facing: bool,
+}
+
+impl Facing {
+    #[inline]
+    pub(super) fn of(ray: &Ray, hit: &SurfaceHit) -> Facing {
+        let v = -ray.d;
+        let back_facing = hit.ng.dot(v) < 0.0;
+        let ng = if back_facing { -hit.ng } else { hit.ng };
+        let ns = if hit.ns.dot(ng) < 0.0 {
+            -hit.ns
+        } else {
+            hit.ns
+        };
+        Facing {
+            v,
+            ng,
+            ns,
+            back_facing,
+        }
+    }
+}
+
+/// A light as a hit sees it, where the light is in front of the shading normal: its
+/// distance `d`, unit direction `l` and `n_dot_l`.
+#[derive(Debug, Clone, Copy)]
+struct Towards {
+    d: f32,
+    l: Vec3,
+    n_dot_l: f32,
+}
+
+impl Towards {
+    /// `None` where `light` is behind (or at a grazing or undefined angle to) the shading
+    /// normal: it adds nothing, and no shadow ray is needed.
+    #[inline]
+    fn light(hit: &SurfaceHit, f: &Facing, light: &Light) -> Option<Towards> {
+        let to_light = light.position - hit.p;
+        let d = to_light.length();
+        let l = to_light / d;
+        let n_dot_l = f.ns.dot(l);
+        (n_dot_l > 0.0 && n_dot_l.is_finite()).then_some(Towards { d, l, n_dot_l })
+    }
+}
+
+/// The shadow rays of a tile toward one light, each with the pixel it lights.
+#[derive(Default)]
+struct ShadowBatch<'h> {
+    pixel: [u8; PACKET_RAYS],
+    from: [Option<&'h SurfaceHit>; PACKET_RAYS],
+    rays: [Ray; PACKET_RAYS],
+    t_max: [f32; PACKET_RAYS],
+    len: usize,
+}
+
+impl<'h> ShadowBatch<'h> {
+    #[inline]
+    fn push(&mut self, pixel: usize, from: Option<&'h SurfaceHit>, ray: Ray, t_max: f32) {
+        let k = self.len;
+        (self.pixel[k], self.from[k], self.rays[k], self.t_max[k]) =
+            (pixel as u8, from, ray, t_max);
+        self.len += 1;
+    }
+
+    /// Trace the batch as one packet: the mask of the pixels whose light is blocked.
+    #[inline]
+    fn trace(&self, surface: &impl Surface, n: &mut RayCounts) -> u32 {
+        let k = self.len;
+        if k == 0 {
+            return 0;
+        }
+        n.shadow += k as u64;
+        let mut occluded = [false; PACKET_RAYS];
+        surface.occluded_packet(
+            &self.from[..k],
+            &self.rays[..k],
+            &self.t_max[..k],
+            &mut occluded[..k],
+            &mut n.accel,
+        );
+        (0..k)
+            .filter(|&j| occluded[j])
+            .fold(0, |mask, j| mask | 1 << self.pixel[j])
     }
 }
 

@@ -191,26 +191,42 @@ pub fn render<S: Surface>(
     let closest = |rays: &[_], hits: &mut [_], n: &mut _| integrator.closest_packet(rays, hits, n);
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, opts.spp, bands, closest, |ray, hit, n| {
-                integrator.trace_hit::<$sh, $sp, $rf>(ray, hit, 0, n)
-            })
+            run_tiles(
+                scene,
+                opts,
+                opts.spp,
+                bands,
+                closest,
+                |rays, hits, out, n| integrator.shade_packet::<$sh, $sp, $rf>(rays, hits, out, n),
+            )
         };
     }
     let stats = match opts.pass {
         Pass::Shaded => per_effects!(fx, tiles),
-        pass => run_tiles(scene, opts, Spp::ONE, bands, closest, |ray, hit, _| {
-            let Some((h, _)) = hit else {
-                return (Vec3::ZERO, NO_FACE);
-            };
-            let (ns, ng) = faced_normals(&h, ray);
-            let value = match pass {
-                Pass::Normal => ns,
-                Pass::GeometricNormal => ng,
-                Pass::Depth => Vec3::splat(h.t),
-                _ => Vec3::splat(h.face as f32),
-            };
-            (value, h.face)
-        }),
+        pass => run_tiles(
+            scene,
+            opts,
+            Spp::ONE,
+            bands,
+            closest,
+            |rays, hits, out, _| {
+                for ((ray, hit), o) in rays.iter().zip(hits).zip(out) {
+                    *o = match hit {
+                        None => (Vec3::ZERO, NO_FACE),
+                        Some((h, _)) => {
+                            let (ns, ng) = faced_normals(h, ray);
+                            let value = match pass {
+                                Pass::Normal => ns,
+                                Pass::GeometricNormal => ng,
+                                Pass::Depth => Vec3::splat(h.t),
+                                _ => Vec3::splat(h.face as f32),
+                            };
+                            (value, h.face)
+                        }
+                    };
+                }
+            },
+        ),
     }?;
     Ok((frame, stats))
 }
@@ -218,9 +234,8 @@ pub fn render<S: Surface>(
 /// The shading and geometric normals of `h` faced to the viewer of `ray`, as the normal
 /// passes write them.
 fn faced_normals(h: &SurfaceHit, ray: &crate::accel::Ray) -> (Vec3, Vec3) {
-    let ng = if h.ng.dot(-ray.d) < 0.0 { -h.ng } else { h.ng };
-    let ns = if h.ns.dot(ng) < 0.0 { -h.ns } else { h.ns };
-    (ns, ng)
+    let f = integrator::Facing::of(ray, h);
+    (f.ns, f.ng)
 }
 
 /// Every per-pixel output of one primary ray, from one pass: the shaded colour, the
@@ -281,7 +296,7 @@ impl GBuffer {
 }
 
 /// One pixel of a [`GBuffer`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct GPixel {
     shaded: Vec3,
     normal: Vec3,
@@ -316,25 +331,36 @@ pub fn render_gbuffer<S: Surface>(
     let closest = |rays: &[_], hits: &mut [_], n: &mut _| integrator.closest_packet(rays, hits, n);
     macro_rules! tiles {
         ($sh:literal, $sp:literal, $rf:literal) => {
-            run_tiles(scene, opts, Spp::ONE, bands, closest, |ray, hit, n| {
-                let Some((h, m)) = hit else {
-                    return GPixel {
-                        shaded: scene.background,
-                        normal: Vec3::ZERO,
-                        geometric_normal: Vec3::ZERO,
-                        depth: 0.0,
-                        face: NO_FACE,
-                    };
-                };
-                let (normal, geometric_normal) = faced_normals(&h, ray);
-                GPixel {
-                    shaded: integrator.shade::<$sh, $sp, $rf>(ray, &h, &m, 0, n),
-                    normal,
-                    geometric_normal,
-                    depth: h.t,
-                    face: h.face,
-                }
-            })
+            run_tiles(
+                scene,
+                opts,
+                Spp::ONE,
+                bands,
+                closest,
+                |rays, hits, out, n| {
+                    let mut shaded = [(Vec3::ZERO, NO_FACE); PACKET_RAYS];
+                    let shaded = &mut shaded[..rays.len()];
+                    integrator.shade_packet::<$sh, $sp, $rf>(rays, hits, shaded, n);
+                    for (((ray, hit), o), &(colour, face)) in
+                        rays.iter().zip(hits).zip(out).zip(&*shaded)
+                    {
+                        let (normal, geometric_normal, depth) = match hit {
+                            None => (Vec3::ZERO, Vec3::ZERO, 0.0),
+                            Some((h, _)) => {
+                                let (ns, ng) = faced_normals(h, ray);
+                                (ns, ng, h.t)
+                            }
+                        };
+                        *o = GPixel {
+                            shaded: colour,
+                            normal,
+                            geometric_normal,
+                            depth,
+                            face,
+                        };
+                    }
+                },
+            )
         };
     }
     let stats = per_effects!(fx, tiles)?;
@@ -343,7 +369,7 @@ pub fn render_gbuffer<S: Surface>(
 
 /// A band of TILE rows of an output image, written pixel by pixel by [`run_tiles`].
 trait Band: Send {
-    type Pixel: Sample;
+    type Pixel: Sample + Copy + Default;
     /// Write pixel `i` of the band; false when a value was NaN or infinite and was
     /// written as 0 instead.
     fn set(&mut self, i: usize, p: Self::Pixel) -> bool;
@@ -430,9 +456,9 @@ impl Band for GBand<'_> {
 
 /// Run `shade` for every pixel centre (or `spp` stratified samples of every pixel,
 /// combined by [`Sample`]), tile by tile in parallel, writing each band of `bands` (TILE
-/// rows each, top first) in place. `shade` gets each primary ray's closest hit from
-/// `closest`, which traces the pixel centres of each 4x4 block of a tile together (a
-/// packet) and every sample of several per pixel alone.
+/// rows each, top first) in place. `shade` gets rays with their closest hits from
+/// `closest` and writes their pixels: the pixel centres of each 4x4 block of a tile
+/// together (a packet), every sample of several per pixel alone.
 fn run_tiles<B, I, H, C, F>(
     scene: &Scene,
     opts: &RenderOptions,
@@ -446,7 +472,7 @@ where
     I: IndexedParallelIterator<Item = B>,
     H: Copy,
     C: Fn(&[Ray], &mut [Option<H>], &mut RayCounts) + Sync,
-    F: Fn(&Ray, Option<H>, &mut RayCounts) -> B::Pixel + Sync,
+    F: Fn(&[Ray], &[Option<H>], &mut [B::Pixel], &mut RayCounts) + Sync,
 {
     let (w, h) = (scene.width, scene.height);
     let rays = scene.camera.rays(w, h);
@@ -497,8 +523,15 @@ where
                             let mut hits = [None; PACKET_RAYS];
                             closest(&batch[..count], &mut hits[..count], &mut n);
                             n.primary += count as u64;
-                            for (((x, y), ray), hit) in block().zip(&batch).zip(hits) {
-                                set(x, y, shade(ray, hit, &mut n));
+                            let mut pixels = [B::Pixel::default(); PACKET_RAYS];
+                            shade(
+                                &batch[..count],
+                                &hits[..count],
+                                &mut pixels[..count],
+                                &mut n,
+                            );
+                            for ((x, y), p) in block().zip(pixels) {
+                                set(x, y, p);
                             }
                         }
                     } else {
@@ -511,9 +544,11 @@ where
                                         n.primary += 1;
                                         let ray = rays.ray(x as f32 + dx, y as f32 + dy);
                                         let d = (dx - 0.5).powi(2) + (dy - 0.5).powi(2);
-                                        let mut hit = [None];
-                                        closest(std::slice::from_ref(&ray), &mut hit, n);
-                                        (shade(&ray, hit[0], n), d)
+                                        let (ray, mut hit) = ([ray], [None]);
+                                        closest(&ray, &mut hit, n);
+                                        let mut p = [B::Pixel::default()];
+                                        shade(&ray, &hit, &mut p, n);
+                                        (p[0], d)
                                     },
                                 ));
                                 set(x, y, p);
@@ -585,8 +620,9 @@ mod tests {
         }
     }
 
-    /// Primary rays traced as 4x4 packets give the frame of single rays bit for bit: every
-    /// pass, the G-buffer, one and several samples a pixel, sizes that leave partial blocks.
+    /// Primary rays traced as 4x4 packets, and their shadow rays as packets toward each
+    /// light, give the frame of single rays bit for bit: every pass, the G-buffer, one and
+    /// several samples a pixel, sizes that leave partial blocks.
     #[test]
     fn packets_render_the_frame_of_single_rays() {
         for name in ["builtin:icosphere:3", "assets/meshes/bunny.obj"] {

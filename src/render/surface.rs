@@ -70,6 +70,26 @@ pub trait Surface: Sync {
             *hit = self.intersect(ray, t_max, c);
         }
     }
+    /// Whether each of `rays` (at most [`PACKET_RAYS`], the shadow rays of a tile toward
+    /// one light) is blocked before its `t_max[i]`, into `occluded`: what
+    /// [`Surface::occluded_from`] answers for a ray spawned at a hit of this surface
+    /// (`from[i]`), else [`Surface::occluded`]; one by one unless the surface traces
+    /// packets.
+    fn occluded_packet(
+        &self,
+        from: &[Option<&SurfaceHit>],
+        rays: &[Ray],
+        t_max: &[f32],
+        occluded: &mut [bool],
+        c: &mut Counters,
+    ) {
+        for (((from, ray), &t), o) in from.iter().zip(rays).zip(t_max).zip(occluded) {
+            *o = match from {
+                Some(h) => self.occluded_from(h, ray, t, c),
+                None => self.occluded(ray, t, c),
+            };
+        }
+    }
 }
 
 /// A triangle mesh, its acceleration structure and its shading field.
@@ -132,6 +152,20 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
     #[inline]
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
         self.accel.occluded(ray, t_max, c)
+    }
+
+    /// A mesh's shadow rays do not depend on where they start (`occluded_from` is
+    /// `occluded`), so the rays of a tile are one packet for the acceleration structure.
+    #[inline]
+    fn occluded_packet(
+        &self,
+        _from: &[Option<&SurfaceHit>],
+        rays: &[Ray],
+        t_max: &[f32],
+        occluded: &mut [bool],
+        c: &mut Counters,
+    ) {
+        self.accel.occluded_packet(rays, t_max, occluded, c)
     }
 
     #[inline]
