@@ -502,18 +502,19 @@ impl PatchSearch {
         if normal.z <= 0.0 {
             return false;
         }
-        // Q(d) = -d_01 d_u^2 + 2 e d_u d_v - d_20 d_v^2, and A = [[a, b], [b, c]].
-        let d01 = n[3] * 2.0 - n[0] - n[1];
-        let d20 = n[5] * 2.0 - n[2] - n[0];
-        let e = n[4] - n[3] - n[5] + n[0];
-        let (a, b, c) = (-normal.dot(d01), normal.dot(e), -normal.dot(d20));
-        let (ldu, ldv) = (du.length(), dv.length());
-        // The computed unit normal's error, and what it makes of `n . J d` and of `A`.
-        let normal_error = gamma(8) * (1.0 + ldu * ldv / cross.length());
+        let TangentForm {
+            d01,
+            d20,
+            e,
+            ldu,
+            ldv,
+            normal_error,
+            curve_error,
+            lambda,
+        } = TangentForm::at(n, du, dv, cross, normal);
+        // What the normal's error makes of `n . J d`.
         let slope = normal_error * (ldu + ldv);
-        let curve_error = normal_error * (d01.length() + d20.length() + 2.0 * e.length());
-        let lambda =
-            ((a + c) * 0.5 + ((a - c) * (a - c) * 0.25 + b * b).sqrt() + curve_error).max(0.0);
+        let lambda = lambda.max(0.0);
         // The tangential parts of Q's coefficients, bounded by the form of their lengths.
         let tangential = |v: Vec3| (v - normal * normal.dot(v)).length();
         let (q1, q2, q12) = (tangential(d01), tangential(d20), tangential(e));
@@ -532,11 +533,7 @@ impl PatchSearch {
         let eps = (ex * ex + ey * ey).sqrt();
         let tau = (1.0 - normal.z * normal.z).max(0.0).sqrt() + normal_error;
         let lean = tau / normal.z;
-        let reach = [Vec2::ZERO, Vec2::X, Vec2::Y]
-            .map(|corner| (corner - uv).length())
-            .into_iter()
-            .fold(0.0, f32::max)
-            + 0.01;
+        let reach = reach(uv);
         let radius = if lambda == 0.0 {
             0.0
         } else {
@@ -698,6 +695,62 @@ fn nearly_affine(n: &Net) -> bool {
     4.0 * (qu + qv) * (1.0 + 1e-5) < s_min2
 }
 
+/// The second-order part of a patch at a point, as [`PatchSearch::left_behind`] and
+/// [`curves_away`] bound the patch's height over its tangent plane there:
+/// `P(w + d) = P(w) + J d + Q(d)` with `Q(d) = -d01 d_u^2 + 2 e d_u d_v - d20 d_v^2`, and
+/// the height's quadratic form `A = [[a, b], [b, c]]` along the unit normal.
+struct TangentForm {
+    d01: Vec3,
+    d20: Vec3,
+    e: Vec3,
+    /// The lengths of the partials `du`, `dv`.
+    ldu: f32,
+    ldv: f32,
+    /// The computed unit normal's error, and what it makes of `A`.
+    normal_error: f32,
+    curve_error: f32,
+    /// `A`'s largest eigenvalue plus `curve_error`: positive where the patch may curve
+    /// toward the normal's side.
+    lambda: f32,
+}
+
+impl TangentForm {
+    /// The form of the net `n` at a point with partials `du`, `dv`, their cross product
+    /// `cross` and the unit `normal` along it (either way).
+    #[inline]
+    fn at(n: &Net, du: Vec3, dv: Vec3, cross: Vec3, normal: Vec3) -> TangentForm {
+        let d01 = n[3] * 2.0 - n[0] - n[1];
+        let d20 = n[5] * 2.0 - n[2] - n[0];
+        let e = n[4] - n[3] - n[5] + n[0];
+        let (a, b, c) = (-normal.dot(d01), normal.dot(e), -normal.dot(d20));
+        let (ldu, ldv) = (du.length(), dv.length());
+        let normal_error = gamma(8) * (1.0 + ldu * ldv / cross.length());
+        let curve_error = normal_error * (d01.length() + d20.length() + 2.0 * e.length());
+        let lambda = (a + c) * 0.5 + ((a - c) * (a - c) * 0.25 + b * b).sqrt() + curve_error;
+        TangentForm {
+            d01,
+            d20,
+            e,
+            ldu,
+            ldv,
+            normal_error,
+            curve_error,
+            lambda,
+        }
+    }
+}
+
+/// The farthest any accepted root lies from `uv` in the patch's domain: the domain's far
+/// corner, and a margin for the roots accepted just outside it.
+#[inline]
+fn reach(uv: Vec2) -> f32 {
+    [Vec2::ZERO, Vec2::X, Vec2::Y]
+        .map(|corner| (corner - uv).length())
+        .into_iter()
+        .fold(0.0, f32::max)
+        + 0.01
+}
+
 /// True when `uv` lies in the triangle `d`, up to `margin` of its barycentrics.
 #[inline]
 fn inside(d: &[Vec2; 3], uv: Vec2, margin: f32) -> bool {
@@ -750,26 +803,13 @@ pub fn curves_away(net: &Net, w: Vec3, ray: &Ray) -> bool {
     if climb <= 0.0 || climb.is_nan() {
         return false;
     }
-    // A = [[a, b], [b, c]], as in `left_behind`, and its rounding.
-    let d01 = n[3] * 2.0 - n[0] - n[1];
-    let d20 = n[5] * 2.0 - n[2] - n[0];
-    let e = n[4] - n[3] - n[5] + n[0];
-    let (a, b, c) = (-normal.dot(d01), normal.dot(e), -normal.dot(d20));
-    let (ldu, ldv) = (du.length(), dv.length());
-    let normal_error = gamma(8) * (1.0 + ldu * ldv / cross.length());
-    let curve_error = normal_error * (d01.length() + d20.length() + 2.0 * e.length());
-    let lambda = (a + c) * 0.5 + ((a - c) * (a - c) * 0.25 + b * b).sqrt() + curve_error;
+    let form = TangentForm::at(&n, du, dv, cross, normal);
+    let (lambda, normal_error) = (form.lambda, form.normal_error);
     if lambda > 0.0 || lambda.is_nan() {
         return false;
     }
-    // The farthest any accepted root lies from `w` in (u, v): the domain's far corner,
-    // and a margin for the roots accepted just outside it.
-    let uv = Vec2::new(w.y, w.z);
-    let reach = [Vec2::ZERO, Vec2::X, Vec2::Y]
-        .map(|corner| (corner - uv).length())
-        .into_iter()
-        .fold(0.0, f32::max)
-        + 0.01;
+    let (ldu, ldv) = (form.ldu, form.ldv);
+    let reach = reach(Vec2::new(w.y, w.z));
     // The moved net's largest coordinate: the scale of the rounding of the move, of `J`
     // (each partial sums four products of net points and weights at most 1) and of the
     // climb over the patch's reach (its box, twice over).
