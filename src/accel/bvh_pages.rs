@@ -97,11 +97,36 @@ impl<T: Copy> PageVec<T> {
         self.len += values.len();
     }
 
+    /// Lengthen to `len` values, the new ones `value`.
+    pub(crate) fn resize(&mut self, len: usize, value: T) {
+        if len <= self.len {
+            return;
+        }
+        self.reserve(len - self.len);
+        for i in self.len..len {
+            // SAFETY: the reserve made room for `len` values.
+            unsafe { self.ptr.as_ptr().add(i).write(value) };
+        }
+        self.len = len;
+    }
+
     fn free(&mut self) {
         if self.cap > 0 {
             // SAFETY: allocated in `reserve` with the layout of `cap` values.
             unsafe { alloc::dealloc(self.ptr.as_ptr().cast(), Self::layout(self.cap)) };
         }
+    }
+}
+
+/// Room for `n` values of `T`, rounded up to whole huge pages once they span one: the
+/// kernel backs a 2 MB range with a huge page only where the allocation covers all of it,
+/// so the last, partial range would be faulted in 4 KB at a time.
+pub(crate) fn whole_huge_pages<T>(n: usize) -> usize {
+    let bytes = n * size_of::<T>();
+    if bytes < HUGE {
+        n
+    } else {
+        bytes.div_ceil(HUGE) * HUGE / size_of::<T>()
     }
 }
 

@@ -33,11 +33,11 @@
 //!   absorbs the quantised normals' length error (under 3e-5). O(1) per hit, no search.
 //! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's.
 
-use glam::Vec3;
+use glam::{Mat4, Vec3, Vec3A, Vec3Swizzles, Vec4};
 
 use super::phong::{normalize_or_else, shadow_point_from, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
-use crate::accel::bvh_pages::{PageVec, HUGE};
+use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
 use crate::method::{MidEdgeRule, NormalWeight};
@@ -97,15 +97,15 @@ fn snorm16(c: f32) -> i16 {
 
 /// The quantised components of `q` as floats, not yet scaled by `1 / i16::MAX`.
 #[inline(always)]
-fn raw(q: QNormal) -> Vec3 {
-    Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32)
+fn raw(q: QNormal) -> Vec3A {
+    Vec3A::new(q[0] as f32, q[1] as f32, q[2] as f32)
 }
 
 /// Decode a [`QNormal`]: unit to within 3e-5 and within 0.002 degrees of the encoded
 /// direction.
 #[inline]
 pub fn decode_normal(q: QNormal) -> Vec3 {
-    raw(q) * Q_SCALE.recip()
+    (raw(q) * Q_SCALE.recip()).into()
 }
 
 impl LagrangeQuadraticField {
@@ -122,15 +122,20 @@ impl LagrangeQuadraticField {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
         let vn = &phong.vertex_normals;
         let mut mid_edge_normals = PageVec::new();
-        mid_edge_normals.reserve(whole_huge_pages(tri.tris.len()));
+        mid_edge_normals.reserve(whole_huge_pages::<[QNormal; 3]>(tri.tris.len()));
         let mut needs_faces = Vec::new();
         // The `faces` rule needs the edge map for every edge: no batches.
         let batched = match rule {
             MidEdgeRule::Faces => 0,
             _ => tri.tris.len() / BATCH_TRIS * BATCH_TRIS,
         };
+        let records = if batched > 0 {
+            vertex_records(tri, vn)
+        } else {
+            PageVec::new()
+        };
         for t0 in (0..batched).step_by(BATCH_TRIS) {
-            let lanes = EdgeLanes::gather(tri, vn, t0);
+            let lanes = EdgeLanes::gather(tri, &records, t0);
             let mut out = [[[0i16; 3]; 3]; BATCH_TRIS];
             for k in 0..3 {
                 let (q, fast) = lanes.encoded(k, rule);
@@ -175,27 +180,39 @@ impl LagrangeQuadraticField {
 
     /// [`PhongField::corner_normals`] of `tri`: the vertex normals as they are where none
     /// cancelled (the same values, without the face normal's load and three selects).
+    ///
+    /// The normals are indexed through a slice as long as `mesh`'s positions (one vertex
+    /// normal a position, so the slice is all of them), which makes each index's bounds
+    /// check the one that reading the corner positions of `tri` makes: where a hit has
+    /// read them already (its hit point, the terminator point), the compiler drops the
+    /// second check as the same comparison.
     #[inline(always)]
     fn corner_normals(&self, mesh: &TriMesh, tri: u32) -> [Vec3; 3] {
         if self.cancelled {
             return self.phong.corner_normals(mesh, tri);
         }
         let [a, b, c] = mesh.tris[tri as usize];
-        let n = &self.phong.vertex_normals;
+        let n = &self.phong.vertex_normals[..mesh.positions.len()];
         [n[a as usize], n[b as usize], n[c as usize]]
     }
 }
 
-/// Room for `n` triangles' mid-edge normals, rounded up to whole huge pages once they
-/// span one: the kernel backs a 2 MB range with a huge page only where the allocation
-/// covers all of it, so the last, partial range would be faulted in 4 KB at a time.
-fn whole_huge_pages(n: usize) -> usize {
-    let bytes = n * size_of::<[QNormal; 3]>();
-    if bytes < HUGE {
-        n
-    } else {
-        bytes.div_ceil(HUGE) * HUGE / size_of::<[QNormal; 3]>()
+/// A vertex as the mid-edge batches read it: its position and its vertex normal, each
+/// padded to four lanes (the fourth is zero and unused). 32 bytes, so a corner is one
+/// cache line where the separate position and normal arrays cost two, and each half is
+/// one aligned vector load.
+type VertexRecord = [Vec4; 2];
+
+/// The [`VertexRecord`] of every vertex of `tri` with vertex normals `vn`, in huge pages
+/// (5.2 MB on icosphere:7's 163,842 vertices, written once and read by every triangle's
+/// corners; freed when the mid-edge normals are made).
+fn vertex_records(tri: &TriMesh, vn: &[Vec3]) -> PageVec<VertexRecord> {
+    let mut records = PageVec::new();
+    records.reserve(whole_huge_pages::<VertexRecord>(vn.len()));
+    for (p, n) in tri.positions.iter().zip(vn) {
+        records.push([p.extend(0.0), n.extend(0.0)]);
     }
+    records
 }
 
 /// The encoded mid-edge normal of corner `k` of triangle `t` (the edge from corner `k` to
@@ -245,19 +262,31 @@ struct EdgeLanes {
 }
 
 impl EdgeLanes {
-    /// The corners of triangles `t0 .. t0 + BATCH_TRIS`.
+    /// The corners of triangles `t0 .. t0 + BATCH_TRIS`, from their vertices' `records`.
+    ///
+    /// Four triangles' records at a corner are transposed in registers (a 4x4 transpose of
+    /// positions, one of normals) and each lane row stored as one vector: the lanes are
+    /// then read back by vector loads of what vector stores wrote. Written one float at a
+    /// time, each vector load of the lanes waited for four scalar stores it could not be
+    /// forwarded from.
     #[inline(always)]
-    fn gather(tri: &TriMesh, vn: &[Vec3], t0: usize) -> Self {
+    fn gather(tri: &TriMesh, records: &[VertexRecord], t0: usize) -> Self {
         let mut l = EdgeLanes {
             n: [[[0.0; BATCH_TRIS]; 3]; 3],
             p: [[[0.0; BATCH_TRIS]; 3]; 3],
         };
-        for (t, c) in tri.tris[t0..t0 + BATCH_TRIS].iter().enumerate() {
-            for (corner, &v) in c.iter().enumerate() {
-                let (n, p) = (vn[v as usize], tri.positions[v as usize]);
+        let tris = &tri.tris[t0..t0 + BATCH_TRIS];
+        for (quad, tris) in tris.chunks_exact(4).enumerate() {
+            let lanes = 4 * quad..4 * quad + 4;
+            for corner in 0..3 {
+                // Written out: a map whose closure indexes compiles to an out-of-line call.
+                let at = |t: usize| records[tris[t][corner] as usize];
+                let [r0, r1, r2, r3] = [at(0), at(1), at(2), at(3)];
+                let p = Mat4::from_cols(r0[0], r1[0], r2[0], r3[0]).transpose();
+                let n = Mat4::from_cols(r0[1], r1[1], r2[1], r3[1]).transpose();
                 for axis in 0..3 {
-                    l.n[corner][axis][t] = n[axis];
-                    l.p[corner][axis][t] = p[axis];
+                    l.p[corner][axis][lanes.clone()].copy_from_slice(&p.col(axis).to_array());
+                    l.n[corner][axis][lanes.clone()].copy_from_slice(&n.col(axis).to_array());
                 }
             }
         }
@@ -311,17 +340,22 @@ impl EdgeLanes {
 /// normalisation.
 #[inline]
 pub fn p2_interpolate(w: Vec3, n: [Vec3; 3], m: [Vec3; 3]) -> Vec3 {
-    p2_scaled(w, n, m, 4.0)
+    p2_scaled(w.into(), n.map(Vec3A::from), m.map(Vec3A::from), 4.0).into()
 }
 
 /// [`p2_interpolate`] with the mid-edge normals scaled by `mid / 4`, so quantised normals
-/// are decoded by the weight itself.
+/// are decoded by the weight itself. In SIMD registers' layout: the corner weights
+/// `w_i (2 w_i - 1)` and the mid-edge weights `w_i w_j` are three lanes each, every
+/// operation is the scalar one lane by lane, in the scalar order, so the bits are those of
+/// the written-out scalar sum (a test compares them).
 #[inline(always)]
-fn p2_scaled(w: Vec3, n: [Vec3; 3], m: [Vec3; 3], mid: f32) -> Vec3 {
-    n[0] * (w.x * (2.0 * w.x - 1.0))
-        + n[1] * (w.y * (2.0 * w.y - 1.0))
-        + n[2] * (w.z * (2.0 * w.z - 1.0))
-        + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * mid
+fn p2_scaled(w: Vec3A, n: [Vec3A; 3], m: [Vec3A; 3], mid: f32) -> Vec3A {
+    let corner = w * (2.0 * w - 1.0);
+    let edge = w * w.yzx();
+    n[0] * corner.x
+        + n[1] * corner.y
+        + n[2] * corner.z
+        + (m[0] * edge.x + m[1] * edge.y + m[2] * edge.z) * mid
 }
 
 /// `v / |v|` when `v` is not negligible against `mass` (the summed lengths that made it);
@@ -397,18 +431,27 @@ fn mid_edge_normal(
 impl ShadingField for LagrangeQuadraticField {
     #[inline(always)]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        let n = self.corner_normals(mesh, hit.tri);
-        let [m0, m1, m2] = &self.mid_edge_normals[hit.tri as usize];
-        let m = [raw(*m0), raw(*m1), raw(*m2)];
-        normalize_or_else(p2_scaled(hit.b, n, m, 4.0 / Q_SCALE).into(), || {
+        let n = self.corner_normals(mesh, hit.tri).map(Vec3A::from);
+        // One mid-edge record a triangle: through a slice as long as the triangles, the
+        // index's check is that of reading the triangle's corners.
+        let [m0, m1, m2] = self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize];
+        let m = [raw(m0), raw(m1), raw(m2)];
+        normalize_or_else(p2_scaled(hit.b.into(), n, m, 4.0 / Q_SCALE), || {
             mesh.face_normal(hit.tri)
         })
     }
 
     #[inline(always)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        // The curved surface the vertex normals imply is phong's.
-        shadow_point_from(mesh, hit, self.corner_normals(mesh, hit.tri), back_facing)
+        // The curved surface the vertex normals imply is phong's. The corner positions
+        // are read first and written out (no indexing closure), so that the vertex
+        // normals' bounds checks after them are the same comparisons and drop out (see
+        // `corner_normals`).
+        let [a, b, c] = mesh.tris[hit.tri as usize];
+        let p = &mesh.positions;
+        let corners = [p[a as usize], p[b as usize], p[c as usize]];
+        let normals = self.corner_normals(mesh, hit.tri);
+        shadow_point_from(corners, hit, normals, back_facing)
     }
 }
 
@@ -416,6 +459,7 @@ impl ShadingField for LagrangeQuadraticField {
 mod tests {
     use super::*;
     use crate::mesh::primitives;
+    use crate::smoothing::phong::terminator_point;
     use crate::smoothing::prepare;
     use crate::smoothing::Field;
 
@@ -428,7 +472,13 @@ mod tests {
             v[k] = Vec3::ONE;
             let (n, m) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
             let plain = p2_interpolate(w, n, m).x;
-            let scaled = p2_scaled(w, n, m.map(|m| m * Q_SCALE), 4.0 / Q_SCALE).x;
+            let scaled = p2_scaled(
+                w.into(),
+                n.map(Vec3A::from),
+                m.map(|m| Vec3A::from(m) * Q_SCALE),
+                4.0 / Q_SCALE,
+            )
+            .x;
             assert!((plain - scaled).abs() < 1e-5, "{w}, basis {k}");
             plain
         })
@@ -441,6 +491,40 @@ mod tests {
                 Vec3::new(u, v, 1.0 - u - v)
             })
         })
+    }
+
+    /// Uniform floats in [-1, 1) from a xorshift generator seeded with `seed`.
+    fn uniform(mut seed: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        }
+    }
+
+    #[test]
+    fn p2_lanes_and_terminator_lanes_have_the_scalar_bits() {
+        // Random barycentrics and normals against the sums written out in scalar f32 in
+        // the order of the SIMD code (the order of the code before it).
+        let mut next = uniform(0x9e37_79b9_7f4a_7c15);
+        let mut v = || Vec3::new(next(), next(), next());
+        for _ in 0..10_000 {
+            let (w, n, m) = (v().abs(), [v(), v(), v()], [v(), v(), v()]);
+            let want = n[0] * (w.x * (2.0 * w.x - 1.0))
+                + n[1] * (w.y * (2.0 * w.y - 1.0))
+                + n[2] * (w.z * (2.0 * w.z - 1.0))
+                + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * 4.0;
+            assert_eq!(p2_interpolate(w, n, m).to_array(), want.to_array());
+            let (c, p) = ([v(), v(), v()], v());
+            let mut offset = Vec3::ZERO;
+            for k in 0..3 {
+                let d = (p - c[k]).dot(n[k]).min(0.0);
+                offset -= w[k] * d * n[k];
+            }
+            let want = p + offset;
+            assert_eq!(terminator_point(c, n, w, p).to_array(), want.to_array());
+        }
     }
 
     #[test]
@@ -568,13 +652,7 @@ mod tests {
         // edges repeat, in both orders): vertex normals that are zero, negative zero,
         // opposite (a cancelled mean), equal along an edge (a degenerate PN rule), and
         // vertices at one position (a zero-length edge).
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-        };
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
         let vertices = 1 << 14;
         let mut positions: Vec<Vec3> = (0..vertices)
             .map(|_| Vec3::new(next(), next(), next()))
@@ -607,9 +685,10 @@ mod tests {
             tris,
         };
         let mut fast_lanes = 0;
+        let records = vertex_records(&tri, &vn);
         for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
             for t0 in (0..tri.tris.len()).step_by(BATCH_TRIS) {
-                let lanes = EdgeLanes::gather(&tri, &vn, t0);
+                let lanes = EdgeLanes::gather(&tri, &records, t0);
                 for k in 0..3 {
                     let (q, fast) = lanes.encoded(k, rule);
                     for t in 0..BATCH_TRIS {

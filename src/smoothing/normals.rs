@@ -1,7 +1,8 @@
 //! Vertex normals: the average of the normals of the faces around a vertex.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 
+use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::validate::traced_area_normal;
 use crate::mesh::PolyMesh;
 use crate::method::NormalWeight;
@@ -49,15 +50,23 @@ pub fn vertex_normals_from(
 /// The normalised sum of the unit face normals around each vertex, the corner `k` of face
 /// `f` weighted by `weights(f, face)(k)`. Generic over the weights so that the paper's
 /// plain mean (a weight of one) compiles to a loop of additions with no per-corner branch.
-/// The sums are normalised where they are, so the only other allocation is the weights.
+///
+/// Each vertex's sum and total weight are accumulated in one four-lane vector (the weight
+/// in the fourth lane; each lane adds as the separate sums did, so the bits are theirs):
+/// a corner reads and writes one 16-byte slot where a sum array and a weight array took
+/// two cache lines at scattered vertices. The accumulators are in huge pages (2.6 MB on
+/// icosphere:7's 163,842 vertices, whose first touches in 4 KB pages were some 650 page
+/// faults) and freed once the normals are made.
 #[inline(always)]
 fn weighted_sum<'m, C: Fn(usize) -> f32>(
     mesh: &'m PolyMesh,
     face_normals: &[Vec3],
     weights: impl Fn(usize, &'m [u32]) -> C,
 ) -> Vec<Vec3> {
-    let mut sum = vec![Vec3::ZERO; mesh.positions.len()];
-    let mut mass = vec![0f32; mesh.positions.len()];
+    let vertices = mesh.positions.len();
+    let mut acc = PageVec::new();
+    acc.reserve(whole_huge_pages::<Vec4>(vertices));
+    acc.resize(vertices, Vec4::ZERO);
     for (f, &unit) in face_normals.iter().enumerate() {
         if unit == Vec3::ZERO {
             continue;
@@ -67,22 +76,23 @@ fn weighted_sum<'m, C: Fn(usize) -> f32>(
         for (k, &v) in face.iter().enumerate() {
             let w = weight(k);
             if w.is_finite() {
-                sum[v as usize] += unit * w;
-                mass[v as usize] += w;
+                acc[v as usize] += (unit * w).extend(w);
             }
         }
     }
-    for (s, &m) in sum.iter_mut().zip(&mass) {
-        // A sum much shorter than the weights that made it means the normals cancel: its
-        // direction is rounding noise.
-        let len = s.length();
-        *s = if m > 0.0 && len > 1e-4 * m {
-            *s * len.recip()
-        } else {
-            Vec3::ZERO
-        };
-    }
-    sum
+    acc.iter()
+        .map(|a| {
+            let (s, m) = (a.truncate(), a.w);
+            // A sum much shorter than the weights that made it means the normals cancel:
+            // its direction is rounding noise.
+            let len = s.length();
+            if m > 0.0 && len > 1e-4 * m {
+                s * len.recip()
+            } else {
+                Vec3::ZERO
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -76,28 +76,39 @@ pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3 {
 /// projections barycentrically.
 #[inline]
 pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3) -> Vec3 {
-    let mut offset = Vec3::ZERO;
+    terminator_point_a(corners.map(Vec3A::from), normals.map(Vec3A::from), b, p)
+}
+
+/// [`terminator_point`] in SIMD registers' layout: each vector operation is the scalar
+/// one lane by lane and the dot product adds in the scalar order, so the bits are the
+/// scalar ones, in about half the instructions of a hit's shadow point.
+#[inline(always)]
+fn terminator_point_a(corners: [Vec3A; 3], normals: [Vec3A; 3], b: Vec3, p: Vec3) -> Vec3 {
+    let p = Vec3A::from(p);
+    let mut offset = Vec3A::ZERO;
     for k in 0..3 {
         let d = (p - corners[k]).dot(normals[k]).min(0.0);
         offset -= b[k] * d * normals[k];
     }
-    p + offset
+    (p + offset).into()
 }
 
 /// [`ShadingField::shadow_point`] of a field whose curved surface is the one the corner
-/// normals `normals` of `hit`'s triangle imply (as wound): phong's, and lagrange-quadratic's,
-/// which reads its corner normals its own way.
+/// normals `normals` of `hit`'s triangle (whose corner positions are `corners`) imply, as
+/// wound: phong's, and lagrange-quadratic's, which reads its corners its own way.
 #[inline(always)]
 pub fn shadow_point_from(
-    mesh: &TriMesh,
+    corners: [Vec3; 3],
     hit: &SurfacePoint,
     normals: [Vec3; 3],
     back_facing: bool,
 ) -> Vec3 {
     let side = if back_facing { -1.0 } else { 1.0 };
-    terminator_point(
-        mesh.corners(hit.tri),
-        normals.map(|n| n * side),
+    let [c0, c1, c2] = corners;
+    let [n0, n1, n2] = normals;
+    terminator_point_a(
+        [c0.into(), c1.into(), c2.into()],
+        [n0, n1, n2].map(|n| Vec3A::from(n) * side),
         hit.b,
         hit.p,
     )
@@ -115,6 +126,7 @@ impl ShadingField for PhongField {
 
     #[inline]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        shadow_point_from(mesh, hit, self.corner_normals(mesh, hit.tri), back_facing)
+        let normals = self.corner_normals(mesh, hit.tri);
+        shadow_point_from(mesh.corners(hit.tri), hit, normals, back_facing)
     }
 }
