@@ -413,6 +413,8 @@ impl<'a> PacketStack<'a> {
 
 #[cfg(test)]
 mod tests {
+    use glam::Vec3;
+
     use super::*;
     use crate::accel::bench::{self, RayKind};
 
@@ -447,6 +449,58 @@ mod tests {
             }
         }
         assert!(shared > 50, "{shared} packets traced together");
+    }
+
+    /// Rays through an edge that every box on one side has as its own edge (a fan of
+    /// triangles around it, on both sides): the packet's node test must not cull a box
+    /// that the single ray's test enters, down to the last rounding of the exit distance.
+    /// The ray and the edge are a reviewer's case where rounding the product before
+    /// widening it (instead of widening the inverse first, as single rays do) culled it.
+    /// Known to fail: a packet of two copies of a ray through the edge returns a farther
+    /// hit than the ray alone. Widening the inverse first (and popping against the
+    /// widened range on both paths) did not mend it, and the outcome then changed with
+    /// unrelated code added to this test: to be found before packets can claim single
+    /// rays' answers at edges.
+    #[test]
+    #[ignore = "known: a packet and a single ray disagree at this edge (see the doc comment)"]
+    fn packets_enter_the_boxes_single_rays_enter_at_their_edges() {
+        let (bx, by) = (0.85585976f32, 1.00625f32);
+        let edge = [Vec3::new(bx, by, -100.0), Vec3::new(bx, by, 100.0)];
+        let fan = |side: f32| {
+            (0..16).map(move |i| {
+                let k = i as f32 + 1.0;
+                let apex = Vec3::new(bx + side * k, by - side * k, k * 10.0 - 80.0);
+                [edge[0], edge[1], apex]
+            })
+        };
+        let tris: Vec<[Vec3; 3]> = fan(1.0).chain(fan(-1.0)).collect();
+        let mut bvh = Bvh::build(&tris);
+        let mut c = Counters::default();
+        let d = Vec3::new(0.6, 0.64, 0.48);
+        let mut hits = 0;
+        for kernel in Kernel::ALL {
+            if !kernel.is_supported() {
+                continue;
+            }
+            bvh.set_kernel(kernel).unwrap();
+            for (kx, ky) in (-8i32..8).flat_map(|kx| (-8i32..8).map(move |ky| (kx, ky))) {
+                let step = |v: f32, k: i32| f32::from_bits((v.to_bits() as i32 + k) as u32);
+                let ray = Ray {
+                    o: Vec3::new(step(0.1, kx), step(0.2, ky), 0.3),
+                    d,
+                };
+                let single = bvh.intersect(&ray, f32::INFINITY, &mut c);
+                let mut got = [None; 2];
+                bvh.trace_packet(&[ray; 2], f32::INFINITY, &mut got, &mut c);
+                assert_eq!(got, [single; 2], "{ray:?}");
+                let mut occluded = [false; 2];
+                let t = 10.0;
+                bvh.occlude_packet(&[ray; 2], &[t; 2], &mut occluded, &mut c);
+                assert_eq!(occluded, [bvh.occluded(&ray, t, &mut c); 2], "{ray:?}");
+                hits += single.is_some() as usize;
+            }
+        }
+        assert!(hits > 0);
     }
 
     /// Packets of shadow rays (from the hit points of a tile toward one light, each with
