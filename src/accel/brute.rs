@@ -31,12 +31,16 @@ impl BruteForce {
 impl Intersect for BruteForce {
     fn intersect(&self, ray: &Ray, mut t_max: f32, counters: &mut Counters) -> Option<Hit> {
         let pre = RayPre::new(ray);
-        let mut hit = None;
+        let mut hit: Option<Hit> = None;
         counters.triangle_tests += self.tris.len() as u64;
         for (i, tri) in &self.tris {
             if let Some((t, b)) = triangle::intersect_soa(&pre, tri, t_max) {
-                t_max = t;
-                hit = Some(Hit { t, tri: *i, b });
+                // The test keeps hits at `t_max` itself; a tie goes to the lower index,
+                // met first here, as the BVH's rule has it.
+                if super::bvh::replaces(t, *i, t_max, hit.map_or(u32::MAX, |h| h.tri)) {
+                    t_max = t;
+                    hit = Some(Hit { t, tri: *i, b });
+                }
             }
         }
         hit

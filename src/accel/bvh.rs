@@ -773,9 +773,15 @@ impl<'a> Stack<'a> {
         unsafe { self.mem.refs.get_unchecked(self.sp - 1).assume_init() }
     }
 
-    /// The next subtree entered at or before `t_max`, or `None` when there is none.
+    /// The next subtree entered at or before `t_max`, or `None` when there is none. The
+    /// range is widened by [`WIDEN`], as the slab test widens it: a subtree pushed when the
+    /// range was wider, whose entry's rounding puts it just past the range, is visited as
+    /// the node test would visit it now. So whether a subtree is visited does not depend
+    /// on when the closest hit so far was found (the packets meet subtrees in another
+    /// order than single rays).
     #[inline(always)]
     pub(super) fn pop(&mut self, t_max: f32) -> Option<ChildRef> {
+        let t_max = t_max * WIDEN;
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.

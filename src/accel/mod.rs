@@ -48,9 +48,10 @@ pub struct Counters {
 
 /// What the renderer needs of a triangle set: closest hit and any hit.
 pub trait Intersect: Sync {
-    /// The closest hit with `0 < t < t_max`.
+    /// The closest hit with `0 < t <= t_max`: the least `t`, on a tie the lowest triangle
+    /// index, whatever order the triangles are met in.
     fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>;
-    /// True when anything is hit with `0 < t < t_max`.
+    /// True when anything is hit with `0 < t <= t_max`.
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool;
     /// [`Intersect::intersect`] of each of `rays` (at most [`packet::PACKET_RAYS`], a tile of
     /// primary rays) into `hits`, with the same answers; one by one unless the structure

@@ -28,37 +28,44 @@ use super::{Counters, Hit, Intersect, Ray};
 pub const PACKET_RAYS: usize = 16;
 
 /// What bounds the rays of a packet: the box of their origins and, per axis, the least and
-/// greatest inverse direction component (whose signs they share).
+/// greatest inverse direction component (whose signs they share); and each ray's inverse
+/// direction, four rays to a lane group, which the leaves' per-ray slab tests read.
 struct Frame {
     o_lo: Vec3A,
     o_hi: Vec3A,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
+    inv: [[Vec4; 3]; GROUPS],
 }
 
 impl Frame {
-    /// The frame of `rays`, or `None` when they differ in a direction component's sign or
-    /// have a zero component.
+    /// The frame of `rays` (at most [`PACKET_RAYS`]), or `None` when they differ in a
+    /// direction component's sign, or one has a non-finite origin or inverse direction (a
+    /// zero or denormal component): single rays handle those, and a NaN would drop out of
+    /// the minima and maxima here.
     fn of(rays: &[Ray]) -> Option<Frame> {
         let first = rays.first()?;
+        let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
         let mut f = Frame {
             o_lo: Vec3A::from(first.o),
             o_hi: Vec3A::from(first.o),
             inv_lo: Vec3A::splat(f32::INFINITY),
             inv_hi: Vec3A::splat(f32::NEG_INFINITY),
+            inv: [[Vec4::ZERO; 3]; GROUPS],
         };
-        let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
-        for r in rays {
-            let d = Vec3A::from(r.d);
-            if d.cmpeq(Vec3A::ZERO).any() || d.cmplt(Vec3A::ZERO) != neg {
+        let mut inv = [Vec3A::ZERO; PACKET_RAYS];
+        for (r, inv) in rays.iter().zip(&mut inv) {
+            let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
+            *inv = Vec3A::ONE / d;
+            if !inv.is_finite() || !o.is_finite() || d.cmplt(Vec3A::ZERO) != neg {
                 return None;
             }
-            let inv = Vec3A::ONE / d;
-            f.inv_lo = f.inv_lo.min(inv);
-            f.inv_hi = f.inv_hi.max(inv);
-            f.o_lo = f.o_lo.min(Vec3A::from(r.o));
-            f.o_hi = f.o_hi.max(Vec3A::from(r.o));
+            f.inv_lo = f.inv_lo.min(*inv);
+            f.inv_hi = f.inv_hi.max(*inv);
+            f.o_lo = f.o_lo.min(o);
+            f.o_hi = f.o_hi.max(o);
         }
+        f.inv = std::array::from_fn(|g| lane_group(&inv[..rays.len()], g));
         Some(f)
     }
 
@@ -69,7 +76,7 @@ impl Frame {
 }
 
 impl Bvh {
-    /// The closest hit with `0 < t < t_max` of each of `rays` (at most [`PACKET_RAYS`])
+    /// The closest hit with `0 < t <= t_max` of each of `rays` (at most [`PACKET_RAYS`])
     /// into `hits`, traced as one packet where they share an origin and direction signs:
     /// [`Intersect::intersect_packet`] of the BVH.
     pub(super) fn trace_packet(
@@ -90,7 +97,7 @@ impl Bvh {
         self.packet::<false, false>(rays, &frame, [t_max; PACKET_RAYS], hits, counters);
     }
 
-    /// Whether each of `rays` (at most [`PACKET_RAYS`]) hits anything with `0 < t <
+    /// Whether each of `rays` (at most [`PACKET_RAYS`]) hits anything with `0 < t <=
     /// t_max[i]`, into `occluded`, traced as one packet where their direction signs agree:
     /// [`Intersect::occluded_packet`] of the BVH.
     pub(super) fn occlude_packet(
@@ -151,7 +158,7 @@ impl Bvh {
         counters: &mut Counters
     ));
 
-    /// The packet traversal: each ray's closest hit with `0 < t < t_max[i]` into `hits`,
+    /// The packet traversal: each ray's closest hit with `0 < t <= t_max[i]` into `hits`,
     /// or with `ANY`, a hit (any) of each ray that has one. `SPREAD` when the origins
     /// differ (`frame`'s box of origins is then part of the node test), false when they
     /// are one point.
@@ -182,13 +189,15 @@ impl Bvh {
         // copied up front.
         let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
-        // Each ray's inverse direction (and, when they differ, origin), four rays to a
-        // lane group (spare lanes repeat the last ray and are never active).
-        let lanes: [[Vec4; 3]; GROUPS] =
-            std::array::from_fn(|g| lane_group(rays, g, |r| Vec3A::ONE / Vec3A::from(r.d)));
+        // Each ray's inverse direction, widened for the exit planes as a single ray's
+        // (`Slabs4`), and, when they differ, its origin, four rays to a lane group (spare
+        // lanes repeat the last ray and are never active).
+        let lanes = &frame.inv;
         let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
         let origins: [[Vec4; 3]; GROUPS] = if SPREAD {
-            std::array::from_fn(|g| lane_group(rays, g, |r| Vec3A::from(r.o)))
+            let o: [Vec3A; PACKET_RAYS] =
+                std::array::from_fn(|i| rays.get(i).map_or(Vec3A::ZERO, |r| r.o.into()));
+            std::array::from_fn(|g| lane_group(&o[..n], g))
         } else {
             [[Vec4::ZERO; 3]; GROUPS]
         };
@@ -216,6 +225,7 @@ impl Bvh {
         let o_hi4 = [frame.o_hi.x, frame.o_hi.y, frame.o_hi.z].map(Vec4::splat);
         let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
         let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
+        let (lo_far4, hi_far4) = (lo4.map(|v| v * WIDEN), hi4.map(|v| v * WIDEN));
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
         let mut entries = [const { MaybeUninit::uninit() }; STACK];
         let mut stack = PacketStack::new(&mut entries);
@@ -260,25 +270,28 @@ impl Bvh {
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];
+                let t_far = Vec4::splat(packet_t * WIDEN);
                 for h in 0..2 {
-                    // Each ray's slab distance (b - o) / d lies between the products of
-                    // the extremes of b - o and of the inverse; rounding keeps that order.
-                    let bound = |plane: usize, a: usize| {
+                    // Each ray's slab distance, rounded as its own test rounds it (`b - o`
+                    // times its inverse direction, widened first for the exit), lies
+                    // between the products of the extremes of `b - o` and of the
+                    // inverse: rounding is monotone in each operand. So the packet enters
+                    // every box that one of its rays enters, down to the last rounding.
+                    let bound = |plane: usize, a: usize, lo: &[Vec4; 3], hi: &[Vec4; 3]| {
                         let b = node.b[plane][h];
                         let (d_lo, d_hi) = (b - o_hi4[a], b - o_lo4[a]);
-                        let (p, q) = (d_lo * lo4[a], d_lo * hi4[a]);
+                        let (p, q) = (d_lo * lo[a], d_lo * hi[a]);
                         if SPREAD {
-                            let (r, s) = (d_hi * lo4[a], d_hi * hi4[a]);
+                            let (r, s) = (d_hi * lo[a], d_hi * hi[a]);
                             (p.min(q).min(r.min(s)), p.max(q).max(r.max(s)))
                         } else {
                             (p.min(q), p.max(q))
                         }
                     };
-                    let entry = |a: usize| bound(near[a], a).0;
-                    let exit = |a: usize| bound(far[a], a).1;
+                    let entry = |a: usize| bound(near[a], a, &lo4, &hi4).0;
+                    let exit = |a: usize| bound(far[a], a, &lo_far4, &hi_far4).1;
                     let enter = entry(0).max(entry(1)).max(entry(2)).max(Vec4::ZERO);
-                    let leave =
-                        exit(0).min(exit(1)).min(exit(2)).min(Vec4::splat(packet_t)) * WIDEN;
+                    let leave = exit(0).min(exit(1)).min(exit(2)).min(t_far);
                     mask |= enter.cmple(leave).bitmask() << (4 * h);
                     t_near[4 * h..4 * h + 4].copy_from_slice(&enter.to_array());
                 }
@@ -328,11 +341,11 @@ impl Bvh {
 /// Lane groups of four rays in a packet.
 const GROUPS: usize = PACKET_RAYS / 4;
 
-/// `of` of the rays of lane group `g` of `rays` (not empty), transposed: lane `i` of axis
-/// `a` is component `a` of ray `4 g + i`, or of the last ray where there are fewer.
+/// Lane group `g` of the vectors `v` (one per ray, not empty), transposed: lane `i` of
+/// axis `a` is component `a` of vector `4 g + i`, or of the last where there are fewer.
 #[inline(always)]
-fn lane_group(rays: &[Ray], g: usize, of: impl Fn(&Ray) -> Vec3A) -> [Vec4; 3] {
-    let v: [Vec3A; 4] = std::array::from_fn(|i| of(&rays[(4 * g + i).min(rays.len() - 1)]));
+fn lane_group(v: &[Vec3A], g: usize) -> [Vec4; 3] {
+    let v: [Vec3A; 4] = std::array::from_fn(|i| v[(4 * g + i).min(v.len() - 1)]);
     [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
 }
 
@@ -393,11 +406,13 @@ impl<'a> PacketStack<'a> {
         Some((child, rays))
     }
 
-    /// The next subtree entered at or before `t_max` and its rays, or `None` when there
-    /// is none. With `ANY`, only the rays of `live` count (the others are occluded
-    /// already), and a subtree none of them may hit in is passed over.
+    /// The next subtree entered at or before `t_max` (widened as the node test widens it,
+    /// see [`super::bvh::Stack::pop`]) and its rays, or `None` when there is none. With
+    /// `ANY`, only the rays of `live` count (the others are occluded already), and a
+    /// subtree none of them may hit in is passed over.
     #[inline(always)]
     fn pop<const ANY: bool>(&mut self, t_max: f32, live: u16) -> Option<(ChildRef, u16)> {
+        let t_max = t_max * WIDEN;
         while self.sp > 0 {
             self.sp -= 1;
             // SAFETY: every entry below sp was written before sp passed it.
@@ -452,17 +467,14 @@ mod tests {
     }
 
     /// Rays through an edge that every box on one side has as its own edge (a fan of
-    /// triangles around it, on both sides): the packet's node test must not cull a box
-    /// that the single ray's test enters, down to the last rounding of the exit distance.
-    /// The ray and the edge are a reviewer's case where rounding the product before
-    /// widening it (instead of widening the inverse first, as single rays do) culled it.
-    /// Known to fail: a packet of two copies of a ray through the edge returns a farther
-    /// hit than the ray alone. Widening the inverse first (and popping against the
-    /// widened range on both paths) did not mend it, and the outcome then changed with
-    /// unrelated code added to this test: to be found before packets can claim single
-    /// rays' answers at edges.
+    /// triangles around it, on both sides), so every triangle is hit within an ulp or two
+    /// of one `t`: packets and single rays meet the boxes and triangles in different
+    /// orders, and must still agree on the nearest. The ray and the edge are a reviewer's
+    /// case. It caught three ways the answer depended on the order: the packet's node test
+    /// rounding the exit distance below the single ray's (the product was widened, not the
+    /// inverse); pops comparing the unwidened range; and the triangle test refusing a hit
+    /// whose `t` equals or is below the range, by its rounded product `t_max * det`.
     #[test]
-    #[ignore = "known: a packet and a single ray disagree at this edge (see the doc comment)"]
     fn packets_enter_the_boxes_single_rays_enter_at_their_edges() {
         let (bx, by) = (0.85585976f32, 1.00625f32);
         let edge = [Vec3::new(bx, by, -100.0), Vec3::new(bx, by, 100.0)];

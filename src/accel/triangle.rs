@@ -10,6 +10,19 @@ use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 use super::Ray;
 use crate::geometry::gamma;
 
+/// What the range test on the scaled distance widens `t_max` by, so that it never rejects
+/// a hit whose divided `t` is at most `t_max`; the divided `t` decides.
+///
+/// pbrt compares `t_scaled` with `t_max * det` and keeps the hit when it is not beyond:
+/// two roundings (the product, and `t_scaled * (1 / det)` later) can put a hit whose
+/// returned `t` equals or is below `t_max` on either side of that comparison. A closest
+/// hit then depended on the order in which the triangles were met: of two hits an ulp
+/// apart (rays through an edge, where every triangle around it is hit at nearly one `t`),
+/// the one met second could be refused though it is nearer. The returned `t` is `t_scaled
+/// (1 / det)` rounded twice, so `t <= t_max` implies `t_scaled / det <= t_max / (1 -
+/// u)^2`; the widened product is at least `t_max (1 + 6 u) det (1 - u)^2`, which is more.
+const RANGE_WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+
 /// A triangle's corners transposed for SIMD: `x` holds the three corners' x coordinates
 /// (lanes 0, 1, 2), and so on.
 #[derive(Debug, Clone, Copy)]
@@ -150,8 +163,10 @@ pub fn is_degenerate(p: &[Vec3; 3]) -> bool {
 }
 
 /// Intersect a precomputed ray with the triangle `p`; returns `(t, barycentrics)` for a hit
-/// with `0 < t < t_max`, where `t > 0` is guaranteed conservatively despite rounding.
-/// Degenerate triangles are never hit.
+/// with `0 < t <= t_max`, where `t > 0` is guaranteed conservatively despite rounding and
+/// `t <= t_max` is decided on the returned `t` itself, so a hit at exactly the closest
+/// distance so far is kept (for the traversals' tie rule, [`super::bvh::replaces`]) and no
+/// hit nearer than `t_max` is refused. Degenerate triangles are never hit.
 #[inline]
 pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
     if is_degenerate(p) {
@@ -198,17 +213,22 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     if det == 0.0 {
         return None;
     }
-    // Scaled hit distance, compared against the range before dividing.
+    // Scaled hit distance, compared against the widened range before dividing (the
+    // common miss beyond it); the divided `t` is then compared with the range itself.
     let z = (r.s[2] * qz).to_array();
     let t_scaled = e0 * z[0] + e1 * z[1] + e2 * z[2];
-    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
+    let range = t_max * RANGE_WIDEN * det;
+    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < range) {
         return None;
     }
-    if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
+    if det > 0.0 && (t_scaled <= 0.0 || t_scaled > range) {
         return None;
     }
     let inv_det = 1.0 / det;
     let t = t_scaled * inv_det;
+    if t > t_max {
+        return None;
+    }
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
     let max_z = Vec3A::from_array(z).abs().max_element();
     let max_x = x.abs().max_element();
@@ -228,7 +248,7 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
 
 /// [`intersect_soa`] on four triangles at once, one per lane: the same operations in the
 /// same order, so each lane's answer is bit for bit the one-triangle answer. Returns the
-/// lane of the nearest hit with `0 < t < t_max` (the lowest such lane on a tie), its `t`
+/// lane of the nearest hit with `0 < t <= t_max` (the lowest such lane on a tie), its `t`
 /// and barycentrics.
 #[inline(always)]
 pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3)> {
@@ -278,7 +298,7 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     let det = e[0] + e[1] + e[2];
     miss |= det.cmpeq(Vec4::ZERO).bitmask();
     let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
-    let range = Vec4::splat(t_max) * det;
+    let range = Vec4::splat(t_max * RANGE_WIDEN) * det;
     let zero4 = Vec4::ZERO;
     miss |= (det.cmplt(zero4) & (t_scaled.cmpge(zero4) | t_scaled.cmplt(range))).bitmask();
     miss |= (det.cmpgt(zero4) & (t_scaled.cmple(zero4) | t_scaled.cmpgt(range))).bitmask();
@@ -287,6 +307,7 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     }
     let inv_det = Vec4::ONE / det;
     let t = t_scaled * inv_det;
+    miss |= t.cmpgt(Vec4::splat(t_max)).bitmask();
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
     let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
     let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
@@ -345,6 +366,43 @@ mod tests {
             let r = RayPre::new(&Ray { o: Vec3::ZERO, d });
             assert_eq!(r.k, [(kz + 1) % 3, (kz + 2) % 3, kz], "{d}");
         }
+    }
+
+    /// A hit is kept when the range ends at its own `t`, or one unit in the last place
+    /// beyond, and refused one unit before it: the range is decided on the returned `t`,
+    /// so a closest hit does not depend on the order the triangles are met in (before,
+    /// the rounded product `t_max * det` refused some hits at or below `t_max`).
+    #[test]
+    fn a_hit_is_kept_up_to_its_own_t() {
+        let mut rng = SplitMix64(11);
+        let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let tri = [v(), v(), v()];
+            let o = v() * 4.0;
+            let target = tri[0] * 0.3 + tri[1] * 0.3 + tri[2] * 0.4;
+            let ray = Ray { o, d: target - o };
+            if is_degenerate(&tri) || ray.d == Vec3::ZERO {
+                continue;
+            }
+            let pre = RayPre::new(&ray);
+            let Some((t, _)) = intersect(&pre, &tri, f32::INFINITY) else {
+                continue;
+            };
+            hits += 1;
+            let ulp = |k: i32| f32::from_bits((t.to_bits() as i32 + k) as u32);
+            assert_eq!(
+                intersect(&pre, &tri, t).map(|h| h.0),
+                Some(t),
+                "{ray:?} {tri:?}"
+            );
+            assert_eq!(intersect(&pre, &tri, ulp(1)).map(|h| h.0), Some(t));
+            assert_eq!(intersect(&pre, &tri, ulp(-1)), None, "{ray:?} {tri:?}");
+            let pre4 = RayPre4::new(&pre);
+            let four = intersect4(&pre4, &Tri4::new(&[tri]), t);
+            assert_eq!(four.map(|h| h.1), Some(t));
+        }
+        assert!(hits > 10_000, "{hits} hits");
     }
 
     /// Each lane of the four-wide test answers exactly as the one-triangle test, including
