@@ -84,7 +84,7 @@ proptest! {
         } else if outside {
             prop_assert!(got.is_none(), "reference misses ({b_ref:?}, t {t_ref}), f32 hits {got:?}");
         }
-        // The range is honoured: nothing at or beyond t_max.
+        // The range is honoured: the hit is refused once the range ends short of it.
         if let Some((t, _)) = got {
             prop_assert!(intersect(&RayPre::new(&ray), &p, t * 0.999).is_none());
             prop_assert!(t > 0.0);

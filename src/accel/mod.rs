@@ -49,7 +49,12 @@ pub struct Counters {
 /// What the renderer needs of a triangle set: closest hit and any hit.
 pub trait Intersect: Sync {
     /// The closest hit with `0 < t <= t_max`: the least `t`, on a tie the lowest triangle
-    /// index, whatever order the triangles are met in.
+    /// index, whatever order the triangles are met in, as far as each hit's `t` is not
+    /// below its boxes' rounded entry distances by more than the slab test's widening
+    /// ([`bvh::WIDEN`], about 6 ulps). Slivers lying in one axis plane break that: the
+    /// triangle test can round their `t` further below their flat boxes' common entry, so
+    /// the first one found culls the other boxes, though one of them may hold a hit
+    /// nearer still.
     fn intersect(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>;
     /// True when anything is hit with `0 < t <= t_max`.
     fn occluded(&self, ray: &Ray, t_max: f32, counters: &mut Counters) -> bool;

@@ -21,6 +21,8 @@ use crate::geometry::gamma;
 /// the one met second could be refused though it is nearer. The returned `t` is `t_scaled
 /// (1 / det)` rounded twice, so `t <= t_max` implies `t_scaled / det <= t_max / (1 -
 /// u)^2`; the widened product is at least `t_max (1 + 6 u) det (1 - u)^2`, which is more.
+/// (For normal numbers; where `t`, `1 / det` or the product is subnormal, `delta_t`
+/// below refuses the hit anyway.)
 const RANGE_WIDEN: f32 = 1.0 + 2.0 * gamma(3);
 
 /// A triangle's corners transposed for SIMD: `x` holds the three corners' x coordinates

@@ -71,7 +71,7 @@ pub trait Surface: Sync {
         }
     }
     /// Whether each of `rays` (at most [`PACKET_RAYS`], the shadow rays of a tile toward
-    /// one light) is blocked before its `t_max[i]`, into `occluded`: what
+    /// one light) is blocked within its range `t_max[i]`, into `occluded`: what
     /// [`Surface::occluded_from`] answers for a ray spawned at a hit of this surface
     /// (`from[i]`), else [`Surface::occluded`]; one by one unless the surface traces
     /// packets.
