@@ -35,7 +35,7 @@
 
 use glam::{Mat4, Vec3, Vec3A, Vec3Swizzles, Vec4};
 
-use super::phong::{normalize_or_else, shadow_point_from, PhongField};
+use super::phong::{normalize_or_else, shadow_point_a, shadow_point_from, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
 use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::topology::EdgeMap;
@@ -99,6 +99,44 @@ fn snorm16(c: f32) -> i16 {
 #[inline(always)]
 fn raw(q: QNormal) -> Vec3A {
     Vec3A::new(q[0] as f32, q[1] as f32, q[2] as f32)
+}
+
+/// [`raw`] of a triangle's three mid-edge normals. Under SSE2 each is one load of whole
+/// lanes (8 bytes at components 0 and 3 of the 18-byte record, 4 bytes and one 16-bit
+/// insert at component 6, all inside the record), sign-extended and converted four lanes
+/// at a time: 13 instructions where nine element loads and conversions and their packing
+/// took 24. The fourth lane holds the next component (or zero), which the P2 sum and its
+/// normalisation never move into the first three, so the result is [`raw`]'s bit for bit
+/// (a test compares them).
+#[inline(always)]
+fn raw3(q: &[QNormal; 3]) -> [Vec3A; 3] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            _mm_cvtepi32_ps, _mm_insert_epi16, _mm_loadu_si32, _mm_loadu_si64, _mm_srai_epi32,
+            _mm_unpacklo_epi16,
+        };
+        let c = q.as_ptr().cast::<i16>();
+        // SAFETY: SSE2 is part of x86-64; the loads read components 0-3, 3-6 and 6-7 of
+        // the nine `i16`s that `q` borrows, through a pointer derived from all of `q`.
+        unsafe {
+            let widen = |v| {
+                Vec3A::from(_mm_cvtepi32_ps(_mm_srai_epi32::<16>(_mm_unpacklo_epi16(
+                    v, v,
+                ))))
+            };
+            let m2 = _mm_insert_epi16::<2>(_mm_loadu_si32(c.add(6).cast()), i32::from(q[2][2]));
+            [
+                widen(_mm_loadu_si64(c.cast())),
+                widen(_mm_loadu_si64(c.add(3).cast())),
+                widen(m2),
+            ]
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        q.map(raw)
+    }
 }
 
 /// Decode a [`QNormal`]: unit to within 3e-5 and within 0.002 degrees of the encoded
@@ -434,24 +472,58 @@ impl ShadingField for LagrangeQuadraticField {
         let n = self.corner_normals(mesh, hit.tri).map(Vec3A::from);
         // One mid-edge record a triangle: through a slice as long as the triangles, the
         // index's check is that of reading the triangle's corners.
-        let [m0, m1, m2] = self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize];
-        let m = [raw(m0), raw(m1), raw(m2)];
+        let m = raw3(&self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize]);
         normalize_or_else(p2_scaled(hit.b.into(), n, m, 4.0 / Q_SCALE), || {
             mesh.face_normal(hit.tri)
         })
     }
 
-    #[inline(always)]
+    /// Out of line (lagrange-quadratic's alone): the integrator's shadow ray, which
+    /// calls it once a lit hit, is then as small as flat's and phong's and inlined into
+    /// the shading loop, and this leaf function saves no registers of its own.
+    #[inline(never)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        // The curved surface the vertex normals imply is phong's. The corner positions
-        // are read first and written out (no indexing closure), so that the vertex
-        // normals' bounds checks after them are the same comparisons and drop out (see
-        // `corner_normals`).
-        let [a, b, c] = mesh.tris[hit.tri as usize];
+        // The curved surface the vertex normals imply is phong's. The corners are read
+        // as whole lanes where they can be; the vertex normals through a slice as long as
+        // the positions, so their checks are the positions' (see `corner_normals`).
+        let t = mesh.tris[hit.tri as usize];
         let p = &mesh.positions;
+        if !self.cancelled {
+            let n = &self.phong.vertex_normals[..p.len()];
+            if let (Some(corners), Some(normals)) = (wide_corners(p, t), wide_corners(n, t)) {
+                return shadow_point_a(corners, hit, normals, back_facing);
+            }
+        }
+        let [a, b, c] = t;
         let corners = [p[a as usize], p[b as usize], p[c as usize]];
         let normals = self.corner_normals(mesh, hit.tri);
         shadow_point_from(corners, hit, normals, back_facing)
+    }
+}
+
+/// The entries of `v` at corners `t` in SIMD registers' layout, each read by one 16-byte
+/// load whose fourth lane is the next entry's first component, where every corner has a
+/// next entry; `None` where one is `v`'s last (or out of range). One load a corner where
+/// a 12-byte `Vec3` takes two and their packing; the three comparisons stand in for the
+/// bounds checks.
+#[inline(always)]
+fn wide_corners(v: &[Vec3], t: [u32; 3]) -> Option<[Vec3A; 3]> {
+    let below = v.len().saturating_sub(1);
+    let [a, b, c] = t.map(|i| i as usize);
+    if !(a < below && b < below && c < below) {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let f = v.as_ptr().cast::<f32>();
+        // SAFETY: an index below `v.len() - 1` has the 16 bytes from its entry inside `v`
+        // (its own 12 and the first 4 of the next entry).
+        let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
+        Some([load(a).into(), load(b).into(), load(c).into()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        Some([v[a].into(), v[b].into(), v[c].into()])
     }
 }
 
@@ -501,6 +573,78 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
         }
+    }
+
+    /// `mesh` prepared as lagrange-quadratic by the `pn` rule.
+    fn prepare_pn(mesh: &PolyMesh) -> crate::smoothing::Prepared {
+        prepare(
+            mesh,
+            crate::method::Method::LagrangeQuadratic(MidEdgeRule::Pn),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn mid_edge_lanes_decode_to_the_scalar_floats() {
+        // The extreme codes, zero, minus one, and random ones, in every position.
+        let special = [i16::MIN, -i16::MAX, -1, 0, 1, i16::MAX];
+        let mut next = uniform(0x6a09_e667_f3bc_c908);
+        for k in 0..20_000 {
+            let q: [QNormal; 3] = std::array::from_fn(|i| {
+                std::array::from_fn(|j| match k {
+                    0..6 => special[k],
+                    6..3000 => special[(k + 3 * i + j) % special.len()],
+                    _ => (next() * 32768.0) as i16,
+                })
+            });
+            let want = q.map(|q| raw(q).to_array().map(f32::to_bits));
+            assert_eq!(
+                raw3(&q).map(|m| m.to_array().map(f32::to_bits)),
+                want,
+                "{q:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn shadow_points_from_whole_lanes_are_the_scalar_ones() {
+        // Every triangle of closed meshes at random barycentrics, on both sides, against
+        // phong's terminator point over the same corners: the triangles at the last
+        // vertex take the scalar path, the others the lanes.
+        let mut next = uniform(0xbb67_ae85_84ca_a73b);
+        let mut lanes = 0;
+        for mesh in [
+            primitives::uv_sphere(12, 8, Vec3::ONE),
+            primitives::torus(9, 7),
+        ] {
+            let p = prepare_pn(&mesh);
+            let Field::LagrangeQuadratic(f) = &p.field else {
+                panic!("wrong field")
+            };
+            assert!(!f.cancelled);
+            let tm = &p.mesh;
+            for t in 0..tm.tris.len() as u32 {
+                let last = tm.tris[t as usize].contains(&(tm.positions.len() as u32 - 1));
+                lanes += usize::from(!last);
+                for _ in 0..8 {
+                    let w = Vec3::new(next(), next(), next()).abs();
+                    let b = w / (w.x + w.y + w.z);
+                    let c = tm.corners(t);
+                    let hit = SurfacePoint {
+                        tri: t,
+                        b,
+                        p: c[0] * b.x + c[1] * b.y + c[2] * b.z,
+                    };
+                    for back in [false, true] {
+                        let n = f.phong.corner_normals(tm, t);
+                        let want = shadow_point_from(c, &hit, n, back).to_array();
+                        let got = f.shadow_point(tm, &hit, back).to_array();
+                        assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{t} {b}");
+                    }
+                }
+            }
+        }
+        assert!(lanes > 0);
     }
 
     #[test]
@@ -882,11 +1026,7 @@ mod tests {
         // The per-hit evaluation (snorm scale folded into the weights) against the f32 P2
         // field over the decoded normals and over the exact ones.
         let mesh = primitives::torus(12, 8);
-        let p = prepare(
-            &mesh,
-            crate::method::Method::LagrangeQuadratic(MidEdgeRule::Pn),
-        )
-        .unwrap();
+        let p = prepare_pn(&mesh);
         let Field::LagrangeQuadratic(f) = &p.field else {
             panic!("wrong field")
         };

@@ -95,7 +95,8 @@ fn terminator_point_a(corners: [Vec3A; 3], normals: [Vec3A; 3], b: Vec3, p: Vec3
 
 /// [`ShadingField::shadow_point`] of a field whose curved surface is the one the corner
 /// normals `normals` of `hit`'s triangle (whose corner positions are `corners`) imply, as
-/// wound: phong's, and lagrange-quadratic's, which reads its corners its own way.
+/// wound: phong's, and lagrange-quadratic's where it cannot load its corners as
+/// [`shadow_point_a`] takes them.
 #[inline(always)]
 pub fn shadow_point_from(
     corners: [Vec3; 3],
@@ -103,15 +104,33 @@ pub fn shadow_point_from(
     normals: [Vec3; 3],
     back_facing: bool,
 ) -> Vec3 {
-    let side = if back_facing { -1.0 } else { 1.0 };
     let [c0, c1, c2] = corners;
     let [n0, n1, n2] = normals;
-    terminator_point_a(
+    shadow_point_a(
         [c0.into(), c1.into(), c2.into()],
-        [n0, n1, n2].map(|n| Vec3A::from(n) * side),
-        hit.b,
-        hit.p,
+        hit,
+        [n0.into(), n1.into(), n2.into()],
+        back_facing,
     )
+}
+
+/// [`shadow_point_from`] of corners and normals in SIMD registers' layout, whose fourth
+/// lanes it never reads into the first three (so they may hold anything finite). The back
+/// side's normals are negated, exactly as the product by -1 before negated them; the front
+/// side's are used as they are, which the product by 1 before left bit for bit.
+#[inline(always)]
+pub fn shadow_point_a(
+    corners: [Vec3A; 3],
+    hit: &SurfacePoint,
+    normals: [Vec3A; 3],
+    back_facing: bool,
+) -> Vec3 {
+    let normals = if back_facing {
+        normals.map(|n| -n)
+    } else {
+        normals
+    };
+    terminator_point_a(corners, normals, hit.b, hit.p)
 }
 
 impl ShadingField for PhongField {
