@@ -236,7 +236,7 @@ impl<S: Surface> Integrator<'_, S> {
 
     /// The shadow ray from `hit` toward `light` and its `t_max`; `shadow_from` caches
     /// where the hit's shadow rays start, found at its first light that needs one.
-    #[inline]
+    #[inline(always)]
     fn shadow_ray(
         &self,
         hit: &SurfaceHit,

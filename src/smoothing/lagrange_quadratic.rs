@@ -478,10 +478,7 @@ impl ShadingField for LagrangeQuadraticField {
         })
     }
 
-    /// Out of line (lagrange-quadratic's alone): the integrator's shadow ray, which
-    /// calls it once a lit hit, is then as small as flat's and phong's and inlined into
-    /// the shading loop, and this leaf function saves no registers of its own.
-    #[inline(never)]
+    #[inline(always)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
         // The curved surface the vertex normals imply is phong's. The corners are read
         // as whole lanes where they can be; the vertex normals through a slice as long as
@@ -494,7 +491,19 @@ impl ShadingField for LagrangeQuadraticField {
                 return shadow_point_a(corners, hit, normals, back_facing);
             }
         }
-        let [a, b, c] = t;
+        self.shadow_point_rest(mesh, hit, back_facing)
+    }
+}
+
+impl LagrangeQuadraticField {
+    /// [`ShadingField::shadow_point`] where the corners cannot be read as whole lanes (a
+    /// corner at the last vertex, or a cancelled vertex normal): out of line and cold, so
+    /// the common path inlined into the integrator's shading loop stays short.
+    #[cold]
+    #[inline(never)]
+    fn shadow_point_rest(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
+        let [a, b, c] = mesh.tris[hit.tri as usize];
+        let p = &mesh.positions;
         let corners = [p[a as usize], p[b as usize], p[c as usize]];
         let normals = self.corner_normals(mesh, hit.tri);
         shadow_point_from(corners, hit, normals, back_facing)
