@@ -31,64 +31,43 @@ pub const PACKET_RAYS: usize = 16;
 
 /// What bounds the rays of a packet: the box of their origins and, per axis, the least and
 /// greatest inverse direction component (whose signs they share); and each ray's inverse
-/// direction and origin, four rays to a lane group, which the leaves' per-ray slab tests
-/// read (spare lanes repeat the last ray and are never active).
+/// direction, four rays to a lane group, which the leaves' per-ray slab tests read.
 struct Frame {
     o_lo: Vec3A,
     o_hi: Vec3A,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
     inv: [[Vec4; 3]; GROUPS],
-    o: [[Vec4; 3]; GROUPS],
 }
 
 impl Frame {
     /// The frame of `rays` (at most [`PACKET_RAYS`]), or `None` when they differ in a
     /// direction component's sign, or one has a non-finite origin or inverse direction (a
     /// zero component, or one so small its inverse overflows): single rays handle those,
-    /// and a NaN would drop out of the minima and maxima here. Built in lane groups, so each axis of four rays is one
-    /// division (each lane rounds as a ray's own would) and one minimum and maximum.
+    /// and a NaN would drop out of the minima and maxima here.
     fn of(rays: &[Ray]) -> Option<Frame> {
-        let n = rays.len();
-        if n == 0 || n > PACKET_RAYS {
-            return None;
-        }
-        let groups = n.div_ceil(4);
+        let first = rays.first()?;
+        let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
         let mut f = Frame {
-            o_lo: Vec3A::ZERO,
-            o_hi: Vec3A::ZERO,
-            inv_lo: Vec3A::ZERO,
-            inv_hi: Vec3A::ZERO,
+            o_lo: Vec3A::from(first.o),
+            o_hi: Vec3A::from(first.o),
+            inv_lo: Vec3A::splat(f32::INFINITY),
+            inv_hi: Vec3A::splat(f32::NEG_INFINITY),
             inv: [[Vec4::ZERO; 3]; GROUPS],
-            o: [[Vec4::ZERO; 3]; GROUPS],
         };
-        let (mut inv_lo, mut inv_hi) = ([Vec4::INFINITY; 3], [Vec4::NEG_INFINITY; 3]);
-        let (mut o_lo, mut o_hi) = ([Vec4::INFINITY; 3], [Vec4::NEG_INFINITY; 3]);
-        // Per axis, the lanes whose direction component is negative.
-        let mut neg = [0u32; 3];
-        let mut finite = true;
-        for g in 0..groups {
-            let r: [&Ray; 4] = std::array::from_fn(|i| &rays[(4 * g + i).min(n - 1)]);
-            for a in 0..3 {
-                let d = Vec4::new(r[0].d[a], r[1].d[a], r[2].d[a], r[3].d[a]);
-                let o = Vec4::new(r[0].o[a], r[1].o[a], r[2].o[a], r[3].o[a]);
-                let inv = Vec4::ONE / d;
-                finite &= inv.is_finite() & o.is_finite();
-                neg[a] |= d.cmplt(Vec4::ZERO).bitmask() << (4 * g);
-                (inv_lo[a], inv_hi[a]) = (inv_lo[a].min(inv), inv_hi[a].max(inv));
-                (o_lo[a], o_hi[a]) = (o_lo[a].min(o), o_hi[a].max(o));
-                (f.inv[g][a], f.o[g][a]) = (inv, o);
+        let mut inv = [Vec3A::ZERO; PACKET_RAYS];
+        for (r, inv) in rays.iter().zip(&mut inv) {
+            let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
+            *inv = Vec3A::ONE / d;
+            if !inv.is_finite() || !o.is_finite() || d.cmplt(Vec3A::ZERO) != neg {
+                return None;
             }
+            f.inv_lo = f.inv_lo.min(*inv);
+            f.inv_hi = f.inv_hi.max(*inv);
+            f.o_lo = f.o_lo.min(o);
+            f.o_hi = f.o_hi.max(o);
         }
-        let lanes = (1u32 << (4 * groups)) - 1;
-        if !finite || neg.iter().any(|&m| m != 0 && m != lanes) {
-            return None;
-        }
-        let across = |v: [Vec4; 3], of: fn(Vec4) -> f32| Vec3A::new(of(v[0]), of(v[1]), of(v[2]));
-        f.inv_lo = across(inv_lo, Vec4::min_element);
-        f.inv_hi = across(inv_hi, Vec4::max_element);
-        f.o_lo = across(o_lo, Vec4::min_element);
-        f.o_hi = across(o_hi, Vec4::max_element);
+        f.inv = std::array::from_fn(|g| lane_group(&inv[..rays.len()], g));
         Some(f)
     }
 
@@ -212,10 +191,18 @@ impl Bvh {
         // copied up front.
         let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
-        // Each ray's inverse direction, and widened for the exit planes as a single ray's
-        // (`Slabs4`).
+        // Each ray's inverse direction, widened for the exit planes as a single ray's
+        // (`Slabs4`), and, when they differ, its origin, four rays to a lane group (spare
+        // lanes repeat the last ray and are never active).
         let lanes = &frame.inv;
         let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
+        let origins: [[Vec4; 3]; GROUPS] = if SPREAD {
+            let o: [Vec3A; PACKET_RAYS] =
+                std::array::from_fn(|i| rays.get(i).map_or(Vec3A::ZERO, |r| r.o.into()));
+            std::array::from_fn(|g| lane_group(&o[..n], g))
+        } else {
+            [[Vec4::ZERO; 3]; GROUPS]
+        };
         let all: u16 = if n == PACKET_RAYS {
             u16::MAX
         } else {
@@ -325,7 +312,7 @@ impl Bvh {
                                 continue;
                             }
                             // The single-ray test (`Slabs4`), four rays to a lane.
-                            let o = if SPREAD { &frame.o[g] } else { &o_lo4 };
+                            let o = if SPREAD { &origins[g] } else { &o_lo4 };
                             let t = Vec4::from_slice(&ray_t[4 * g..4 * g + 4]) * WIDEN;
                             let (_, m) = slab4(bn, bf, o, inv, inv_far, t);
                             inside |= (m as u16) << (4 * g);
@@ -355,6 +342,14 @@ impl Bvh {
 
 /// Lane groups of four rays in a packet.
 const GROUPS: usize = PACKET_RAYS / 4;
+
+/// Lane group `g` of the vectors `v` (one per ray, not empty), transposed: lane `i` of
+/// axis `a` is component `a` of vector `4 g + i`, or of the last where there are fewer.
+#[inline(always)]
+fn lane_group(v: &[Vec3A], g: usize) -> [Vec4; 3] {
+    let v: [Vec3A; 4] = std::array::from_fn(|i| v[(4 * g + i).min(v.len() - 1)]);
+    [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
+}
 
 /// One entry of a [`PacketStack`]: a subtree, the distance at which the packet's interval
 /// enters it, and the mask of the packet's rays that may hit in it.
