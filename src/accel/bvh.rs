@@ -346,7 +346,7 @@ impl Slabs for Slabs8 {
 /// names their target features). Callers must check [`Kernel::is_supported`].
 macro_rules! simd_kernels {
     ($avx2:ident, $avx512:ident: [$($generics:tt)*]
-        $body:ident::<$($targs:ty),*>($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        $body:ident::<$($targs:tt),*>($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         unsafe fn $avx2<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {

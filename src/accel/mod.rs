@@ -8,6 +8,7 @@ pub mod brute;
 pub mod bvh;
 mod bvh_build;
 pub(crate) mod bvh_pages;
+mod lanes;
 pub mod offset;
 pub mod packet;
 pub mod patch;

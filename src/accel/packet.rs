@@ -147,12 +147,12 @@ impl Bvh {
             Kernel::Avx512 => unsafe {
                 self.packet_avx512::<ANY, SPREAD>(rays, frame, t_max, hits, counters)
             },
-            _ => self.packet_body::<ANY, SPREAD>(rays, frame, t_max, hits, counters),
+            _ => self.packet_body::<ANY, SPREAD, false>(rays, frame, t_max, hits, counters),
         }
     }
 
     simd_kernels!(packet_avx2, packet_avx512: [const ANY: bool, const SPREAD: bool]
-        packet_body::<ANY, SPREAD>(
+        packet_body::<ANY, SPREAD, true>(
         rays: &[Ray],
         frame: &Frame,
         t_max: [f32; PACKET_RAYS],
@@ -169,11 +169,14 @@ impl Bvh {
     /// directions; a leaf child that passes is then tested against each ray still active
     /// in the packet (pbrt's conservative slab test, four rays to a SIMD operation, each
     /// lane the single-ray test bit for bit), and only the rays that enter its box test
-    /// its triangles. A subtree carries the mask of the packet's rays that may still hit
-    /// in it. Counts one box test per child slot per node visit (the interval test), one
-    /// per ray per leaf box tested, and one triangle test per ray and triangle.
+    /// its triangles: with `PAIRS` (the AVX2 and AVX-512 kernels), two rays to one
+    /// 256-bit test of four triangles ([`triangle::intersect4x2`]), each ray's answers
+    /// those of its own four-lane test in the same order. A subtree carries the mask of
+    /// the packet's rays that may still hit in it. Counts one box test per child slot per
+    /// node visit (the interval test), one per ray per leaf box tested, and one triangle
+    /// test per ray and triangle.
     #[inline(always)]
-    fn packet_body<const ANY: bool, const SPREAD: bool>(
+    fn packet_body<const ANY: bool, const SPREAD: bool, const PAIRS: bool>(
         &self,
         rays: &[Ray],
         frame: &Frame,
@@ -238,28 +241,55 @@ impl Bvh {
                 tri_tests += (count as u32 * active.count_ones()) as u64;
                 let mut m = active;
                 while m != 0 {
+                    // The active rays two at a time (one 256-bit test of a pair where
+                    // `PAIRS`), the last alone.
                     let r = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    if made & (1 << r) == 0 {
-                        pre[r].write(RayPre4::new(&RayPre::new(&rays[r])));
-                        made |= 1 << r;
+                    let pair = PAIRS && m != 0;
+                    let q = if pair { m.trailing_zeros() as usize } else { r };
+                    m &= if pair { m - 1 } else { m };
+                    for ray in [r, q] {
+                        if made & (1 << ray) == 0 {
+                            pre[ray].write(RayPre4::new(&RayPre::new(&rays[ray])));
+                            made |= 1 << ray;
+                        }
                     }
                     // SAFETY: written just above or at an earlier leaf (`made`).
-                    let pre = unsafe { pre[r].assume_init_ref() };
+                    let (pre_r, pre_q) =
+                        unsafe { (pre[r].assume_init_ref(), pre[q].assume_init_ref()) };
+                    // The rays of `[r, q]` whose search in this leaf is over (occluded).
+                    let mut done = 0u16;
+                    let searching = 1 + pair as usize;
                     for i in packets.clone() {
-                        if let Some((lane, t, b)) =
-                            triangle::intersect4(pre, &self.tris[i], ray_t[r])
-                        {
+                        let tri4 = &self.tris[i];
+                        let found = match pair {
+                            #[cfg(target_arch = "x86_64")]
+                            // SAFETY: `PAIRS` only in the AVX2 and AVX-512 kernels.
+                            true => unsafe {
+                                triangle::intersect4x2(pre_r, pre_q, tri4, [ray_t[r], ray_t[q]])
+                            },
+                            _ => [triangle::intersect4(pre_r, tri4, ray_t[r]), None],
+                        };
+                        for k in 0..searching {
+                            let ray = [r, q][k];
+                            let Some((lane, t, b)) = found[k] else {
+                                continue;
+                            };
                             let tri = self.ids[i][lane];
-                            if super::bvh::replaces(t, tri, ray_t[r], ray_tri[r]) {
-                                ray_t[r] = t;
-                                ray_tri[r] = tri;
-                                hits[r] = Some(Hit { t, tri, b });
+                            if done & (1 << k) == 0
+                                && super::bvh::replaces(t, tri, ray_t[ray], ray_tri[ray])
+                            {
+                                ray_t[ray] = t;
+                                ray_tri[ray] = tri;
+                                hits[ray] = Some(Hit { t, tri, b });
                                 if ANY {
-                                    live &= !(1 << r);
-                                    break;
+                                    live &= !(1 << ray);
+                                    done |= 1 << k;
                                 }
                             }
+                        }
+                        if ANY && done.count_ones() as usize == searching {
+                            break;
                         }
                     }
                 }

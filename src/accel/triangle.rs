@@ -7,6 +7,7 @@
 
 use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 
+use super::lanes::Lanes;
 use super::Ray;
 use crate::geometry::gamma;
 
@@ -254,93 +255,178 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
 /// and barycentrics.
 #[inline(always)]
 pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3)> {
-    let mut x = [Vec4::ZERO; 3];
-    let mut y = [Vec4::ZERO; 3];
-    let mut z = [Vec4::ZERO; 3];
     let [kx, ky, kz] = r.off;
-    let (px, py, pz) = (axis_at(p, kx), axis_at(p, ky), axis_at(p, kz));
+    let p = [*axis_at(p, kx), *axis_at(p, ky), *axis_at(p, kz)];
+    let h = watertight(&r.o, &r.s, &p, Vec4::splat(t_max))?;
+    h.nearest(0)
+}
+
+/// [`intersect4`] for two rays at once, `a` in the lower four of eight lanes and `b` in the
+/// upper, each lane bit for bit its ray's four-lane answer: where a packet's rays share a
+/// leaf, one 256-bit test does the work of two 128-bit ones. Rays of different
+/// permutations are tested one by one.
+///
+/// # Safety
+/// The CPU must have AVX2; only for code compiled with it (the AVX2 and AVX-512 kernels).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn intersect4x2(
+    a: &RayPre4,
+    b: &RayPre4,
+    p: &Tri4,
+    t_max: [f32; 2],
+) -> [Option<(usize, f32, Vec3)>; 2] {
+    use super::lanes::Lanes8;
+    if a.off != b.off {
+        return [intersect4(a, p, t_max[0]), intersect4(b, p, t_max[1])];
+    }
+    // No closures and no `array::map` here or in `watertight`: neither is compiled for
+    // AVX2, so its 256-bit operations would be calls.
+    let [kx, ky, kz] = a.off;
+    let p = [
+        Lanes8::both(axis_at(p, kx)),
+        Lanes8::both(axis_at(p, ky)),
+        Lanes8::both(axis_at(p, kz)),
+    ];
+    let o = Lanes8::pairs(&a.o, &b.o);
+    let s = Lanes8::pairs(&a.s, &b.s);
+    let t_max = Lanes8::halves(Vec4::splat(t_max[0]), Vec4::splat(t_max[1]));
+    match watertight(&o, &s, &p, t_max) {
+        Some(h) => [h.nearest(0), h.nearest(4)],
+        None => [None, None],
+    }
+}
+
+/// The lanes a [`watertight`] test hit, with what the nearest needs.
+struct LaneHits<L: Lanes> {
+    /// Bit `i` set where lane `i` hit.
+    hits: u32,
+    t: L::Array,
+    e: [L::Array; 3],
+    inv_det: L::Array,
+}
+
+impl<L: Lanes> LaneHits<L> {
+    /// The nearest hit among lanes `first..first + 4` (one ray's four triangles), the
+    /// lowest lane on a tie: its lane (counted from `first`), `t` and barycentrics.
+    #[inline(always)]
+    fn nearest(&self, first: usize) -> Option<(usize, f32, Vec3)> {
+        let mut hits = (self.hits >> first) & 15;
+        if hits == 0 {
+            return None;
+        }
+        let t = &self.t.as_ref()[first..first + 4];
+        let mut best = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        while hits != 0 {
+            let i = hits.trailing_zeros() as usize;
+            hits &= hits - 1;
+            if t[i] < t[best] {
+                best = i;
+            }
+        }
+        let lane = first + best;
+        let inv = self.inv_det.as_ref()[lane];
+        let e = |k: usize| self.e[k].as_ref()[lane] * inv;
+        Some((best, t[best], Vec3::new(e(0), e(1), e(2))))
+    }
+}
+
+/// The watertight test in lanes, each lane one ray (origin `o` and shear `s`, permuted)
+/// against one triangle (`p[axis][corner]`, permuted alike) with its own `t_max`: the
+/// operations of [`intersect_soa`] in its order. `None` when no lane hits.
+#[inline(always)]
+fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Option<LaneHits<L>> {
+    let all = (1u32 << L::LANES) - 1;
+    let zero4 = L::splat(0.0);
+    let mut x = [zero4; 3];
+    let mut y = [zero4; 3];
+    let mut z = [zero4; 3];
+    let [px, py, pz] = p;
     for k in 0..3 {
-        let (qx, qy, qz) = (px[k] - r.o[0], py[k] - r.o[1], pz[k] - r.o[2]);
-        x[k] = qx + r.s[0] * qz;
-        y[k] = qy + r.s[1] * qz;
-        z[k] = r.s[2] * qz;
+        let (qx, qy, qz) = (px[k] - o[0], py[k] - o[1], pz[k] - o[2]);
+        x[k] = qx + s[0] * qz;
+        y[k] = qy + s[1] * qz;
+        z[k] = s[2] * qz;
     }
     let mut e = [
         x[1] * y[2] - y[1] * x[2],
         x[2] * y[0] - y[2] * x[0],
         x[0] * y[1] - y[0] * x[1],
     ];
-    let signs = |e: &[Vec4; 3]| {
-        let neg = e[0].cmplt(Vec4::ZERO) | e[1].cmplt(Vec4::ZERO) | e[2].cmplt(Vec4::ZERO);
-        let pos = e[0].cmpgt(Vec4::ZERO) | e[1].cmpgt(Vec4::ZERO) | e[2].cmpgt(Vec4::ZERO);
-        (neg & pos).bitmask()
-    };
-    let zero = (e[0].cmpeq(Vec4::ZERO) | e[1].cmpeq(Vec4::ZERO) | e[2].cmpeq(Vec4::ZERO)).bitmask();
-    if zero == 0 && signs(&e) == 15 {
+    let zero = L::bitmask(e[0].cmpeq(zero4) | e[1].cmpeq(zero4) | e[2].cmpeq(zero4));
+    if zero == 0 && signs(&e) == all {
         // Every lane has edges of both signs and no zero to reconsider: the common miss.
         return None;
     }
     if zero != 0 {
         // Exact zeros may be rounding: decide those lanes in f64, as the one-triangle test.
-        let mut ea = e.map(|v| v.to_array());
-        let (xa, ya) = (x.map(|v| v.to_array()), y.map(|v| v.to_array()));
+        let mut ea = to_arrays(&e);
+        let (xa, ya) = (to_arrays(&x), to_arrays(&y));
         let mut m = zero;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
-            let xd = [xa[0][i], xa[1][i], xa[2][i]].map(f64::from);
-            let yd = [ya[0][i], ya[1][i], ya[2][i]].map(f64::from);
-            ea[0][i] = (xd[1] * yd[2] - yd[1] * xd[2]) as f32;
-            ea[1][i] = (xd[2] * yd[0] - yd[2] * xd[0]) as f32;
-            ea[2][i] = (xd[0] * yd[1] - yd[0] * xd[1]) as f32;
+            let xd = [xa[0].as_ref()[i], xa[1].as_ref()[i], xa[2].as_ref()[i]].map(f64::from);
+            let yd = [ya[0].as_ref()[i], ya[1].as_ref()[i], ya[2].as_ref()[i]].map(f64::from);
+            ea[0].as_mut()[i] = (xd[1] * yd[2] - yd[1] * xd[2]) as f32;
+            ea[1].as_mut()[i] = (xd[2] * yd[0] - yd[2] * xd[0]) as f32;
+            ea[2].as_mut()[i] = (xd[0] * yd[1] - yd[0] * xd[1]) as f32;
         }
-        e = ea.map(Vec4::from_array);
+        let [e0, e1, e2] = ea;
+        e = [L::from_array(e0), L::from_array(e1), L::from_array(e2)];
     }
     let mut miss = signs(&e);
     let det = e[0] + e[1] + e[2];
-    miss |= det.cmpeq(Vec4::ZERO).bitmask();
+    miss |= L::bitmask(det.cmpeq(zero4));
     let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
-    let range = Vec4::splat(t_max * RANGE_WIDEN) * det;
-    let zero4 = Vec4::ZERO;
-    miss |= (det.cmplt(zero4) & (t_scaled.cmpge(zero4) | t_scaled.cmplt(range))).bitmask();
-    miss |= (det.cmpgt(zero4) & (t_scaled.cmple(zero4) | t_scaled.cmpgt(range))).bitmask();
-    if miss == 15 {
+    let range = (t_max * L::splat(RANGE_WIDEN)) * det;
+    miss |= L::bitmask(det.cmplt(zero4) & (t_scaled.cmpge(zero4) | t_scaled.cmplt(range)));
+    miss |= L::bitmask(det.cmpgt(zero4) & (t_scaled.cmple(zero4) | t_scaled.cmpgt(range)));
+    if miss == all {
         return None;
     }
-    let inv_det = Vec4::ONE / det;
+    let inv_det = L::splat(1.0) / det;
     let t = t_scaled * inv_det;
-    miss |= t.cmpgt(Vec4::splat(t_max)).bitmask();
+    miss |= L::bitmask(t.cmpgt(t_max));
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
     let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
     let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
     let max_y = y[0].abs().max(y[1].abs()).max(y[2].abs());
-    let g = |n: i32| Vec4::splat(gamma(n));
-    let delta_z = g(3) * max_z;
-    let delta_x = g(5) * (max_x + max_z);
-    let delta_y = g(5) * (max_y + max_z);
-    let delta_e = Vec4::splat(2.0) * (g(2) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let (g2, g3, g5) = (L::splat(gamma(2)), L::splat(gamma(3)), L::splat(gamma(5)));
+    let delta_z = g3 * max_z;
+    let delta_x = g5 * (max_x + max_z);
+    let delta_y = g5 * (max_y + max_z);
+    let delta_e = L::splat(2.0) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
     let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
-    let delta_t = Vec4::splat(3.0)
-        * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e)
-        * inv_det.abs();
-    miss |= t.cmple(delta_t).bitmask();
-    let mut hits = !miss & 15;
+    let delta_t =
+        L::splat(3.0) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e) * inv_det.abs();
+    miss |= L::bitmask(t.cmple(delta_t));
+    let hits = !miss & all;
     if hits == 0 {
         return None;
     }
-    let ta = t.to_array();
-    let mut best = hits.trailing_zeros() as usize;
-    hits &= hits - 1;
-    while hits != 0 {
-        let i = hits.trailing_zeros() as usize;
-        hits &= hits - 1;
-        if ta[i] < ta[best] {
-            best = i;
-        }
-    }
-    let inv = inv_det.to_array()[best];
-    let b = Vec3::new(e[0][best] * inv, e[1][best] * inv, e[2][best] * inv);
-    Some((best, ta[best], b))
+    Some(LaneHits {
+        hits,
+        t: t.to_array(),
+        e: to_arrays(&e),
+        inv_det: inv_det.to_array(),
+    })
+}
+
+/// The lanes where edge functions `e` have both signs (a miss).
+#[inline(always)]
+fn signs<L: Lanes>(e: &[L; 3]) -> u32 {
+    let zero = L::splat(0.0);
+    let neg = e[0].cmplt(zero) | e[1].cmplt(zero) | e[2].cmplt(zero);
+    let pos = e[0].cmpgt(zero) | e[1].cmpgt(zero) | e[2].cmpgt(zero);
+    L::bitmask(neg & pos)
+}
+
+/// Three vectors of lanes as arrays.
+#[inline(always)]
+fn to_arrays<L: Lanes>(v: &[L; 3]) -> [L::Array; 3] {
+    [v[0].to_array(), v[1].to_array(), v[2].to_array()]
 }
 
 #[cfg(test)]
@@ -463,5 +549,66 @@ mod tests {
             }
         }
         assert!(hits > cases / 10, "{hits} hits of {cases}");
+    }
+
+    /// The two-ray test answers for each ray exactly as its four-lane test, on rays of
+    /// one permutation (one 256-bit test) and of two (one by one), through shared
+    /// vertices and edges (exact zeros, decided in f64 lane by lane) and with ranges that
+    /// differ between the rays.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn two_rays_answer_bit_for_bit_as_each_alone() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn pair(
+            a: &RayPre4,
+            b: &RayPre4,
+            p: &Tri4,
+            t: [f32; 2],
+        ) -> [Option<(usize, f32, Vec3)>; 2] {
+            // SAFETY: called only where the CPU has AVX2 (below).
+            unsafe { intersect4x2(a, b, p, t) }
+        }
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = SplitMix64(5);
+        let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+        let (mut hits, mut shared, mut cases) = (0, 0, 0);
+        for _ in 0..4000 {
+            let c = v();
+            let ring = [v(), v(), v(), v(), v()];
+            let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            if tris.iter().any(is_degenerate) {
+                continue;
+            }
+            let packet = Tri4::new(&tris);
+            let o = v() * 3.0;
+            let targets = [
+                c,
+                (c + ring[1]) * 0.5,
+                v(),
+                (ring[2] + ring[3]) * 0.5 + v() * 0.01,
+            ];
+            let rays: Vec<RayPre4> = targets
+                .iter()
+                .filter(|&&t| t != o)
+                .map(|&t| RayPre4::new(&RayPre::new(&Ray { o, d: t - o })))
+                .collect();
+            for (a, b) in rays.iter().flat_map(|a| rays.iter().map(move |b| (a, b))) {
+                shared += (a.off == b.off && !std::ptr::eq(a, b)) as usize;
+                for t in [[f32::INFINITY; 2], [1.0, f32::INFINITY], [0.5, 2.0]] {
+                    cases += 1;
+                    let alone = [intersect4(a, &packet, t[0]), intersect4(b, &packet, t[1])];
+                    // SAFETY: AVX2 was detected above.
+                    let two = unsafe { pair(a, b, &packet, t) };
+                    assert_eq!(two, alone, "{tris:?} t_max {t:?}");
+                    hits += alone.iter().flatten().count();
+                }
+            }
+        }
+        assert!(
+            hits > cases / 5 && shared > cases / 6,
+            "{hits} hits, {shared} shared of {cases}"
+        );
     }
 }
