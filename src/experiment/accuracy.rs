@@ -29,7 +29,15 @@ impl AnalyticSurface {
 }
 
 impl Surface for AnalyticSurface {
-    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+    /// The hit is on the true surface: its shadow rays start there, whatever `terminator`
+    /// asks.
+    fn intersect(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        _terminator: bool,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
         c.triangle_tests += 1;
         let (t, n) = self.hit(ray, t_max)?;
         let p64 = ray.o.as_dvec3() + ray.d.as_dvec3() * t;
@@ -47,16 +55,13 @@ impl Surface for AnalyticSurface {
             b: Vec3::ZERO,
             face: 0,
             material: 0,
+            shadow_from: p,
         })
     }
 
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
         c.triangle_tests += 1;
         self.hit(ray, t_max).is_some()
-    }
-
-    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
-        hit.p
     }
 }
 

@@ -31,14 +31,24 @@ pub struct RayCounts {
 pub struct Integrator<'a, S> {
     pub surface: &'a S,
     pub scene: &'a Scene,
+    /// Shadow rays start at the surface's terminator points (Hanika's fix): the fix is on
+    /// and the scene traces shadow rays, so its hits carry those points.
     pub shadow_terminator: bool,
 }
 
 impl<S: Surface> Integrator<'_, S> {
-    /// The closest hit of the mesh or the ground plane, with its material.
+    /// The closest hit of the mesh or the ground plane, with its material; the
+    /// terminator point made with it if `SHADOWS` (its shadow rays will need it).
     #[inline]
-    pub fn closest(&self, ray: &Ray, n: &mut RayCounts) -> Option<(SurfaceHit, Material)> {
-        let hit = self.surface.intersect(ray, f32::INFINITY, &mut n.accel);
+    pub fn closest<const SHADOWS: bool>(
+        &self,
+        ray: &Ray,
+        n: &mut RayCounts,
+    ) -> Option<(SurfaceHit, Material)> {
+        let terminator = SHADOWS && self.shadow_terminator;
+        let hit = self
+            .surface
+            .intersect(ray, f32::INFINITY, terminator, &mut n.accel);
         self.with_ground(ray, hit)
     }
 
@@ -53,8 +63,13 @@ impl<S: Surface> Integrator<'_, S> {
     ) {
         let mut found = [None; crate::accel::packet::PACKET_RAYS];
         let found = &mut found[..rays.len()];
-        self.surface
-            .intersect_packet(rays, f32::INFINITY, found, &mut n.accel);
+        self.surface.intersect_packet(
+            rays,
+            f32::INFINITY,
+            self.shadow_terminator,
+            found,
+            &mut n.accel,
+        );
         for ((ray, hit), h) in rays.iter().zip(hits).zip(found) {
             *hit = self.with_ground(ray, *h);
         }
@@ -79,6 +94,7 @@ impl<S: Surface> Integrator<'_, S> {
                     b: Vec3::ZERO,
                     face: GROUND_FACE,
                     material: 0,
+                    shadow_from: p,
                 };
                 return Some((ground, g.material));
             }
@@ -97,7 +113,7 @@ impl<S: Surface> Integrator<'_, S> {
         depth: u32,
         n: &mut RayCounts,
     ) -> (Vec3, u32) {
-        let hit = self.closest(ray, n);
+        let hit = self.closest::<SHADOWS>(ray, n);
         self.trace_hit::<SHADOWS, SPECULAR, REFLECT>(ray, hit, depth, n)
     }
 
@@ -136,14 +152,12 @@ impl<S: Surface> Integrator<'_, S> {
         let f = Facing::of(ray, hit);
         // Equation 1: ambient.
         let mut colour = self.scene.ambient * m.ka;
-        // Where shadow rays start, computed at the first light that needs a shadow ray.
-        let mut shadow_from = None;
         for light in &self.scene.lights {
             let Some(to) = Towards::light(hit, &f, light) else {
                 continue;
             };
             if SHADOWS && light.casts_shadows {
-                let (shadow, t_max) = self.shadow_ray(hit, &f, light, &mut shadow_from);
+                let (shadow, t_max) = self.shadow_ray(hit, &f, light);
                 n.shadow += 1;
                 let occluded = match on_surface(hit) {
                     Some(from) => self
@@ -196,7 +210,6 @@ impl<S: Surface> Integrator<'_, S> {
                 }
             };
         }
-        let mut shadow_from = [None; PACKET_RAYS];
         for light in &self.scene.lights {
             let mut to = [None; PACKET_RAYS];
             // The shadow rays toward this light, and the pixel of each.
@@ -207,7 +220,7 @@ impl<S: Surface> Integrator<'_, S> {
                 };
                 to[i] = Towards::light(h, f, light);
                 if SHADOWS && light.casts_shadows && to[i].is_some() {
-                    let (ray, t_max) = self.shadow_ray(h, f, light, &mut shadow_from[i]);
+                    let (ray, t_max) = self.shadow_ray(h, f, light);
                     batch.push(i, on_surface(h), ray, t_max);
                 }
             }
@@ -234,23 +247,10 @@ impl<S: Surface> Integrator<'_, S> {
         }
     }
 
-    /// The shadow ray from `hit` toward `light` and its `t_max`; `shadow_from` caches
-    /// where the hit's shadow rays start, found at its first light that needs one.
+    /// The shadow ray from `hit` toward `light` and its `t_max`.
     #[inline(always)]
-    fn shadow_ray(
-        &self,
-        hit: &SurfaceHit,
-        f: &Facing,
-        light: &Light,
-        shadow_from: &mut Option<Vec3>,
-    ) -> (Ray, f32) {
-        let shadow_from = *shadow_from.get_or_insert_with(|| {
-            if self.shadow_terminator && hit.face != GROUND_FACE {
-                self.surface.shadow_point(hit, f.back_facing)
-            } else {
-                hit.p
-            }
-        });
+    fn shadow_ray(&self, hit: &SurfaceHit, f: &Facing, light: &Light) -> (Ray, f32) {
+        let shadow_from = hit.shadow_from;
         let o = offset_ray_origin(shadow_from, hit.p_error, f.ng, light.position - shadow_from);
         let to = light.position - o;
         let dist = to.length();
@@ -301,12 +301,18 @@ impl<S: Surface> Integrator<'_, S> {
                 d,
             };
             n.reflection += 1;
+            let terminator = SHADOWS && self.shadow_terminator;
             let found = match on_surface(hit) {
-                Some(from) => {
-                    self.surface
-                        .intersect_from(from, &mirror, f32::INFINITY, &mut n.accel)
-                }
-                None => self.surface.intersect(&mirror, f32::INFINITY, &mut n.accel),
+                Some(from) => self.surface.intersect_from(
+                    from,
+                    &mirror,
+                    f32::INFINITY,
+                    terminator,
+                    &mut n.accel,
+                ),
+                None => self
+                    .surface
+                    .intersect(&mirror, f32::INFINITY, terminator, &mut n.accel),
             };
             let seen_hit = self.with_ground(&mirror, found);
             let (seen, _) =
@@ -329,8 +335,6 @@ pub(super) struct Facing {
     v: Vec3,
     pub(super) ng: Vec3,
     pub(super) ns: Vec3,
-    /// The viewer sees the side opposite the winding.
-    back_facing: bool,
 }
 
 impl Facing {
@@ -344,12 +348,7 @@ impl Facing {
         } else {
             hit.ns
         };
-        Facing {
-            v,
-            ng,
-            ns,
-            back_facing,
-        }
+        Facing { v, ng, ns }
     }
 }
 
@@ -438,7 +437,13 @@ mod tests {
     }
 
     impl Surface for Mirrors {
-        fn intersect(&self, ray: &Ray, t_max: f32, _: &mut Counters) -> Option<SurfaceHit> {
+        fn intersect(
+            &self,
+            ray: &Ray,
+            t_max: f32,
+            _: bool,
+            _: &mut Counters,
+        ) -> Option<SurfaceHit> {
             let planes: &[(f32, f32)] = if self.two {
                 &[(0.0, 1.0), (2.0, -1.0)]
             } else {
@@ -452,6 +457,7 @@ mod tests {
                 .map(|(t, nz)| SurfaceHit {
                     t,
                     p: ray.o + ray.d * t,
+                    shadow_from: ray.o + ray.d * t,
                     p_error: Vec3::splat(1e-6),
                     ng: Vec3::new(0.0, 0.0, nz),
                     ns: Vec3::new(0.0, 0.0, nz),
@@ -462,10 +468,7 @@ mod tests {
                 })
         }
         fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool {
-            self.intersect(ray, t_max, c).is_some()
-        }
-        fn shadow_point(&self, hit: &SurfaceHit, _: bool) -> Vec3 {
-            hit.p
+            self.intersect(ray, t_max, false, c).is_some()
         }
     }
 

@@ -178,7 +178,7 @@ pub fn render<S: Surface>(
     let integrator = Integrator {
         surface,
         scene,
-        shadow_terminator: fx.shadow_terminator,
+        shadow_terminator: fx.shadow_terminator && fx.shadows,
     };
     // Pixels are written straight into the frame, a band of TILE rows per task, so the
     // image is held once: the memory tables then measure the methods, not a copy of it.
@@ -317,7 +317,7 @@ pub fn render_gbuffer<S: Surface>(
     let integrator = Integrator {
         surface,
         scene,
-        shadow_terminator: fx.shadow_terminator,
+        shadow_terminator: fx.shadow_terminator && fx.shadows,
     };
     let mut g = GBuffer::new(scene.width, scene.height, scene.background);
     let band = (scene.width * TILE) as usize;

@@ -29,11 +29,28 @@ pub struct SurfaceHit {
     /// Polygon id for the face-id pass and masks.
     pub face: u32,
     pub material: u32,
+    /// Where shadow rays from the hit start, before the offset off the surface: the
+    /// terminator point where the query asked for it (`terminator`), else `p`. Made with
+    /// the hit, where its triangle's corners and normals are at hand for the shading
+    /// normal already, rather than read again when the first shadow ray is spawned.
+    pub shadow_from: Vec3,
 }
 
 /// A traceable, shadeable surface.
+///
+/// The closest-hit queries take `terminator`: the hit's shadow rays will start where the
+/// surface the shading normals imply lies ([`SurfaceHit::shadow_from`], Hanika's
+/// shadow-terminator point; `back_facing` there when the ray sees the side opposite the
+/// winding), else at the hit point. Only a scene that traces shadow rays with the fix on
+/// asks for it, so a hit that spawns none does not pay for it.
 pub trait Surface: Sync {
-    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit>;
+    fn intersect(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        terminator: bool,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit>;
     fn occluded(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> bool;
     /// [`Surface::intersect`] of a ray spawned at `from`, a hit on this surface (a mirror
     /// ray): the same answer, which a surface may find faster knowing where the ray starts.
@@ -42,10 +59,11 @@ pub trait Surface: Sync {
         from: &SurfaceHit,
         ray: &Ray,
         t_max: f32,
+        terminator: bool,
         c: &mut Counters,
     ) -> Option<SurfaceHit> {
         let _ = from;
-        self.intersect(ray, t_max, c)
+        self.intersect(ray, t_max, terminator, c)
     }
     /// [`Surface::occluded`] of a ray spawned at `from`, a hit on this surface (a shadow
     /// ray), as [`Surface::intersect_from`].
@@ -53,9 +71,6 @@ pub trait Surface: Sync {
         let _ = from;
         self.occluded(ray, t_max, c)
     }
-    /// Where shadow rays from `hit` start (before the offset off the surface);
-    /// `back_facing` when the viewer sees the side opposite the winding.
-    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3;
     /// [`Surface::intersect`] of each of `rays` (at most [`PACKET_RAYS`], a tile of primary
     /// rays) into `hits`, with the same answers bit for bit; one by one unless the surface
     /// traces packets.
@@ -63,11 +78,12 @@ pub trait Surface: Sync {
         &self,
         rays: &[Ray],
         t_max: f32,
+        terminator: bool,
         hits: &mut [Option<SurfaceHit>],
         c: &mut Counters,
     ) {
         for (ray, hit) in rays.iter().zip(hits) {
-            *hit = self.intersect(ray, t_max, c);
+            *hit = self.intersect(ray, t_max, terminator, c);
         }
     }
     /// Whether each of `rays` (at most [`PACKET_RAYS`], the shadow rays of a tile toward
@@ -100,9 +116,10 @@ pub struct MeshSurface<'a, A, F> {
 }
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
-    /// The shading-ready form of the triangle hit `h`.
+    /// The shading-ready form of the triangle hit `h` along `ray`, with its terminator
+    /// point if `terminator`.
     #[inline]
-    fn surface_hit(&self, h: Hit) -> SurfaceHit {
+    fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
         let corners = self.mesh.corners(h.tri);
         let (p, p_error) = hit_point(&corners, h.b);
         let ng = triangle_normal(corners[0], corners[1], corners[2])
@@ -112,25 +129,40 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             b: h.b,
             p,
         };
+        let ns = self.field.shading_normal(self.mesh, &sp);
+        let shadow_from = if terminator {
+            // As `Facing::of` decides it, to the bit.
+            let back_facing = ng.dot(-ray.d) < 0.0;
+            self.field.shadow_point(self.mesh, &sp, back_facing)
+        } else {
+            p
+        };
         SurfaceHit {
             t: h.t,
             p,
             p_error,
             ng,
-            ns: self.field.shading_normal(self.mesh, &sp),
+            ns,
             tri: h.tri,
             b: h.b,
             face: self.mesh.tri_face[h.tri as usize],
             material: self.mesh.material(h.tri),
+            shadow_from,
         }
     }
 }
 
 impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
     #[inline]
-    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+    fn intersect(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        terminator: bool,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
         let h = self.accel.intersect(ray, t_max, c)?;
-        Some(self.surface_hit(h))
+        Some(self.surface_hit(h, ray, terminator))
     }
 
     #[inline]
@@ -138,14 +170,15 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
         &self,
         rays: &[Ray],
         t_max: f32,
+        terminator: bool,
         hits: &mut [Option<SurfaceHit>],
         c: &mut Counters,
     ) {
         let mut found = [None; PACKET_RAYS];
         let found = &mut found[..rays.len()];
         self.accel.intersect_packet(rays, t_max, found, c);
-        for (hit, h) in hits.iter_mut().zip(found) {
-            *hit = h.map(|h| self.surface_hit(h));
+        for ((hit, h), ray) in hits.iter_mut().zip(found).zip(rays) {
+            *hit = h.map(|h| self.surface_hit(h, ray, terminator));
         }
     }
 
@@ -167,16 +200,6 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
     ) {
         self.accel.occluded_packet(rays, t_max, occluded, c)
     }
-
-    #[inline]
-    fn shadow_point(&self, hit: &SurfaceHit, back_facing: bool) -> Vec3 {
-        let sp = SurfacePoint {
-            tri: hit.tri,
-            b: hit.b,
-            p: hit.p,
-        };
-        self.field.shadow_point(self.mesh, &sp, back_facing)
-    }
 }
 
 /// The curved patches of `lagrange-surface`, traced as patches (not as their triangles).
@@ -186,9 +209,17 @@ pub struct PatchSurface<'a> {
     pub field: &'a LagrangeSurfaceField,
 }
 
+/// The patches' hits are on the curved surface already: their shadow rays start at the
+/// hit, whatever `terminator` asks.
 impl Surface for PatchSurface<'_> {
     #[inline]
-    fn intersect(&self, ray: &Ray, t_max: f32, c: &mut Counters) -> Option<SurfaceHit> {
+    fn intersect(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        _terminator: bool,
+        c: &mut Counters,
+    ) -> Option<SurfaceHit> {
         self.intersect_skipping(ray, t_max, None, c)
     }
 
@@ -207,6 +238,7 @@ impl Surface for PatchSurface<'_> {
         from: &SurfaceHit,
         ray: &Ray,
         t_max: f32,
+        _terminator: bool,
         c: &mut Counters,
     ) -> Option<SurfaceHit> {
         self.intersect_skipping(ray, t_max, self.leaving(from, ray), c)
@@ -218,12 +250,6 @@ impl Surface for PatchSurface<'_> {
         let skip = self.leaving(from, ray);
         self.accel
             .occluded(&self.field.patches, ray, t_max, skip, c)
-    }
-
-    /// The hit itself: it is on the curved surface already.
-    #[inline]
-    fn shadow_point(&self, hit: &SurfaceHit, _back_facing: bool) -> Vec3 {
-        hit.p
     }
 }
 
@@ -264,6 +290,7 @@ impl PatchSurface<'_> {
             b: h.b,
             face: self.mesh.tri_face[h.patch as usize],
             material: self.mesh.material(h.patch),
+            shadow_from: sp.p,
         })
     }
 }
