@@ -35,7 +35,7 @@
 
 use glam::{Mat4, Vec3, Vec3A, Vec3Swizzles, Vec4};
 
-use super::phong::{normalize_or_else, shadow_point_a, shadow_point_from, PhongField};
+use super::phong::{normalize_or_else, shadow_point_a, wide_corners, PhongField};
 use super::{ShadingField, SurfacePoint, TriMesh};
 use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::topology::EdgeMap;
@@ -232,6 +232,22 @@ impl LagrangeQuadraticField {
         let [a, b, c] = mesh.tris[tri as usize];
         let n = &self.phong.vertex_normals[..mesh.positions.len()];
         [n[a as usize], n[b as usize], n[c as usize]]
+    }
+
+    /// [`Self::corner_normals`] in SIMD registers' layout, each one 16-byte load where
+    /// none cancelled and no corner is the last vertex ([`wide_corners`]; the fourth lanes
+    /// hold the next normals' first components, which the P2 sum and its normalisation
+    /// never move into the first three). The terminator point made with the hit reads the
+    /// normals by the same loads, so the two share them and their checks.
+    #[inline(always)]
+    fn corner_normals_a(&self, mesh: &TriMesh, tri: u32) -> [Vec3A; 3] {
+        if !self.cancelled {
+            let n = &self.phong.vertex_normals[..mesh.positions.len()];
+            if let Some(n) = wide_corners(n, mesh.tris[tri as usize]) {
+                return n;
+            }
+        }
+        self.corner_normals(mesh, tri).map(Vec3A::from)
     }
 }
 
@@ -469,7 +485,7 @@ fn mid_edge_normal(
 impl ShadingField for LagrangeQuadraticField {
     #[inline(always)]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
-        let n = self.corner_normals(mesh, hit.tri).map(Vec3A::from);
+        let n = self.corner_normals_a(mesh, hit.tri);
         // One mid-edge record a triangle: through a slice as long as the triangles, the
         // index's check is that of reading the triangle's corners.
         let m = raw3(&self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize]);
@@ -491,48 +507,8 @@ impl ShadingField for LagrangeQuadraticField {
                 return shadow_point_a(corners, hit, normals, back_facing);
             }
         }
-        self.shadow_point_rest(mesh, hit, back_facing)
-    }
-}
-
-impl LagrangeQuadraticField {
-    /// [`ShadingField::shadow_point`] where the corners cannot be read as whole lanes (a
-    /// corner at the last vertex, or a cancelled vertex normal): out of line and cold, so
-    /// the common path inlined into the integrator's shading loop stays short.
-    #[cold]
-    #[inline(never)]
-    fn shadow_point_rest(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
-        let [a, b, c] = mesh.tris[hit.tri as usize];
-        let p = &mesh.positions;
-        let corners = [p[a as usize], p[b as usize], p[c as usize]];
-        let normals = self.corner_normals(mesh, hit.tri);
-        shadow_point_from(corners, hit, normals, back_facing)
-    }
-}
-
-/// The entries of `v` at corners `t` in SIMD registers' layout, each read by one 16-byte
-/// load whose fourth lane is the next entry's first component, where every corner has a
-/// next entry; `None` where one is `v`'s last (or out of range). One load a corner where
-/// a 12-byte `Vec3` takes two and their packing; the three comparisons stand in for the
-/// bounds checks.
-#[inline(always)]
-fn wide_corners(v: &[Vec3], t: [u32; 3]) -> Option<[Vec3A; 3]> {
-    let below = v.len().saturating_sub(1);
-    let [a, b, c] = t.map(|i| i as usize);
-    if !(a < below && b < below && c < below) {
-        return None;
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        let f = v.as_ptr().cast::<f32>();
-        // SAFETY: an index below `v.len() - 1` has the 16 bytes from its entry inside `v`
-        // (its own 12 and the first 4 of the next entry).
-        let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
-        Some([load(a).into(), load(b).into(), load(c).into()])
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        Some([v[a].into(), v[b].into(), v[c].into()])
+        // Where some vertex normal cancelled, the corner normals are phong's.
+        self.phong.shadow_point_rest(mesh, hit, back_facing)
     }
 }
 
@@ -540,7 +516,7 @@ fn wide_corners(v: &[Vec3], t: [u32; 3]) -> Option<[Vec3A; 3]> {
 mod tests {
     use super::*;
     use crate::mesh::primitives;
-    use crate::smoothing::phong::terminator_point;
+    use crate::smoothing::phong::{shadow_point_from, terminator_point};
     use crate::smoothing::prepare;
     use crate::smoothing::Field;
 
@@ -616,25 +592,34 @@ mod tests {
     }
 
     #[test]
-    fn shadow_points_from_whole_lanes_are_the_scalar_ones() {
-        // Every triangle of closed meshes at random barycentrics, on both sides, against
-        // phong's terminator point over the same corners: the triangles at the last
-        // vertex take the scalar path, the others the lanes.
+    fn shadow_points_and_normals_from_whole_lanes_are_the_scalar_ones() {
+        // Every triangle of closed meshes and of a double-sided sheet (whose vertex
+        // normals all cancel) at random barycentrics, on both sides, lagrange-quadratic's
+        // and phong's terminator point against the scalar one over phong's corner normals,
+        // and lagrange-quadratic's shading normal against the one over those normals: the
+        // triangles at the last vertex and the sheet's take the scalar path, the others
+        // the lanes.
         let mut next = uniform(0xbb67_ae85_84ca_a73b);
         let mut lanes = 0;
+        let sheet = PolyMesh::from_faces(
+            "sheet",
+            vec![Vec3::ZERO, Vec3::X, Vec3::Z, Vec3::ONE],
+            &[vec![0, 1, 2], vec![0, 2, 1], vec![1, 3, 2], vec![1, 2, 3]],
+        );
         for mesh in [
             primitives::uv_sphere(12, 8, Vec3::ONE),
             primitives::torus(9, 7),
+            sheet,
         ] {
             let p = prepare_pn(&mesh);
             let Field::LagrangeQuadratic(f) = &p.field else {
                 panic!("wrong field")
             };
-            assert!(!f.cancelled);
+            assert_eq!(f.cancelled, mesh.name == "sheet");
             let tm = &p.mesh;
             for t in 0..tm.tris.len() as u32 {
                 let last = tm.tris[t as usize].contains(&(tm.positions.len() as u32 - 1));
-                lanes += usize::from(!last);
+                lanes += usize::from(!last && !f.cancelled);
                 for _ in 0..8 {
                     let w = Vec3::new(next(), next(), next()).abs();
                     let b = w / (w.x + w.y + w.z);
@@ -647,9 +632,26 @@ mod tests {
                     for back in [false, true] {
                         let n = f.phong.corner_normals(tm, t);
                         let want = shadow_point_from(c, &hit, n, back).to_array();
+                        let want = want.map(f32::to_bits);
                         let got = f.shadow_point(tm, &hit, back).to_array();
-                        assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{t} {b}");
+                        assert_eq!(got.map(f32::to_bits), want, "{} {t} {b}", mesh.name);
+                        let phong = f.phong.shadow_point(tm, &hit, back).to_array();
+                        assert_eq!(phong.map(f32::to_bits), want, "{} {t} {b}", mesh.name);
                     }
+                    // The shading normal from whole lanes, against the one from phong's
+                    // corner normals one by one.
+                    let n = f.phong.corner_normals(tm, t).map(Vec3A::from);
+                    let m = raw3(&f.mid_edge_normals[t as usize]);
+                    let want = normalize_or_else(p2_scaled(b.into(), n, m, 4.0 / Q_SCALE), || {
+                        tm.face_normal(t)
+                    });
+                    let got = f.shading_normal(tm, &hit);
+                    assert_eq!(
+                        got.to_array().map(f32::to_bits),
+                        want.to_array().map(f32::to_bits),
+                        "{} {t} {b}",
+                        mesh.name
+                    );
                 }
             }
         }

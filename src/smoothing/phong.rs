@@ -95,7 +95,7 @@ fn terminator_point_a(corners: [Vec3A; 3], normals: [Vec3A; 3], b: Vec3, p: Vec3
 
 /// [`ShadingField::shadow_point`] of a field whose curved surface is the one the corner
 /// normals `normals` of `hit`'s triangle (whose corner positions are `corners`) imply, as
-/// wound: phong's, and lagrange-quadratic's where it cannot load its corners as
+/// wound: phong's (and lagrange-quadratic's) where the corners cannot be loaded as
 /// [`shadow_point_a`] takes them.
 #[inline(always)]
 pub fn shadow_point_from(
@@ -133,6 +133,32 @@ pub fn shadow_point_a(
     terminator_point_a(corners, normals, hit.b, hit.p)
 }
 
+/// The entries of `v` at corners `t` in SIMD registers' layout, each read by one 16-byte
+/// load whose fourth lane is the next entry's first component, where every corner has a
+/// next entry; `None` where one is `v`'s last (or out of range). One load a corner where
+/// a 12-byte `Vec3` takes two and their packing; the three comparisons stand in for the
+/// bounds checks.
+#[inline(always)]
+pub fn wide_corners(v: &[Vec3], t: [u32; 3]) -> Option<[Vec3A; 3]> {
+    let below = v.len().saturating_sub(1);
+    let [a, b, c] = t.map(|i| i as usize);
+    if !(a < below && b < below && c < below) {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let f = v.as_ptr().cast::<f32>();
+        // SAFETY: an index below `v.len() - 1` has the 16 bytes from its entry inside `v`
+        // (its own 12 and the first 4 of the next entry).
+        let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
+        Some([load(a).into(), load(b).into(), load(c).into()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        Some([v[a].into(), v[b].into(), v[c].into()])
+    }
+}
+
 impl ShadingField for PhongField {
     #[inline]
     fn shading_normal(&self, mesh: &TriMesh, hit: &SurfacePoint) -> Vec3 {
@@ -143,8 +169,36 @@ impl ShadingField for PhongField {
         )
     }
 
-    #[inline]
+    /// The corners and vertex normals read as whole lanes where they can be (the normals
+    /// through a slice as long as the positions, so their checks are the positions'); a
+    /// cancelled vertex normal, whose face-normal fallback the lanes do not make, and a
+    /// corner at the last vertex take [`PhongField::shadow_point_rest`].
+    #[inline(always)]
     fn shadow_point(&self, mesh: &TriMesh, hit: &SurfacePoint, back_facing: bool) -> Vec3 {
+        let t = mesh.tris[hit.tri as usize];
+        let p = &mesh.positions;
+        let n = &self.vertex_normals[..p.len()];
+        if let (Some(corners), Some(normals)) = (wide_corners(p, t), wide_corners(n, t)) {
+            if !normals.contains(&Vec3A::ZERO) {
+                return shadow_point_a(corners, hit, normals, back_facing);
+            }
+        }
+        self.shadow_point_rest(mesh, hit, back_facing)
+    }
+}
+
+impl PhongField {
+    /// [`ShadingField::shadow_point`] over [`PhongField::corner_normals`], where the
+    /// corners cannot be read as whole lanes or a vertex normal cancelled: out of line and
+    /// cold, so the common path inlined into the hit stays short.
+    #[cold]
+    #[inline(never)]
+    pub(super) fn shadow_point_rest(
+        &self,
+        mesh: &TriMesh,
+        hit: &SurfacePoint,
+        back_facing: bool,
+    ) -> Vec3 {
         let normals = self.corner_normals(mesh, hit.tri);
         shadow_point_from(mesh.corners(hit.tri), hit, normals, back_facing)
     }
