@@ -31,6 +31,11 @@ pub(super) trait Lanes:
     fn bitmask(m: Self::Mask) -> u32;
     fn to_array(self) -> Self::Array;
     fn from_array(a: Self::Array) -> Self;
+    /// Lane `i`.
+    #[inline(always)]
+    fn lane(self, i: usize) -> f32 {
+        self.to_array().as_ref()[i]
+    }
 }
 
 impl Lanes for Vec4 {
@@ -81,6 +86,10 @@ impl Lanes for Vec4 {
     #[inline(always)]
     fn from_array(a: [f32; 4]) -> Self {
         Vec4::from_array(a)
+    }
+    #[inline(always)]
+    fn lane(self, i: usize) -> f32 {
+        self[i]
     }
 }
 

@@ -302,8 +302,9 @@ struct LaneHits<L: Lanes> {
     /// Bit `i` set where lane `i` hit.
     hits: u32,
     t: L::Array,
-    e: [L::Array; 3],
-    inv_det: L::Array,
+    /// Kept in lanes: only the nearest lane's are read.
+    e: [L; 3],
+    inv_det: L,
 }
 
 impl<L: Lanes> LaneHits<L> {
@@ -326,9 +327,14 @@ impl<L: Lanes> LaneHits<L> {
             }
         }
         let lane = first + best;
-        let inv = self.inv_det.as_ref()[lane];
-        let e = |k: usize| self.e[k].as_ref()[lane] * inv;
-        Some((best, t[best], Vec3::new(e(0), e(1), e(2))))
+        let inv = self.inv_det.lane(lane);
+        let [e0, e1, e2] = self.e;
+        let b = Vec3::new(
+            e0.lane(lane) * inv,
+            e1.lane(lane) * inv,
+            e2.lane(lane) * inv,
+        );
+        Some((best, t[best], b))
     }
 }
 
@@ -409,8 +415,8 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
     Some(LaneHits {
         hits,
         t: t.to_array(),
-        e: to_arrays(&e),
-        inv_det: inv_det.to_array(),
+        e,
+        inv_det,
     })
 }
 
