@@ -18,7 +18,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Vec3A, Vec4};
+use glam::{Mat4, Vec3A, Vec4};
 
 use super::bvh::{
     leaf_packets, simd_kernels, slab4, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, STACK, WIDEN, WIDTH,
@@ -47,7 +47,7 @@ impl Frame {
     /// and a NaN would drop out of the minima and maxima here.
     fn of(rays: &[Ray]) -> Option<Frame> {
         let first = rays.first()?;
-        let neg = Vec3A::from(first.d).cmplt(Vec3A::ZERO);
+        let rays = &rays[..rays.len().min(PACKET_RAYS)];
         let mut f = Frame {
             o_lo: Vec3A::from(first.o),
             o_hi: Vec3A::from(first.o),
@@ -56,18 +56,28 @@ impl Frame {
             inv: [[Vec4::ZERO; 3]; GROUPS],
         };
         let mut inv = [Vec3A::ZERO; PACKET_RAYS];
+        // `x - x` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
+        // of the sum over the packet finds a ray that is not finite; the signs are
+        // compared once too, as the union and the intersection of the rays' sign masks.
+        let mut finite = Vec3A::ZERO;
+        let (mut neg_any, mut neg_all) = (0, 0b111);
         for (r, inv) in rays.iter().zip(&mut inv) {
             let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
             *inv = Vec3A::ONE / d;
-            if !inv.is_finite() || !o.is_finite() || d.cmplt(Vec3A::ZERO) != neg {
-                return None;
-            }
+            finite = finite + (o - o) + (*inv - *inv);
+            let neg = d.cmplt(Vec3A::ZERO).bitmask();
+            (neg_any, neg_all) = (neg_any | neg, neg_all & neg);
             f.inv_lo = f.inv_lo.min(*inv);
             f.inv_hi = f.inv_hi.max(*inv);
             f.o_lo = f.o_lo.min(o);
             f.o_hi = f.o_hi.max(o);
         }
-        f.inv = std::array::from_fn(|g| lane_group(&inv[..rays.len()], g));
+        if finite != Vec3A::ZERO || neg_any != neg_all {
+            return None;
+        }
+        let last = inv[rays.len() - 1];
+        inv[rays.len()..].fill(last);
+        f.inv = lane_groups(&inv);
         Some(f)
     }
 
@@ -200,9 +210,7 @@ impl Bvh {
         let lanes = &frame.inv;
         let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
         let origins: [[Vec4; 3]; GROUPS] = if SPREAD {
-            let o: [Vec3A; PACKET_RAYS] =
-                std::array::from_fn(|i| rays.get(i).map_or(Vec3A::ZERO, |r| r.o.into()));
-            std::array::from_fn(|g| lane_group(&o[..n], g))
+            lane_groups(&std::array::from_fn(|i| rays[i.min(n - 1)].o.into()))
         } else {
             [[Vec4::ZERO; 3]; GROUPS]
         };
@@ -373,12 +381,16 @@ impl Bvh {
 /// Lane groups of four rays in a packet.
 const GROUPS: usize = PACKET_RAYS / 4;
 
-/// Lane group `g` of the vectors `v` (one per ray, not empty), transposed: lane `i` of
-/// axis `a` is component `a` of vector `4 g + i`, or of the last where there are fewer.
+/// The vectors `v` (one per ray of a packet, spare slots repeating the last ray) four to
+/// a lane group, transposed: lane `i` of axis `a` in group `g` is component `a` of `v[4 g
+/// + i]`. By 4x4 transposes (shuffles), not lane by lane.
 #[inline(always)]
-fn lane_group(v: &[Vec3A], g: usize) -> [Vec4; 3] {
-    let v: [Vec3A; 4] = std::array::from_fn(|i| v[(4 * g + i).min(v.len() - 1)]);
-    [0, 1, 2].map(|a| Vec4::new(v[0][a], v[1][a], v[2][a], v[3][a]))
+fn lane_groups(v: &[Vec3A; PACKET_RAYS]) -> [[Vec4; 3]; GROUPS] {
+    std::array::from_fn(|g| {
+        let col = |i: usize| v[4 * g + i].extend(0.0);
+        let t = Mat4::from_cols(col(0), col(1), col(2), col(3)).transpose();
+        [t.x_axis, t.y_axis, t.z_axis]
+    })
 }
 
 /// One entry of a [`PacketStack`]: a subtree, the distance at which the packet's interval
