@@ -56,7 +56,7 @@ impl Frame {
             inv: [[Vec4::ZERO; 3]; GROUPS],
         };
         let mut inv = [Vec3A::ZERO; PACKET_RAYS];
-        // `x - x` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
+        // `x * 0` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
         // of the sum over the packet finds a ray that is not finite; the signs are
         // compared once too, as the union and the intersection of the rays' sign masks.
         let mut finite = Vec3A::ZERO;
@@ -64,7 +64,7 @@ impl Frame {
         for (r, inv) in rays.iter().zip(&mut inv) {
             let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
             *inv = Vec3A::ONE / d;
-            finite = finite + (o - o) + (*inv - *inv);
+            finite = finite + o * 0.0 + *inv * 0.0;
             let neg = d.cmplt(Vec3A::ZERO).bitmask();
             (neg_any, neg_all) = (neg_any | neg, neg_all & neg);
             f.inv_lo = f.inv_lo.min(*inv);

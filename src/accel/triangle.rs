@@ -229,7 +229,9 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     }
     let inv_det = 1.0 / det;
     let t = t_scaled * inv_det;
-    if t > t_max {
+    // Edge products that overflow give `inv_det` 0 and a NaN `t`, which `t > t_max`
+    // alone would not refuse.
+    if t.is_nan() || t > t_max {
         return None;
     }
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
@@ -280,8 +282,8 @@ pub(super) unsafe fn intersect4x2(
     if a.off != b.off {
         return [intersect4(a, p, t_max[0]), intersect4(b, p, t_max[1])];
     }
-    // No closures and no `array::map` here or in `watertight`: neither is compiled for
-    // AVX2, so its 256-bit operations would be calls.
+    // No closure, `array::map` or iterator calling a `Lanes8` method here or in
+    // `watertight`: none is compiled for AVX2, so its 256-bit operations would be calls.
     let [kx, ky, kz] = a.off;
     let p = [
         Lanes8::both(axis_at(p, kx)),
@@ -394,7 +396,8 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
     }
     let inv_det = L::splat(1.0) / det;
     let t = t_scaled * inv_det;
-    miss |= L::bitmask(t.cmpgt(t_max));
+    // A NaN `t` (overflowing edge products) is a miss, as in the one-triangle test.
+    miss |= L::bitmask(t.cmple(t_max)) ^ all;
     // Reject hits whose t could be <= 0 once rounding error is accounted for.
     let max_z = z[0].abs().max(z[1].abs()).max(z[2].abs());
     let max_x = x[0].abs().max(x[1].abs()).max(x[2].abs());
@@ -497,6 +500,55 @@ mod tests {
             assert_eq!(four.map(|h| h.1), Some(t));
         }
         assert!(hits > 10_000, "{hits} hits");
+    }
+
+    /// A finite ray and a finite triangle whose sheared edge products overflow to
+    /// infinity (corners near 3e19) give `1 / det` 0 and a NaN `t`: every form of the test
+    /// misses it rather than report a hit at NaN (a reviewer's case), and the BVH with it
+    /// still finds the ordinary triangle behind.
+    #[test]
+    fn overflowing_edge_products_miss_and_never_hit_at_nan() {
+        let big = [
+            Vec3::new(3e19, -3e19, 1.0),
+            Vec3::new(-3e19, -3e19, 1.0),
+            Vec3::new(0.0, 3e19, 1.0),
+        ];
+        let small = [
+            Vec3::new(1.0, -1.0, 2.0),
+            Vec3::new(-1.0, -1.0, 2.0),
+            Vec3::new(0.0, 1.0, 2.0),
+        ];
+        let ray = Ray {
+            o: Vec3::ZERO,
+            d: Vec3::Z,
+        };
+        let pre = RayPre::new(&ray);
+        assert!(!is_degenerate(&big));
+        assert_eq!(intersect(&pre, &big, f32::INFINITY), None);
+        let pre4 = RayPre4::new(&pre);
+        assert_eq!(intersect4(&pre4, &Tri4::new(&[big]), f32::INFINITY), None);
+        let four = intersect4(&pre4, &Tri4::new(&[big, small]), f32::INFINITY);
+        assert_eq!(four.map(|h| (h.0, h.1)), Some((1, 2.0)));
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            unsafe fn pair(r: &RayPre4, p: &Tri4) -> [Option<(usize, f32, Vec3)>; 2] {
+                // SAFETY: called only where the CPU has AVX2 (below).
+                unsafe { intersect4x2(r, r, p, [f32::INFINITY; 2]) }
+            }
+            // SAFETY: AVX2 was detected.
+            let two = unsafe { pair(&pre4, &Tri4::new(&[big, small])) };
+            assert_eq!(two, [four; 2]);
+        }
+        let mut bvh = crate::accel::Bvh::build(&[big, small]);
+        for kernel in crate::accel::bvh::Kernel::ALL {
+            if kernel.is_supported() {
+                bvh.set_kernel(kernel).unwrap();
+                let mut c = crate::accel::Counters::default();
+                let hit = crate::accel::Intersect::intersect(&bvh, &ray, f32::INFINITY, &mut c);
+                assert_eq!(hit.map(|h| (h.tri, h.t)), Some((1, 2.0)), "{kernel:?}");
+            }
+        }
     }
 
     /// Each lane of the four-wide test answers exactly as the one-triangle test, including

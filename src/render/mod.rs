@@ -178,7 +178,9 @@ pub fn render<S: Surface>(
     let integrator = Integrator {
         surface,
         scene,
-        shadow_terminator: fx.shadow_terminator && fx.shadows,
+        // The passes other than the shaded image trace no shadow rays: their hits need
+        // no terminator point.
+        shadow_terminator: fx.shadow_terminator && fx.shadows && opts.pass == Pass::Shaded,
     };
     // Pixels are written straight into the frame, a band of TILE rows per task, so the
     // image is held once: the memory tables then measure the methods, not a copy of it.
