@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use super::scene::{Light, Material, Scene, MAX_DEPTH};
-use super::surface::{Surface, SurfaceHit};
+use super::surface::{sees_back, Surface, SurfaceHit};
 use crate::accel::offset::offset_ray_origin;
 use crate::accel::packet::PACKET_RAYS;
 use crate::accel::{Counters, Ray};
@@ -341,8 +341,11 @@ impl Facing {
     #[inline]
     pub(super) fn of(ray: &Ray, hit: &SurfaceHit) -> Facing {
         let v = -ray.d;
-        let back_facing = hit.ng.dot(v) < 0.0;
-        let ng = if back_facing { -hit.ng } else { hit.ng };
+        let ng = if sees_back(hit.ng, ray) {
+            -hit.ng
+        } else {
+            hit.ng
+        };
         let ns = if hit.ns.dot(ng) < 0.0 {
             -hit.ns
         } else {

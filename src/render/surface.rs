@@ -36,6 +36,13 @@ pub struct SurfaceHit {
     pub shadow_from: Vec3,
 }
 
+/// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
+/// test both the shading (`Facing`) and a hit's terminator point use, so they agree.
+#[inline(always)]
+pub fn sees_back(ng: Vec3, ray: &Ray) -> bool {
+    ng.dot(-ray.d) < 0.0
+}
+
 /// A traceable, shadeable surface.
 ///
 /// The closest-hit queries take `terminator`: the hit's shadow rays will start where the
@@ -131,9 +138,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         };
         let ns = self.field.shading_normal(self.mesh, &sp);
         let shadow_from = if terminator {
-            // As `Facing::of` decides it, to the bit.
-            let back_facing = ng.dot(-ray.d) < 0.0;
-            self.field.shadow_point(self.mesh, &sp, back_facing)
+            self.field.shadow_point(self.mesh, &sp, sees_back(ng, ray))
         } else {
             p
         };
