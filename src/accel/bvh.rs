@@ -18,6 +18,7 @@ use glam::{Vec3A, Vec4};
 
 use super::bvh_build::SAH_DEPTH;
 use super::bvh_pages::PageVec;
+use super::lanes::Lanes;
 use super::triangle::{self, RayPre, RayPre4, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
@@ -48,30 +49,32 @@ pub(super) fn widened(inv: Vec3A) -> Vec3A {
     inv * WIDEN
 }
 
-/// pbrt's conservative slab test on four lanes: the distances at which the ray enters each
+/// pbrt's conservative slab test in lanes: the distances at which the ray enters each
 /// lane's box (its `near` and `far` planes per axis; `o`, `inv` and [`widened`] `inv_far`
 /// the ray's, per lane) and the mask of the boxes entered no later than `t_max` (already
 /// widened by [`WIDEN`]). The minima and maxima are taken as pairs then joined, which
 /// shortens the chain of dependent operations by one on each side; they are exact, and an
 /// operand that is NaN (0 * inf) drops out of them as it did in a chain, since `max` and
 /// `min` return their second operand then. The AVX2 kernel's [`Slabs8`] computes the same
-/// operations in the same order on eight lanes.
+/// operations in the same order on eight lanes; the lanes may hold one ray and several
+/// boxes or several rays and one box (the packets' leaves).
 #[inline(always)]
-pub(super) fn slab4(
-    near: [Vec4; 3],
-    far: [Vec4; 3],
-    o: &[Vec4; 3],
-    inv: &[Vec4; 3],
-    inv_far: &[Vec4; 3],
-    t_max: Vec4,
-) -> (Vec4, u32) {
+pub(super) fn slab<L: Lanes>(
+    near: [L; 3],
+    far: [L; 3],
+    o: &[L; 3],
+    inv: &[L; 3],
+    inv_far: &[L; 3],
+    t_max: L,
+) -> (L, u32) {
+    let zero = L::splat(0.0);
     let enter = ((near[0] - o[0]) * inv[0])
         .max((near[1] - o[1]) * inv[1])
-        .max(((near[2] - o[2]) * inv[2]).max(Vec4::ZERO));
+        .max(((near[2] - o[2]) * inv[2]).max(zero));
     let leave = ((far[0] - o[0]) * inv_far[0])
         .min((far[1] - o[1]) * inv_far[1])
         .min(((far[2] - o[2]) * inv_far[2]).min(t_max));
-    (enter, enter.cmple(leave).bitmask())
+    (enter, L::bitmask(enter.cmple(leave)))
 }
 
 /// A child reference: an interior node's index, or (top bit set) a leaf's first packet
@@ -138,6 +141,15 @@ impl Node {
             self.b[2 * axis][k / 4][k % 4] = lo[axis];
             self.b[2 * axis + 1][k / 4][k % 4] = hi[axis];
         }
+    }
+
+    /// Plane `p` (`b[p]`, see [`Node`]) as eight floats, the eight slots in order, for
+    /// lanes of any width.
+    #[inline(always)]
+    pub(super) fn plane_f32(&self, p: usize) -> &[f32; WIDTH] {
+        // SAFETY: `[Vec4; 2]` is eight `f32`s in order (glam's `Vec4` is four `f32`s,
+        // `repr(C)` or a transparent `__m128`), aligned at least as `f32`.
+        unsafe { &*self.b[p].as_ptr().cast::<[f32; WIDTH]>() }
     }
 
     /// The plane at byte offset `off`, one of [`near_planes`]'s or its far plane.
@@ -232,7 +244,7 @@ impl Slabs4 {
         for h in 0..2 {
             let near = self.near.map(|p| n.plane(p)[h]);
             let far = self.near.map(|p| n.plane(p ^ PLANE_BYTES)[h]);
-            let (t_near, m) = slab4(near, far, &self.o, &self.inv, &self.inv_far, t_max);
+            let (t_near, m) = slab(near, far, &self.o, &self.inv, &self.inv_far, t_max);
             mask |= m << (4 * h);
             t[4 * h..4 * h + 4].copy_from_slice(&t_near.to_array());
         }
@@ -252,7 +264,7 @@ pub(super) struct Slabs8 {
 #[cfg(target_arch = "x86_64")]
 impl Slabs8 {
     /// The entry distances of the eight boxes and the mask vector of those entered no
-    /// later than `t_max` (all ones in a hit slot): [`slab4`]'s operations in its order.
+    /// later than `t_max` (all ones in a hit slot): [`slab`]'s operations in its order.
     #[inline(always)]
     fn slab(&self, n: &Node, t_max: f32) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
         use std::arch::x86_64::*;
@@ -343,10 +355,18 @@ impl Slabs for Slabs8 {
 
 /// Defines, inside `impl Bvh`, the methods `$avx2` and `$avx512`: the `#[inline(always)]`
 /// method `$body` compiled for [`Kernel::Avx2`] and [`Kernel::Avx512`] (the one place that
-/// names their target features). Callers must check [`Kernel::is_supported`].
+/// names their target features), with the generic arguments `$targs`, or for AVX-512
+/// `$wide` where given (code that runs only there). Callers must check
+/// [`Kernel::is_supported`].
 macro_rules! simd_kernels {
     ($avx2:ident, $avx512:ident: [$($generics:tt)*]
         $body:ident::<$($targs:tt),*>($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        $crate::accel::bvh::simd_kernels!($avx2, $avx512: [$($generics)*]
+            $body::<$($targs),*> | <$($targs),*>($($arg: $ty),*) $(-> $ret)?);
+    };
+    ($avx2:ident, $avx512:ident: [$($generics:tt)*]
+        $body:ident::<$($targs:tt),*> | <$($wide:tt),*>($($arg:ident: $ty:ty),*)
+        $(-> $ret:ty)?) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         unsafe fn $avx2<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
@@ -356,7 +376,7 @@ macro_rules! simd_kernels {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2,avx512f,avx512vl,avx512bw,avx512dq")]
         unsafe fn $avx512<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
-            self.$body::<$($targs),*>($($arg),*)
+            self.$body::<$($wide),*>($($arg),*)
         }
     };
 }
@@ -999,7 +1019,7 @@ mod tests {
             let far = near.map(|p| p ^ 1);
             let s = Slabs4::new(o, inv, neg_of(inv));
             let t_max = Vec4::splat(t * WIDEN);
-            let (_, mask) = slab4(
+            let (_, mask) = slab(
                 near.map(|p| b[p]),
                 far.map(|p| b[p]),
                 &s.o,

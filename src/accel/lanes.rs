@@ -1,7 +1,9 @@
-//! SIMD lanes for the watertight triangle test, so one generic body of it serves four
-//! lanes (one ray, four triangles: SSE2, glam's `Vec4`) and eight (two rays, four
-//! triangles each: AVX2, [`Lanes8`]). Every operation is the IEEE operation of its lane,
-//! with no fused multiply-add, so a lane's answer does not depend on the width it ran at.
+//! SIMD lanes for the watertight triangle test and the slab test, so one generic body of
+//! each serves four lanes (SSE2, glam's `Vec4`), eight (AVX2, [`Lanes8`]) and sixteen
+//! (AVX-512, [`Lanes16`]). A lane is one ray against one triangle or box: a single ray
+//! tests four of a leaf's triangles at once, and a packet tests one triangle against four,
+//! eight or sixteen of its rays. Every operation is the IEEE operation of its lane, with no
+//! fused multiply-add, so a lane's answer does not depend on the width it ran at.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
 
@@ -14,7 +16,7 @@ pub(super) trait Lanes:
     /// The result of a comparison, one bit a lane.
     type Mask: Copy + BitOr<Output = Self::Mask> + BitAnd<Output = Self::Mask>;
     /// The lanes as an array, for the lanes decided one by one.
-    type Array: AsRef<[f32]> + AsMut<[f32]>;
+    type Array: AsRef<[f32]> + AsMut<[f32]> + Default + Copy;
     /// How many lanes.
     const LANES: u32;
 
@@ -22,6 +24,8 @@ pub(super) trait Lanes:
     fn abs(self) -> Self;
     /// `maxps`: the second operand where either is NaN, as glam's `Vec4::max`.
     fn max(self, o: Self) -> Self;
+    /// `minps`: the second operand where either is NaN, as glam's `Vec4::min`.
+    fn min(self, o: Self) -> Self;
     fn cmplt(self, o: Self) -> Self::Mask;
     fn cmple(self, o: Self) -> Self::Mask;
     fn cmpgt(self, o: Self) -> Self::Mask;
@@ -31,6 +35,8 @@ pub(super) trait Lanes:
     fn bitmask(m: Self::Mask) -> u32;
     fn to_array(self) -> Self::Array;
     fn from_array(a: Self::Array) -> Self;
+    /// The first `LANES` values of `s` (which must hold them).
+    fn from_slice(s: &[f32]) -> Self;
     /// Lane `i`.
     #[inline(always)]
     fn lane(self, i: usize) -> f32 {
@@ -54,6 +60,10 @@ impl Lanes for Vec4 {
     #[inline(always)]
     fn max(self, o: Self) -> Self {
         Vec4::max(self, o)
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        Vec4::min(self, o)
     }
     #[inline(always)]
     fn cmplt(self, o: Self) -> BVec4A {
@@ -88,9 +98,73 @@ impl Lanes for Vec4 {
         Vec4::from_array(a)
     }
     #[inline(always)]
+    fn from_slice(s: &[f32]) -> Self {
+        Vec4::from_slice(s)
+    }
+    #[inline(always)]
     fn lane(self, i: usize) -> f32 {
         self[i]
     }
+}
+
+/// One binary operation a lane of a wrapper of an x86 vector register: an `unsafe`
+/// intrinsic, safe where the wrapper's operations may run (its module's doc).
+#[cfg(target_arch = "x86_64")]
+macro_rules! binary {
+    ($lanes:ident: $trait:ident, $fn:ident, $op:ident) => {
+        impl $trait for $lanes {
+            type Output = $lanes;
+            #[inline(always)]
+            fn $fn(self, o: $lanes) -> $lanes {
+                // SAFETY: only inlined into code compiled for the instructions of `$op`
+                // (the module doc).
+                unsafe { $lanes($op(self.0, o.0)) }
+            }
+        }
+    };
+}
+
+/// The [`Lanes`] methods of a wrapper of an x86 vector register of `$n` lanes that only
+/// forward to one intrinsic each (the others differ by width): safe where the wrapper's
+/// operations may run (its module's doc).
+#[cfg(target_arch = "x86_64")]
+macro_rules! register {
+    ($lanes:ident, $n:literal, $set1:ident, $max:ident, $min:ident, $store:ident, $load:ident) => {
+        #[inline(always)]
+        fn splat(v: f32) -> Self {
+            // SAFETY: only inlined into code compiled for these instructions (the module
+            // doc), as every method below.
+            unsafe { $lanes($set1(v)) }
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            // SAFETY: as `splat`.
+            unsafe { $lanes($max(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            // SAFETY: as `splat`.
+            unsafe { $lanes($min(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; $n] {
+            let mut a = [0.0; $n];
+            // SAFETY: as `splat`; `a` holds `$n` floats.
+            unsafe { $store(a.as_mut_ptr(), self.0) };
+            a
+        }
+        #[inline(always)]
+        fn from_array(a: [f32; $n]) -> Self {
+            // SAFETY: as `to_array`.
+            unsafe { $lanes($load(a.as_ptr())) }
+        }
+        #[inline(always)]
+        fn from_slice(s: &[f32]) -> Self {
+            let s = &s[..$n];
+            // SAFETY: as `splat`; `s` holds `$n` floats.
+            unsafe { $lanes($load(s.as_ptr())) }
+        }
+    };
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -103,8 +177,6 @@ mod avx2 {
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
 
-    use glam::Vec4;
-
     use super::Lanes;
 
     #[derive(Clone, Copy)]
@@ -113,52 +185,10 @@ mod avx2 {
     #[derive(Clone, Copy)]
     pub(in crate::accel) struct Mask8(__m256);
 
-    impl Lanes8 {
-        /// Lanes 0..4 from `lo`, 4..8 from `hi`.
-        #[inline(always)]
-        pub(in crate::accel) fn halves(lo: Vec4, hi: Vec4) -> Lanes8 {
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-            unsafe { Lanes8(_mm256_set_m128(hi.into(), lo.into())) }
-        }
-
-        /// Each of three vectors in both halves.
-        #[inline(always)]
-        pub(in crate::accel) fn both(v: &[Vec4; 3]) -> [Lanes8; 3] {
-            [
-                Lanes8::halves(v[0], v[0]),
-                Lanes8::halves(v[1], v[1]),
-                Lanes8::halves(v[2], v[2]),
-            ]
-        }
-
-        /// Three pairs of vectors, `lo[i]` in the lower half and `hi[i]` in the upper.
-        #[inline(always)]
-        pub(in crate::accel) fn pairs(lo: &[Vec4; 3], hi: &[Vec4; 3]) -> [Lanes8; 3] {
-            [
-                Lanes8::halves(lo[0], hi[0]),
-                Lanes8::halves(lo[1], hi[1]),
-                Lanes8::halves(lo[2], hi[2]),
-            ]
-        }
-    }
-
-    /// One binary operation a lane: an `unsafe` intrinsic, safe where AVX2 code runs.
-    macro_rules! binary {
-        ($trait:ident, $fn:ident, $op:ident) => {
-            impl $trait for Lanes8 {
-                type Output = Lanes8;
-                #[inline(always)]
-                fn $fn(self, o: Lanes8) -> Lanes8 {
-                    // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-                    unsafe { Lanes8($op(self.0, o.0)) }
-                }
-            }
-        };
-    }
-    binary!(Add, add, _mm256_add_ps);
-    binary!(Sub, sub, _mm256_sub_ps);
-    binary!(Mul, mul, _mm256_mul_ps);
-    binary!(Div, div, _mm256_div_ps);
+    binary!(Lanes8: Add, add, _mm256_add_ps);
+    binary!(Lanes8: Sub, sub, _mm256_sub_ps);
+    binary!(Lanes8: Mul, mul, _mm256_mul_ps);
+    binary!(Lanes8: Div, div, _mm256_div_ps);
 
     impl BitOr for Mask8 {
         type Output = Mask8;
@@ -196,19 +226,9 @@ mod avx2 {
         const LANES: u32 = 8;
 
         #[inline(always)]
-        fn splat(v: f32) -> Self {
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-            unsafe { Lanes8(_mm256_set1_ps(v)) }
-        }
-        #[inline(always)]
         fn abs(self) -> Self {
             // SAFETY: only inlined into code compiled for AVX2 (the module doc).
             unsafe { Lanes8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)) }
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-            unsafe { Lanes8(_mm256_max_ps(self.0, o.0)) }
         }
         compare!(cmplt, _CMP_LT_OS);
         compare!(cmple, _CMP_LE_OS);
@@ -220,18 +240,78 @@ mod avx2 {
             // SAFETY: only inlined into code compiled for AVX2 (the module doc).
             unsafe { _mm256_movemask_ps(m.0) as u32 }
         }
+        register!(
+            Lanes8,
+            8,
+            _mm256_set1_ps,
+            _mm256_max_ps,
+            _mm256_min_ps,
+            _mm256_storeu_ps,
+            _mm256_loadu_ps
+        );
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) use avx512::Lanes16;
+
+/// Sixteen lanes in one 512-bit register, comparisons into a 16-bit mask register: only
+/// inlined into code compiled for AVX-512 (the AVX-512 kernel), the one place its
+/// operations may run: the packets' leaf tests, sixteen rays against one triangle or box.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Sub};
+
+    use super::Lanes;
+
+    #[derive(Clone, Copy)]
+    pub(in crate::accel) struct Lanes16(__m512);
+
+    binary!(Lanes16: Add, add, _mm512_add_ps);
+    binary!(Lanes16: Sub, sub, _mm512_sub_ps);
+    binary!(Lanes16: Mul, mul, _mm512_mul_ps);
+    binary!(Lanes16: Div, div, _mm512_div_ps);
+
+    /// A comparison with the predicate SSE's `cmpps` of the same name uses (ordered:
+    /// false where a lane is NaN, as in glam's four lanes).
+    macro_rules! compare {
+        ($fn:ident, $pred:ident) => {
+            #[inline(always)]
+            fn $fn(self, o: Lanes16) -> u16 {
+                // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
+                unsafe { _mm512_cmp_ps_mask::<$pred>(self.0, o.0) }
+            }
+        };
+    }
+
+    impl Lanes for Lanes16 {
+        type Mask = u16;
+        type Array = [f32; 16];
+        const LANES: u32 = 16;
+
         #[inline(always)]
-        fn to_array(self) -> [f32; 8] {
-            let mut a = [0.0; 8];
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc); `a` holds
-            // eight floats.
-            unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
-            a
+        fn abs(self) -> Self {
+            // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
+            unsafe { Lanes16(_mm512_abs_ps(self.0)) }
         }
+        compare!(cmplt, _CMP_LT_OS);
+        compare!(cmple, _CMP_LE_OS);
+        compare!(cmpgt, _CMP_GT_OS);
+        compare!(cmpge, _CMP_GE_OS);
+        compare!(cmpeq, _CMP_EQ_OQ);
         #[inline(always)]
-        fn from_array(a: [f32; 8]) -> Self {
-            // SAFETY: as `to_array`.
-            unsafe { Lanes8(_mm256_loadu_ps(a.as_ptr())) }
+        fn bitmask(m: u16) -> u32 {
+            m as u32
         }
+        register!(
+            Lanes16,
+            16,
+            _mm512_set1_ps,
+            _mm512_max_ps,
+            _mm512_min_ps,
+            _mm512_storeu_ps,
+            _mm512_loadu_ps
+        );
     }
 }

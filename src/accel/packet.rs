@@ -18,26 +18,32 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Mat4, Vec3A, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 
 use super::bvh::{
-    leaf_packets, simd_kernels, slab4, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, STACK, WIDEN, WIDTH,
+    leaf_packets, simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN,
+    WIDTH,
 };
-use super::triangle::{self, RayPre, RayPre4};
+use super::lanes::Lanes;
+#[cfg(target_arch = "x86_64")]
+use super::lanes::{Lanes16, Lanes8};
+use super::triangle::{self, Permutation, RayLanes, RayPre, RayPre4};
 use super::{Counters, Hit, Intersect, Ray};
 
 /// Most rays in a packet: a 4x4 tile.
 pub const PACKET_RAYS: usize = 16;
 
 /// What bounds the rays of a packet: the box of their origins and, per axis, the least and
-/// greatest inverse direction component (whose signs they share); and each ray's inverse
-/// direction, four rays to a lane group, which the leaves' per-ray slab tests read.
+/// greatest inverse direction component (whose signs they share); and each ray's origin and
+/// inverse direction by axis (spare slots repeat the last ray), which the leaves' per-ray
+/// slab tests load into lanes.
 struct Frame {
     o_lo: Vec3A,
     o_hi: Vec3A,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
-    inv: [[Vec4; 3]; GROUPS],
+    o: [[f32; PACKET_RAYS]; 3],
+    inv: [[f32; PACKET_RAYS]; 3],
 }
 
 impl Frame {
@@ -53,31 +59,35 @@ impl Frame {
             o_hi: Vec3A::from(first.o),
             inv_lo: Vec3A::splat(f32::INFINITY),
             inv_hi: Vec3A::splat(f32::NEG_INFINITY),
-            inv: [[Vec4::ZERO; 3]; GROUPS],
+            o: [[0.0; PACKET_RAYS]; 3],
+            inv: [[0.0; PACKET_RAYS]; 3],
         };
-        let mut inv = [Vec3A::ZERO; PACKET_RAYS];
         // `x * 0` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
         // of the sum over the packet finds a ray that is not finite; the signs are
         // compared once too, as the union and the intersection of the rays' sign masks.
         let mut finite = Vec3A::ZERO;
         let (mut neg_any, mut neg_all) = (0, 0b111);
-        for (r, inv) in rays.iter().zip(&mut inv) {
+        for i in 0..PACKET_RAYS {
+            let r = &rays[i.min(rays.len() - 1)];
             let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
-            *inv = Vec3A::ONE / d;
-            finite = finite + o * 0.0 + *inv * 0.0;
+            let inv = Vec3A::ONE / d;
+            for a in 0..3 {
+                (f.o[a][i], f.inv[a][i]) = (o[a], inv[a]);
+            }
+            if i >= rays.len() {
+                continue;
+            }
+            finite = finite + o * 0.0 + inv * 0.0;
             let neg = d.cmplt(Vec3A::ZERO).bitmask();
             (neg_any, neg_all) = (neg_any | neg, neg_all & neg);
-            f.inv_lo = f.inv_lo.min(*inv);
-            f.inv_hi = f.inv_hi.max(*inv);
+            f.inv_lo = f.inv_lo.min(inv);
+            f.inv_hi = f.inv_hi.max(inv);
             f.o_lo = f.o_lo.min(o);
             f.o_hi = f.o_hi.max(o);
         }
         if finite != Vec3A::ZERO || neg_any != neg_all {
             return None;
         }
-        let last = inv[rays.len() - 1];
-        inv[rays.len()..].fill(last);
-        f.inv = lane_groups(&inv);
         Some(f)
     }
 
@@ -157,12 +167,12 @@ impl Bvh {
             Kernel::Avx512 => unsafe {
                 self.packet_avx512::<ANY, SPREAD>(rays, frame, t_max, hits, counters)
             },
-            _ => self.packet_body::<ANY, SPREAD, false>(rays, frame, t_max, hits, counters),
+            _ => self.packet_body::<ANY, SPREAD, Vec4, Vec4>(rays, frame, t_max, hits, counters),
         }
     }
 
     simd_kernels!(packet_avx2, packet_avx512: [const ANY: bool, const SPREAD: bool]
-        packet_body::<ANY, SPREAD, true>(
+        packet_body::<ANY, SPREAD, Lanes8, Lanes8> | <ANY, SPREAD, Lanes16, Lanes8>(
         rays: &[Ray],
         frame: &Frame,
         t_max: [f32; PACKET_RAYS],
@@ -173,20 +183,24 @@ impl Bvh {
     /// The packet traversal: each ray's closest hit with `0 < t <= t_max[i]` into `hits`,
     /// or with `ANY`, a hit (any) of each ray that has one. `SPREAD` when the origins
     /// differ (`frame`'s box of origins is then part of the node test), false when they
-    /// are one point.
+    /// are one point. `L` is the kernel's widest lanes: [`Vec4`] (baseline), [`Lanes8`]
+    /// (AVX2) or [`Lanes16`] (AVX-512); `N` the lanes of the node test, whose eight slots
+    /// take two `Vec4`s or one `Lanes8`.
     ///
     /// Each node is tested once for the whole packet against its interval of inverse
-    /// directions; a leaf child that passes is then tested against each ray still active
-    /// in the packet (pbrt's conservative slab test, four rays to a SIMD operation, each
-    /// lane the single-ray test bit for bit), and only the rays that enter its box test
-    /// its triangles: with `PAIRS` (the AVX2 and AVX-512 kernels), two rays to one
-    /// 256-bit test of four triangles ([`triangle::intersect4x2`]), each ray's answers
-    /// those of its own four-lane test in the same order. A subtree carries the mask of
-    /// the packet's rays that may still hit in it. Counts one box test per child slot per
-    /// node visit (the interval test), one per ray per leaf box tested, and one triangle
-    /// test per ray and triangle.
+    /// directions. A leaf child that passes is then tested against each ray still active
+    /// in the packet, `L::LANES` rays to a test (pbrt's conservative slab test, each lane
+    /// the single-ray test bit for bit), and only the rays that enter its box test its
+    /// triangles: each triangle against `L::LANES` rays at once, as Embree's packets test
+    /// them ([`triangle::intersect_lanes`]), where the packet's rays share their
+    /// permutation and enough of a group's rays enter the leaf to make that fewer tests
+    /// than one packet of four triangles per ray, which is the test otherwise; each ray's
+    /// answer for each triangle is its single-ray one. A subtree carries the mask of the packet's rays
+    /// that may still hit in it. Counts one box test per child slot per node visit (the
+    /// interval test), one per ray per leaf box tested, and one triangle test per ray and
+    /// triangle.
     #[inline(always)]
-    fn packet_body<const ANY: bool, const SPREAD: bool, const PAIRS: bool>(
+    fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Lanes>(
         &self,
         rays: &[Ray],
         frame: &Frame,
@@ -199,46 +213,55 @@ impl Bvh {
             return;
         }
         let n = rays.len();
-        // Each ray's triangle-test set-up, made at its first leaf (as a single ray's): a
-        // ray that reaches none never pays for it, and no array of sixteen is built and
-        // copied up front.
+        // `L::LANES` rays to a lane group. No closure or `array::map` over lanes below:
+        // neither is compiled for the kernel's instructions, so the lanes' operations in
+        // them would be calls.
+        let width = L::LANES as usize;
+        let groups = PACKET_RAYS / width;
+        let group_rays = ((1u32 << width) - 1) as u16;
+        // Each group's inverse directions, widened for the exit planes as a single ray's
+        // (`Slabs4`), and, when they differ, origins.
+        let zero = L::splat(0.0);
+        let (mut inv, mut inv_far, mut origins) = ([[zero; 3]; 4], [[zero; 3]; 4], [[zero; 3]; 4]);
+        for g in 0..groups {
+            for a in 0..3 {
+                inv[g][a] = L::from_slice(&frame.inv[a][g * width..]);
+                inv_far[g][a] = inv[g][a] * L::splat(WIDEN);
+                if SPREAD {
+                    origins[g][a] = L::from_slice(&frame.o[a][g * width..]);
+                }
+            }
+        }
+        let origin = splat3::<L>(frame.o_lo);
+        // The triangle-test set-up, made at the first leaf that needs it (as a single
+        // ray's): a packet that reaches no leaf never pays for it. `shared` is the
+        // permutation all the rays share, if they do; each group's rays are then set up in
+        // lanes, else each ray alone.
+        let mut shared: Option<Option<Permutation>> = None;
+        let mut pre_lanes: [Option<RayLanes<L>>; 4] = [None; 4];
         let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
-        // Each ray's inverse direction, widened for the exit planes as a single ray's
-        // (`Slabs4`), and, when they differ, its origin, four rays to a lane group (spare
-        // lanes repeat the last ray and are never active).
-        let lanes = &frame.inv;
-        let lanes_far = lanes.map(|inv| inv.map(|v| v * WIDEN));
-        let origins: [[Vec4; 3]; GROUPS] = if SPREAD {
-            lane_groups(&std::array::from_fn(|i| rays[i.min(n - 1)].o.into()))
-        } else {
-            [[Vec4::ZERO; 3]; GROUPS]
-        };
         let all: u16 = if n == PACKET_RAYS {
             u16::MAX
         } else {
             (1 << n) - 1
         };
-        let mut ray_t = t_max;
-        let mut ray_tri = [u32::MAX; PACKET_RAYS];
+        let mut closest = Closest {
+            t: t_max,
+            tri: [u32::MAX; PACKET_RAYS],
+        };
         // The rays still looking for a hit: all but those found occluded (`ANY`).
         let mut live = all;
-        // The farthest any live ray of the packet may still hit.
-        let farthest = |ray_t: &[f32; PACKET_RAYS], live: u16| {
-            let t = ray_t[..n].iter().enumerate();
-            t.filter(|&(i, _)| !ANY || live & (1 << i) != 0)
-                .fold(f32::NEG_INFINITY, |a, (_, &t)| a.max(t))
-        };
-        let mut packet_t = farthest(&ray_t, live);
+        let mut packet_t = closest.farthest::<ANY>(n, live);
         // The near plane of each axis, shared because the direction signs are.
         let neg = frame.inv_lo.cmplt(Vec3A::ZERO);
         let near = [0, 1, 2].map(|a| 2 * a + (neg.test(a) as usize & 1));
         let far = near.map(|i| i ^ 1);
-        let o_lo4 = [frame.o_lo.x, frame.o_lo.y, frame.o_lo.z].map(Vec4::splat);
-        let o_hi4 = [frame.o_hi.x, frame.o_hi.y, frame.o_hi.z].map(Vec4::splat);
-        let lo4 = [frame.inv_lo.x, frame.inv_lo.y, frame.inv_lo.z].map(Vec4::splat);
-        let hi4 = [frame.inv_hi.x, frame.inv_hi.y, frame.inv_hi.z].map(Vec4::splat);
-        let (lo_far4, hi_far4) = (lo4.map(|v| v * WIDEN), hi4.map(|v| v * WIDEN));
+        // The node test's bounds, in `N`'s lanes.
+        let (o_lo, o_hi) = (splat3::<N>(frame.o_lo), splat3::<N>(frame.o_hi));
+        let (inv_lo, inv_hi) = (splat3::<N>(frame.inv_lo), splat3::<N>(frame.inv_hi));
+        let far_lo = splat3::<N>(frame.inv_lo * WIDEN);
+        let far_hi = splat3::<N>(frame.inv_hi * WIDEN);
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
         let mut entries = [const { MaybeUninit::uninit() }; STACK];
         let mut stack = PacketStack::new(&mut entries);
@@ -247,56 +270,69 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
                 tri_tests += (count as u32 * active.count_ones()) as u64;
-                let mut m = active;
-                while m != 0 {
-                    // The active rays two at a time (one 256-bit test of a pair where
-                    // `PAIRS`), the last alone.
-                    let r = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let pair = PAIRS && m != 0;
-                    let q = if pair { m.trailing_zeros() as usize } else { r };
-                    m &= if pair { m - 1 } else { m };
-                    for ray in [r, q] {
-                        if made & (1 << ray) == 0 {
-                            pre[ray].write(RayPre4::new(&RayPre::new(&rays[ray])));
-                            made |= 1 << ray;
+                if shared.is_none() {
+                    shared = Some(Permutation::shared(rays));
+                }
+                // The rays tested one at a time: all where their permutations differ, and
+                // those of a group with too few rays in this leaf to fill the lanes.
+                let mut alone = active;
+                if let Some(Some(k)) = shared {
+                    alone = 0;
+                    for (g, pre) in pre_lanes.iter_mut().enumerate().take(groups) {
+                        let first = g * width;
+                        let mut m = (active >> first) & group_rays;
+                        // One test a triangle for the group, against one a packet of
+                        // four for each of its rays.
+                        if (m.count_ones() as usize) * count.div_ceil(PACKET) < count {
+                            alone |= m << first;
+                            continue;
                         }
-                    }
-                    // SAFETY: written just above or at an earlier leaf (`made`).
-                    let (pre_r, pre_q) =
-                        unsafe { (pre[r].assume_init_ref(), pre[q].assume_init_ref()) };
-                    // The rays of `[r, q]` whose search in this leaf is over (occluded).
-                    let mut done = 0u16;
-                    let searching = 1 + pair as usize;
-                    for i in packets.clone() {
-                        let tri4 = &self.tris[i];
-                        let found = match pair {
-                            #[cfg(target_arch = "x86_64")]
-                            // SAFETY: `PAIRS` only in the AVX2 and AVX-512 kernels.
-                            true => unsafe {
-                                triangle::intersect4x2(pre_r, pre_q, tri4, [ray_t[r], ray_t[q]])
-                            },
-                            _ => [triangle::intersect4(pre_r, tri4, ray_t[r]), None],
-                        };
-                        for k in 0..searching {
-                            let ray = [r, q][k];
-                            let Some((lane, t, b)) = found[k] else {
+                        if pre.is_none() {
+                            *pre = Some(RayLanes::new(&rays[first..n.min(first + width)], k));
+                        }
+                        // SAFETY: set just above.
+                        let pre = unsafe { pre.as_ref().unwrap_unchecked() };
+                        for j in 0..count {
+                            let (i, lane) = (packets.start + j / PACKET, j % PACKET);
+                            let t = L::from_slice(&closest.t[first..]);
+                            let Some(h) = triangle::intersect_lanes(pre, &self.tris[i], lane, t)
+                            else {
                                 continue;
                             };
                             let tri = self.ids[i][lane];
-                            if done & (1 << k) == 0
-                                && super::bvh::replaces(t, tri, ray_t[ray], ray_tri[ray])
-                            {
-                                ray_t[ray] = t;
-                                ray_tri[ray] = tri;
-                                hits[ray] = Some(Hit { t, tri, b });
-                                if ANY {
-                                    live &= !(1 << ray);
-                                    done |= 1 << k;
+                            let mut found = h.mask() & m as u32;
+                            while found != 0 {
+                                let k = found.trailing_zeros() as usize;
+                                found &= found - 1;
+                                let (t, b) = h.hit(k);
+                                if closest.offer(first + k, t, tri, b, hits) && ANY {
+                                    live &= !(1 << (first + k));
+                                    m &= !(1 << k);
                                 }
                             }
+                            if ANY && m == 0 {
+                                break;
+                            }
                         }
-                        if ANY && done.count_ones() as usize == searching {
+                    }
+                }
+                let mut m = alone;
+                while m != 0 {
+                    let ray = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if made & (1 << ray) == 0 {
+                        pre[ray].write(RayPre4::new(&RayPre::new(&rays[ray])));
+                        made |= 1 << ray;
+                    }
+                    // SAFETY: written just above or at an earlier leaf (`made`).
+                    let pre = unsafe { pre[ray].assume_init_ref() };
+                    for i in packets.clone() {
+                        let found = triangle::intersect4(pre, &self.tris[i], closest.t[ray]);
+                        let Some((lane, t, b)) = found else {
+                            continue;
+                        };
+                        if closest.offer(ray, t, self.ids[i][lane], b, hits) && ANY {
+                            live &= !(1 << ray);
                             break;
                         }
                     }
@@ -304,36 +340,37 @@ impl Bvh {
                 if ANY && live == 0 {
                     break;
                 }
-                packet_t = farthest(&ray_t, live);
+                packet_t = closest.farthest::<ANY>(n, live);
             } else {
                 let node = &self.nodes[cur as usize];
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];
-                let t_far = Vec4::splat(packet_t * WIDEN);
-                for h in 0..2 {
-                    // Each ray's slab distance, rounded as its own test rounds it (`b - o`
-                    // times its inverse direction, widened first for the exit), lies
-                    // between the products of the extremes of `b - o` and of the
-                    // inverse: rounding is monotone in each operand. So the packet enters
-                    // every box that one of its rays enters, down to the last rounding.
-                    let bound = |plane: usize, a: usize, lo: &[Vec4; 3], hi: &[Vec4; 3]| {
-                        let b = node.b[plane][h];
-                        let (d_lo, d_hi) = (b - o_hi4[a], b - o_lo4[a]);
-                        let (p, q) = (d_lo * lo[a], d_lo * hi[a]);
-                        if SPREAD {
-                            let (r, s) = (d_hi * lo[a], d_hi * hi[a]);
-                            (p.min(q).min(r.min(s)), p.max(q).max(r.max(s)))
-                        } else {
-                            (p.min(q), p.max(q))
-                        }
-                    };
-                    let entry = |a: usize| bound(near[a], a, &lo4, &hi4).0;
-                    let exit = |a: usize| bound(far[a], a, &lo_far4, &hi_far4).1;
-                    let enter = entry(0).max(entry(1)).max(entry(2)).max(Vec4::ZERO);
-                    let leave = exit(0).min(exit(1)).min(exit(2)).min(t_far);
-                    mask |= enter.cmple(leave).bitmask() << (4 * h);
-                    t_near[4 * h..4 * h + 4].copy_from_slice(&enter.to_array());
+                let t_far = N::splat(packet_t * WIDEN);
+                let nw = N::LANES as usize;
+                for h in 0..WIDTH / nw {
+                    // A macro, not a closure (see `width`).
+                    macro_rules! bound {
+                        ($plane:expr, $a:expr, $lo:expr, $hi:expr) => {
+                            interval::<N, SPREAD>(
+                                N::from_slice(&node.plane_f32($plane)[h * nw..]),
+                                [o_lo[$a], o_hi[$a]],
+                                [$lo[$a], $hi[$a]],
+                            )
+                        };
+                    }
+                    let enter = bound!(near[0], 0, inv_lo, inv_hi)
+                        .0
+                        .max(bound!(near[1], 1, inv_lo, inv_hi).0)
+                        .max(bound!(near[2], 2, inv_lo, inv_hi).0)
+                        .max(N::splat(0.0));
+                    let leave = bound!(far[0], 0, far_lo, far_hi)
+                        .1
+                        .min(bound!(far[1], 1, far_lo, far_hi).1)
+                        .min(bound!(far[2], 2, far_lo, far_hi).1)
+                        .min(t_far);
+                    mask |= N::bitmask(enter.cmple(leave)) << (nw * h);
+                    t_near[nw * h..nw * (h + 1)].copy_from_slice(enter.to_array().as_ref());
                 }
                 let base = stack.mark();
                 while mask != 0 {
@@ -342,18 +379,27 @@ impl Bvh {
                     let child = node.child[slot];
                     let rays_in = if child & LEAF_BIT != 0 {
                         box_tests += active.count_ones() as u64;
-                        let box_of = |plane: usize| Vec4::splat(node.b[plane][slot >> 2][slot & 3]);
-                        let (bn, bf) = (near.map(box_of), far.map(box_of));
+                        let (q, r) = (slot >> 2, slot & 3);
+                        let bn = [
+                            L::splat(node.b[near[0]][q][r]),
+                            L::splat(node.b[near[1]][q][r]),
+                            L::splat(node.b[near[2]][q][r]),
+                        ];
+                        let bf = [
+                            L::splat(node.b[far[0]][q][r]),
+                            L::splat(node.b[far[1]][q][r]),
+                            L::splat(node.b[far[2]][q][r]),
+                        ];
                         let mut inside = 0u16;
-                        for (g, (inv, inv_far)) in lanes.iter().zip(&lanes_far).enumerate() {
-                            if (active >> (4 * g)) & 15 == 0 {
+                        for g in 0..groups {
+                            if (active >> (g * width)) & group_rays == 0 {
                                 continue;
                             }
-                            // The single-ray test (`Slabs4`), four rays to a lane.
-                            let o = if SPREAD { &origins[g] } else { &o_lo4 };
-                            let t = Vec4::from_slice(&ray_t[4 * g..4 * g + 4]) * WIDEN;
-                            let (_, m) = slab4(bn, bf, o, inv, inv_far, t);
-                            inside |= (m as u16) << (4 * g);
+                            // The single-ray test (`Slabs4`), `L::LANES` rays to a test.
+                            let o = if SPREAD { &origins[g] } else { &origin };
+                            let t = L::from_slice(&closest.t[g * width..]) * L::splat(WIDEN);
+                            let (_, m) = slab(bn, bf, o, &inv[g], &inv_far[g], t);
+                            inside |= (m as u16) << (g * width);
                         }
                         inside & active
                     } else {
@@ -378,19 +424,63 @@ impl Bvh {
     }
 }
 
-/// Lane groups of four rays in a packet.
-const GROUPS: usize = PACKET_RAYS / 4;
-
-/// The vectors `v` (one per ray of a packet, spare slots repeating the last ray) four to
-/// a lane group, transposed: lane `i` of axis `a` in group `g` is component `a` of `v[4 g
-/// + i]`. By 4x4 transposes (shuffles), not lane by lane.
+/// Each component of `v` in all lanes.
 #[inline(always)]
-fn lane_groups(v: &[Vec3A; PACKET_RAYS]) -> [[Vec4; 3]; GROUPS] {
-    std::array::from_fn(|g| {
-        let col = |i: usize| v[4 * g + i].extend(0.0);
-        let t = Mat4::from_cols(col(0), col(1), col(2), col(3)).transpose();
-        [t.x_axis, t.y_axis, t.z_axis]
-    })
+fn splat3<N: Lanes>(v: Vec3A) -> [N; 3] {
+    [N::splat(v.x), N::splat(v.y), N::splat(v.z)]
+}
+
+/// The least and greatest slab distance to the planes `b` (one lane a slot, on one axis)
+/// of any ray of a packet whose origins lie in `o` (least, greatest) and whose inverse
+/// directions in `inv`, on that axis.
+///
+/// Each ray's distance, rounded as its own test rounds it (`b - o` times its inverse
+/// direction, widened first for the exit), lies between the products of the extremes of
+/// `b - o` and of the inverse: rounding is monotone in each operand. So the packet enters
+/// every box that one of its rays enters, down to the last rounding. Where the rays share
+/// an origin (not `SPREAD`), `b - o` has one value.
+#[inline(always)]
+fn interval<N: Lanes, const SPREAD: bool>(b: N, o: [N; 2], inv: [N; 2]) -> (N, N) {
+    let (d_lo, d_hi) = (b - o[1], b - o[0]);
+    let (p, q) = (d_lo * inv[0], d_lo * inv[1]);
+    if SPREAD {
+        let (r, s) = (d_hi * inv[0], d_hi * inv[1]);
+        (p.min(q).min(r.min(s)), p.max(q).max(r.max(s)))
+    } else {
+        (p.min(q), p.max(q))
+    }
+}
+
+/// Each ray's closest hit so far in a packet traversal.
+struct Closest {
+    /// Its distance: the range the ray still searches.
+    t: [f32; PACKET_RAYS],
+    /// Its triangle, `u32::MAX` before any.
+    tri: [u32; PACKET_RAYS],
+}
+
+impl Closest {
+    /// Offer `ray` the hit of triangle `tri` at `t` (barycentrics `b`), which the triangle
+    /// test accepted against its range: true when it replaces the ray's closest hit
+    /// ([`super::bvh::replaces`]), which is then written to `hits` too.
+    #[inline(always)]
+    fn offer(&mut self, ray: usize, t: f32, tri: u32, b: Vec3, hits: &mut [Option<Hit>]) -> bool {
+        if !super::bvh::replaces(t, tri, self.t[ray], self.tri[ray]) {
+            return false;
+        }
+        (self.t[ray], self.tri[ray]) = (t, tri);
+        hits[ray] = Some(Hit { t, tri, b });
+        true
+    }
+
+    /// The farthest any of the first `n` rays may still hit; with `ANY`, only the rays of
+    /// `live` count.
+    #[inline(always)]
+    fn farthest<const ANY: bool>(&self, n: usize, live: u16) -> f32 {
+        let t = self.t[..n].iter().enumerate();
+        t.filter(|&(i, _)| !ANY || live & (1 << i) != 0)
+            .fold(f32::NEG_INFINITY, |a, (_, &t)| a.max(t))
+    }
 }
 
 /// One entry of a [`PacketStack`]: a subtree, the distance at which the packet's interval
@@ -479,7 +569,8 @@ mod tests {
     use crate::accel::bench::{self, RayKind};
 
     /// Packets find each ray's single-ray closest hit, the same triangle at the same `t`
-    /// with the same barycentrics; on every kernel; and mixed packets fall back.
+    /// with the same barycentrics; on every kernel; packets of two permutations test
+    /// their rays one by one, and packets of mixed signs fall back to single rays.
     #[test]
     fn packets_find_what_single_rays_find() {
         let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
@@ -488,7 +579,20 @@ mod tests {
         let (w, h) = (48, 32);
         let coherent = bench::rays(RayKind::Coherent, &mesh.view_bounds(), w, h);
         let incoherent = bench::rays(RayKind::Incoherent, &mesh.view_bounds(), 16, 16);
-        let mut shared = 0;
+        // Tiles seen from a point on the diagonal x = y, so that some rays' largest
+        // direction component is x and others' y: the same signs, two permutations.
+        let diagonal: Vec<Ray> = (0..64)
+            .map(|i| {
+                let o = Vec3::new(2.0, 2.0, 0.1);
+                let target = Vec3::new(
+                    (i % 8) as f32 * 0.05 - 0.2,
+                    (i / 8) as f32 * 0.05 - 0.2,
+                    0.0,
+                );
+                Ray { o, d: target - o }
+            })
+            .collect();
+        let (mut shared, mut two_permutations) = (0, 0);
         for kernel in Kernel::ALL {
             if !kernel.is_supported() {
                 continue;
@@ -497,10 +601,13 @@ mod tests {
             let mut c = Counters::default();
             let tiles = bench::tiles(w, h).map(|tile| tile.map(|i| coherent[i]).collect());
             let mixed = incoherent.chunks(PACKET_RAYS).map(<[Ray]>::to_vec);
-            for (k, rays) in tiles.chain(mixed).enumerate() {
+            let diagonal = diagonal.chunks(PACKET_RAYS).map(<[Ray]>::to_vec);
+            for (k, rays) in tiles.chain(mixed).chain(diagonal).enumerate() {
                 let rays: Vec<Ray> = rays;
                 let t_max = if k % 3 == 0 { 2.5 } else { f32::INFINITY };
-                shared += Frame::of(&rays).is_some_and(|f| f.shares_origin()) as usize;
+                let together = Frame::of(&rays).is_some_and(|f| f.shares_origin());
+                shared += together as usize;
+                two_permutations += (together && Permutation::shared(&rays).is_none()) as usize;
                 let mut hits = vec![None; rays.len()];
                 bvh.trace_packet(&rays, t_max, &mut hits, &mut c);
                 for (ray, got) in rays.iter().zip(&hits) {
@@ -509,6 +616,7 @@ mod tests {
             }
         }
         assert!(shared > 50, "{shared} packets traced together");
+        assert!(two_permutations > 0, "no packet of two permutations");
     }
 
     /// Rays through an edge that every box on one side has as its own edge (a fan of

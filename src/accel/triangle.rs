@@ -88,7 +88,7 @@ impl RayPre4 {
     #[inline]
     pub fn new(r: &RayPre) -> RayPre4 {
         RayPre4 {
-            off: r.k.map(|k| k * AXIS_BYTES),
+            off: r.k.offsets(),
             o: r.o.map(|c| Vec4::splat(c.x)),
             s: r.s.map(|c| Vec4::splat(c.x)),
         }
@@ -102,8 +102,9 @@ const AXIS_BYTES: usize = std::mem::size_of::<[Vec4; 3]>();
 #[inline(always)]
 fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
     debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri4>());
-    // SAFETY: `RayPre4::new` makes every offset that of one of `p.p`'s three axes, each a
-    // `[Vec4; 3]` at a multiple of its size.
+    // SAFETY: `Permutation::offsets` (through `RayPre4::new` and `RayLanes::new`) makes
+    // every offset that of one of `p.p`'s three axes, each a `[Vec4; 3]` at a multiple of
+    // its size.
     unsafe { &*(p as *const Tri4).cast::<u8>().add(off).cast::<[Vec4; 3]>() }
 }
 
@@ -111,9 +112,7 @@ fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
 /// the direction's largest component z, and its shear.
 #[derive(Debug, Clone, Copy)]
 pub struct RayPre {
-    /// The axes that become x, y and z (private: each is less than 3, which lets the
-    /// tests pick coordinates without bounds checks).
-    k: [usize; 3],
+    k: Permutation,
     /// The origin's permuted coordinates, each splatted.
     o: [Vec3A; 3],
     /// pbrt's shear `(sx, sy, sz)`, each splatted.
@@ -124,7 +123,31 @@ impl RayPre {
     /// Precompute the permutation and shear of `ray`.
     #[inline]
     pub fn new(ray: &Ray) -> RayPre {
-        let a = ray.d.abs();
+        let k = Permutation::of(ray.d);
+        let [kx, ky, kz] = k.0;
+        let (d, o) = (ray.d.to_array(), ray.o.to_array());
+        // pbrt's three divisions as one vector division (each lane rounds as the scalar
+        // division would).
+        let s = Vec3A::new(-d[kx], -d[ky], 1.0) / Vec3A::splat(d[kz]);
+        RayPre {
+            k,
+            o: [o[kx], o[ky], o[kz]].map(Vec3A::splat),
+            s: [s.x, s.y, s.z].map(Vec3A::splat),
+        }
+    }
+}
+
+/// pbrt's permutation of a direction: the axes that become x, y and z, z the axis of the
+/// largest magnitude (x before y before z only when strictly larger), x and y following it
+/// cyclically. Private, so every index is less than 3, which lets the tests pick
+/// coordinates without bounds checks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Permutation([usize; 3]);
+
+impl Permutation {
+    #[inline(always)]
+    fn of(d: Vec3) -> Permutation {
+        let a = d.abs();
         let kz = if a.x > a.y {
             if a.x > a.z {
                 0
@@ -138,23 +161,28 @@ impl RayPre {
         };
         let kx = if kz == 2 { 0 } else { kz + 1 };
         let ky = if kx == 2 { 0 } else { kx + 1 };
-        let (d, o) = (ray.d.to_array(), ray.o.to_array());
-        // pbrt's three divisions as one vector division (each lane rounds as the scalar
-        // division would).
-        let s = Vec3A::new(-d[kx], -d[ky], 1.0) / Vec3A::splat(d[kz]);
-        RayPre {
-            k: [kx, ky, kz],
-            o: [o[kx], o[ky], o[kz]].map(Vec3A::splat),
-            s: [s.x, s.y, s.z].map(Vec3A::splat),
-        }
+        Permutation([kx, ky, kz])
+    }
+
+    /// The permutation all of `rays` share, or `None` when two differ.
+    #[inline]
+    pub(super) fn shared(rays: &[Ray]) -> Option<Permutation> {
+        let k = Permutation::of(rays.first()?.d);
+        rays.iter().all(|r| Permutation::of(r.d) == k).then_some(k)
+    }
+
+    /// The axes as [`Tri4`] byte offsets (see [`axis_at`]).
+    #[inline(always)]
+    fn offsets(self) -> [usize; 3] {
+        self.0.map(|k| k * AXIS_BYTES)
     }
 }
 
-/// `v[k]` for a permutation index of [`RayPre`], which is always less than 3.
+/// `v[k]` for an index of a [`Permutation`], which is always less than 3.
 #[inline(always)]
 fn axis<T>(v: &[T; 3], k: usize) -> &T {
     debug_assert!(k < 3);
-    // SAFETY: `RayPre::new` is the only maker of permutation indices, all less than 3.
+    // SAFETY: `Permutation::of` is the only maker of permutation indices, all less than 3.
     unsafe { v.get_unchecked(k) }
 }
 
@@ -184,7 +212,7 @@ pub fn intersect(r: &RayPre, p: &[Vec3; 3], t_max: f32) -> Option<(f32, Vec3)> {
 pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> {
     // Translate to the ray origin (lanes: the three corners), permute and shear so the
     // ray points down +z, as pbrt does.
-    let [kx, ky, kz] = r.k;
+    let [kx, ky, kz] = r.k.0;
     let p = [p.x, p.y, p.z];
     let (qx, qy, qz) = (
         *axis(&p, kx) - r.o[0],
@@ -263,44 +291,83 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     h.nearest(0)
 }
 
-/// [`intersect4`] for two rays at once, `a` in the lower four of eight lanes and `b` in the
-/// upper, each lane bit for bit its ray's four-lane answer: where a packet's rays share a
-/// leaf, one 256-bit test does the work of two 128-bit ones. Rays of different
-/// permutations are tested one by one.
-///
-/// # Safety
-/// The CPU must have AVX2; only for code compiled with it (the AVX2 and AVX-512 kernels).
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub(super) unsafe fn intersect4x2(
-    a: &RayPre4,
-    b: &RayPre4,
-    p: &Tri4,
-    t_max: [f32; 2],
-) -> [Option<(usize, f32, Vec3)>; 2] {
-    use super::lanes::Lanes8;
-    if a.off != b.off {
-        return [intersect4(a, p, t_max[0]), intersect4(b, p, t_max[1])];
-    }
-    // No closure, `array::map` or iterator calling a `Lanes8` method here or in
-    // `watertight`: none is compiled for AVX2, so its 256-bit operations would be calls.
-    let [kx, ky, kz] = a.off;
-    let p = [
-        Lanes8::both(axis_at(p, kx)),
-        Lanes8::both(axis_at(p, ky)),
-        Lanes8::both(axis_at(p, kz)),
-    ];
-    let o = Lanes8::pairs(&a.o, &b.o);
-    let s = Lanes8::pairs(&a.s, &b.s);
-    let t_max = Lanes8::halves(Vec4::splat(t_max[0]), Vec4::splat(t_max[1]));
-    match watertight(&o, &s, &p, t_max) {
-        Some(h) => [h.nearest(0), h.nearest(4)],
-        None => [None, None],
+/// The [`RayPre`]s of up to `L::LANES` rays that share one permutation, one ray a lane,
+/// for [`intersect_lanes`]: where a packet's rays share a leaf, one test of a triangle
+/// serves them all. Spare lanes repeat the last ray. Made only where `L`'s instructions run
+/// (a [`super::lanes::Lanes16`] in the AVX-512 kernel, and so on).
+#[derive(Clone, Copy)]
+pub(super) struct RayLanes<L: Lanes> {
+    /// The shared permutation as [`RayPre4`]'s byte offsets.
+    off: [usize; 3],
+    o: [L; 3],
+    s: [L; 3],
+}
+
+impl<L: Lanes> RayLanes<L> {
+    /// `rays` (one to `L::LANES`) of permutation `k`, each lane its ray's [`RayPre`] bit for
+    /// bit: the same divisions, lane by lane.
+    #[inline(always)]
+    pub(super) fn new(rays: &[Ray], k: Permutation) -> RayLanes<L> {
+        debug_assert!(Permutation::shared(rays) == Some(k));
+        let [kx, ky, kz] = k.0;
+        let mut o = [L::Array::default(); 3];
+        let mut num = [L::Array::default(); 3];
+        let mut den = L::Array::default();
+        for i in 0..L::LANES as usize {
+            let r = &rays[i.min(rays.len() - 1)];
+            let (d, p) = (r.d.to_array(), r.o.to_array());
+            (o[0].as_mut()[i], o[1].as_mut()[i], o[2].as_mut()[i]) = (p[kx], p[ky], p[kz]);
+            (num[0].as_mut()[i], num[1].as_mut()[i]) = (-d[kx], -d[ky]);
+            (num[2].as_mut()[i], den.as_mut()[i]) = (1.0, d[kz]);
+        }
+        // No closure or `array::map` over lanes: neither is compiled for the kernel's
+        // instructions, so its operations would become calls.
+        let den = L::from_array(den);
+        RayLanes {
+            off: k.offsets(),
+            o: [
+                L::from_array(o[0]),
+                L::from_array(o[1]),
+                L::from_array(o[2]),
+            ],
+            s: [
+                L::from_array(num[0]) / den,
+                L::from_array(num[1]) / den,
+                L::from_array(num[2]) / den,
+            ],
+        }
     }
 }
 
+/// Triangle `lane` of `p` against each ray of `r`, each with its own `t_max`, one ray a
+/// lane: Embree's packet leaf test, one triangle against many rays. Each lane's answer is
+/// bit for bit the one-triangle test's ([`intersect_soa`]) for that ray and triangle; the
+/// caller masks the lanes of rays that do not enter the leaf.
+#[inline(always)]
+pub(super) fn intersect_lanes<L: Lanes>(
+    r: &RayLanes<L>,
+    p: &Tri4,
+    lane: usize,
+    t_max: L,
+) -> Option<LaneHits<L>> {
+    // The triangle's corners broadcast: a macro, not a closure (see `RayLanes::new`).
+    macro_rules! corners {
+        ($off:expr) => {{
+            let axis = axis_at(p, $off);
+            [
+                L::splat(axis[0][lane]),
+                L::splat(axis[1][lane]),
+                L::splat(axis[2][lane]),
+            ]
+        }};
+    }
+    let [kx, ky, kz] = r.off;
+    let p = [corners!(kx), corners!(ky), corners!(kz)];
+    watertight(&r.o, &r.s, &p, t_max)
+}
+
 /// The lanes a [`watertight`] test hit, with what the nearest needs.
-struct LaneHits<L: Lanes> {
+pub(super) struct LaneHits<L: Lanes> {
     /// Bit `i` set where lane `i` hit.
     hits: u32,
     t: L::Array,
@@ -328,15 +395,30 @@ impl<L: Lanes> LaneHits<L> {
                 best = i;
             }
         }
-        let lane = first + best;
+        Some((best, t[best], self.barycentrics(first + best)))
+    }
+
+    /// Bit `i` set where lane `i` hit.
+    #[inline(always)]
+    pub(super) fn mask(&self) -> u32 {
+        self.hits
+    }
+
+    /// Lane `lane`'s `t` and barycentrics; the lane must be one of [`Self::mask`]'s.
+    #[inline(always)]
+    pub(super) fn hit(&self, lane: usize) -> (f32, Vec3) {
+        (self.t.as_ref()[lane], self.barycentrics(lane))
+    }
+
+    #[inline(always)]
+    fn barycentrics(&self, lane: usize) -> Vec3 {
         let inv = self.inv_det.lane(lane);
         let [e0, e1, e2] = self.e;
-        let b = Vec3::new(
+        Vec3::new(
             e0.lane(lane) * inv,
             e1.lane(lane) * inv,
             e2.lane(lane) * inv,
-        );
-        Some((best, t[best], b))
+        )
     }
 }
 
@@ -461,7 +543,7 @@ mod tests {
         ];
         for (d, kz) in cases {
             let r = RayPre::new(&Ray { o: Vec3::ZERO, d });
-            assert_eq!(r.k, [(kz + 1) % 3, (kz + 2) % 3, kz], "{d}");
+            assert_eq!(r.k.0, [(kz + 1) % 3, (kz + 2) % 3, kz], "{d}");
         }
     }
 
@@ -529,17 +611,13 @@ mod tests {
         assert_eq!(intersect4(&pre4, &Tri4::new(&[big]), f32::INFINITY), None);
         let four = intersect4(&pre4, &Tri4::new(&[big, small]), f32::INFINITY);
         assert_eq!(four.map(|h| (h.0, h.1)), Some((1, 2.0)));
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            #[target_feature(enable = "avx2")]
-            unsafe fn pair(r: &RayPre4, p: &Tri4) -> [Option<(usize, f32, Vec3)>; 2] {
-                // SAFETY: called only where the CPU has AVX2 (below).
-                unsafe { intersect4x2(r, r, p, [f32::INFINITY; 2]) }
-            }
-            // SAFETY: AVX2 was detected.
-            let two = unsafe { pair(&pre4, &Tri4::new(&[big, small])) };
-            assert_eq!(two, [four; 2]);
-        }
+        let k = Permutation::of(ray.d);
+        let lanes = RayLanes::<Vec4>::new(&[ray], k);
+        let (big_lane, small_lane) = (Tri4::new(&[big, small]), Tri4::new(&[small, big]));
+        let t = Vec4::INFINITY;
+        assert!(intersect_lanes(&lanes, &big_lane, 0, t).is_none());
+        let lane = intersect_lanes(&lanes, &small_lane, 0, t).map(|h| h.hit(0).0);
+        assert_eq!(lane, Some(2.0));
         let mut bvh = crate::accel::Bvh::build(&[big, small]);
         for kernel in crate::accel::bvh::Kernel::ALL {
             if kernel.is_supported() {
@@ -609,30 +687,46 @@ mod tests {
         assert!(hits > cases / 10, "{hits} hits of {cases}");
     }
 
-    /// The two-ray test answers for each ray exactly as its four-lane test, on rays of
-    /// one permutation (one 256-bit test) and of two (one by one), through shared
-    /// vertices and edges (exact zeros, decided in f64 lane by lane) and with ranges that
-    /// differ between the rays.
-    #[cfg(target_arch = "x86_64")]
+    /// Rays in lanes answer for each triangle exactly as each ray's one-triangle test, at
+    /// every width this CPU runs: rays from one point through a fan's shared vertex and
+    /// edges (exact zeros, decided in f64 lane by lane) and elsewhere, with ranges that
+    /// differ between the rays and lanes left spare.
     #[test]
-    fn two_rays_answer_bit_for_bit_as_each_alone() {
-        #[target_feature(enable = "avx2")]
-        unsafe fn pair(
-            a: &RayPre4,
-            b: &RayPre4,
-            p: &Tri4,
-            t: [f32; 2],
-        ) -> [Option<(usize, f32, Vec3)>; 2] {
-            // SAFETY: called only where the CPU has AVX2 (below).
-            unsafe { intersect4x2(a, b, p, t) }
+    fn ray_lanes_answer_bit_for_bit_as_each_ray_alone() {
+        let mut counts = [0; 3];
+        lanes_agree::<Vec4>(&mut counts);
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2(counts: &mut [usize; 3]) {
+                lanes_agree::<crate::accel::lanes::Lanes8>(counts);
+            }
+            #[target_feature(enable = "avx2,avx512f")]
+            unsafe fn avx512(counts: &mut [usize; 3]) {
+                lanes_agree::<crate::accel::lanes::Lanes16>(counts);
+            }
+            // SAFETY: each only where the CPU has its instructions.
+            unsafe {
+                if std::is_x86_feature_detected!("avx2") {
+                    avx2(&mut counts);
+                }
+                if std::is_x86_feature_detected!("avx512f") {
+                    avx512(&mut counts);
+                }
+            }
         }
-        if !std::is_x86_feature_detected!("avx2") {
-            return;
-        }
+        let [hits, zeros, cases] = counts;
+        assert!(hits > cases / 10, "{hits} hits of {cases}");
+        assert!(zeros > 100, "{zeros} rays through a shared vertex or edge");
+    }
+
+    /// [`ray_lanes_answer_bit_for_bit_as_each_ray_alone`] at `L`'s width; counts hits,
+    /// rays through the fan's shared vertex or an edge midpoint, and cases.
+    #[inline(always)]
+    fn lanes_agree<L: Lanes>(counts: &mut [usize; 3]) {
         let mut rng = SplitMix64(5);
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
-        let (mut hits, mut shared, mut cases) = (0, 0, 0);
-        for _ in 0..4000 {
+        for _ in 0..1000 {
             let c = v();
             let ring = [v(), v(), v(), v(), v()];
             let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
@@ -641,32 +735,44 @@ mod tests {
             }
             let packet = Tri4::new(&tris);
             let o = v() * 3.0;
-            let targets = [
-                c,
-                (c + ring[1]) * 0.5,
-                v(),
-                (ring[2] + ring[3]) * 0.5 + v() * 0.01,
-            ];
-            let rays: Vec<RayPre4> = targets
-                .iter()
-                .filter(|&&t| t != o)
-                .map(|&t| RayPre4::new(&RayPre::new(&Ray { o, d: t - o })))
-                .collect();
-            for (a, b) in rays.iter().flat_map(|a| rays.iter().map(move |b| (a, b))) {
-                shared += (a.off == b.off && !std::ptr::eq(a, b)) as usize;
-                for t in [[f32::INFINITY; 2], [1.0, f32::INFINITY], [0.5, 2.0]] {
-                    cases += 1;
-                    let alone = [intersect4(a, &packet, t[0]), intersect4(b, &packet, t[1])];
-                    // SAFETY: AVX2 was detected above.
-                    let two = unsafe { pair(a, b, &packet, t) };
-                    assert_eq!(two, alone, "{tris:?} t_max {t:?}");
-                    hits += alone.iter().flatten().count();
+            let mut rays = Vec::new();
+            for i in 0..L::LANES as usize {
+                let target = match i % 3 {
+                    0 => c,
+                    1 => (c + ring[i % 5]) * 0.5,
+                    _ => v(),
+                };
+                if target != o {
+                    rays.push(Ray { o, d: target - o });
+                }
+            }
+            // The rays of the first one's permutation, some lanes spare.
+            let k = Permutation::of(rays[0].d);
+            rays.retain(|r| Permutation::of(r.d) == k);
+            rays.truncate(L::LANES as usize - (counts[2] % 3));
+            let lanes = RayLanes::<L>::new(&rays, k);
+            let ranges = [f32::INFINITY, 1.0, 0.5, 2.0];
+            let mut t = L::Array::default();
+            for (i, t) in t.as_mut().iter_mut().enumerate() {
+                *t = ranges[i.min(rays.len() - 1) % 4];
+            }
+            for (lane, tri) in tris.iter().enumerate() {
+                let got = intersect_lanes(&lanes, &packet, lane, L::from_array(t));
+                for (i, ray) in rays.iter().enumerate() {
+                    let want =
+                        intersect_soa(&RayPre::new(ray), &TriSoa::new(&tris[lane]), t.as_ref()[i]);
+                    let mut lane_hit = None;
+                    if let Some(h) = &got {
+                        if h.mask() & (1 << i) != 0 {
+                            lane_hit = Some(h.hit(i));
+                        }
+                    }
+                    assert_eq!(lane_hit, want, "{ray:?} {tri:?}");
+                    counts[0] += want.is_some() as usize;
+                    counts[1] += (i % 3 < 2) as usize;
+                    counts[2] += 1;
                 }
             }
         }
-        assert!(
-            hits > cases / 5 && shared > cases / 6,
-            "{hits} hits, {shared} shared of {cases}"
-        );
     }
 }
