@@ -8,7 +8,8 @@
 //! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
 //! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
-//! (the AVX2 code with 32 registers), and the BVH picks the widest the CPU runs
+//! (the AVX2 code with 32 registers; the packets' leaves in 512-bit lanes), and the BVH
+//! picks the widest the CPU runs
 //! ([`Kernel::best`]); all give the same answers bit for bit (no FMA: the operations and
 //! their rounding are the same, only the encoding differs).
 
@@ -391,8 +392,9 @@ pub enum Kernel {
     Avx2,
     /// The AVX2 traversal compiled with AVX-512 (F, VL, BW, DQ) enabled: the same 256-bit
     /// operations, with 32 vector registers instead of 16 (no spills of the ray's
-    /// constants around a leaf) and compares into mask registers. Wider nodes would
-    /// not fill 16 lanes (x86-64 only, detected at run time).
+    /// constants around a leaf) and compares into mask registers (wider nodes would not
+    /// fill 16 lanes); the packets test their leaves with a packet's sixteen rays in
+    /// 512-bit lanes (x86-64 only, detected at run time).
     Avx512,
 }
 

@@ -18,7 +18,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Vec3, Vec3A, Vec4};
+use glam::{Mat4, Vec3, Vec3A, Vec4};
 
 use super::bvh::{
     leaf_packets, simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN,
@@ -34,15 +34,14 @@ use super::{Counters, Hit, Intersect, Ray};
 pub const PACKET_RAYS: usize = 16;
 
 /// What bounds the rays of a packet: the box of their origins and, per axis, the least and
-/// greatest inverse direction component (whose signs they share); and each ray's origin and
-/// inverse direction by axis (spare slots repeat the last ray), which the leaves' per-ray
-/// slab tests load into lanes.
+/// greatest inverse direction component (whose signs they share); and each ray's inverse
+/// direction by axis (spare slots repeat the last ray), which the leaves' per-ray slab
+/// tests load into lanes.
 struct Frame {
     o_lo: Vec3A,
     o_hi: Vec3A,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
-    o: [[f32; PACKET_RAYS]; 3],
     inv: [[f32; PACKET_RAYS]; 3],
 }
 
@@ -59,35 +58,31 @@ impl Frame {
             o_hi: Vec3A::from(first.o),
             inv_lo: Vec3A::splat(f32::INFINITY),
             inv_hi: Vec3A::splat(f32::NEG_INFINITY),
-            o: [[0.0; PACKET_RAYS]; 3],
             inv: [[0.0; PACKET_RAYS]; 3],
         };
+        let mut inv = [Vec3A::ZERO; PACKET_RAYS];
         // `x * 0` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
         // of the sum over the packet finds a ray that is not finite; the signs are
         // compared once too, as the union and the intersection of the rays' sign masks.
         let mut finite = Vec3A::ZERO;
         let (mut neg_any, mut neg_all) = (0, 0b111);
-        for i in 0..PACKET_RAYS {
-            let r = &rays[i.min(rays.len() - 1)];
+        for (r, inv) in rays.iter().zip(&mut inv) {
             let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
-            let inv = Vec3A::ONE / d;
-            for a in 0..3 {
-                (f.o[a][i], f.inv[a][i]) = (o[a], inv[a]);
-            }
-            if i >= rays.len() {
-                continue;
-            }
-            finite = finite + o * 0.0 + inv * 0.0;
+            *inv = Vec3A::ONE / d;
+            finite = finite + o * 0.0 + *inv * 0.0;
             let neg = d.cmplt(Vec3A::ZERO).bitmask();
             (neg_any, neg_all) = (neg_any | neg, neg_all & neg);
-            f.inv_lo = f.inv_lo.min(inv);
-            f.inv_hi = f.inv_hi.max(inv);
+            f.inv_lo = f.inv_lo.min(*inv);
+            f.inv_hi = f.inv_hi.max(*inv);
             f.o_lo = f.o_lo.min(o);
             f.o_hi = f.o_hi.max(o);
         }
         if finite != Vec3A::ZERO || neg_any != neg_all {
             return None;
         }
+        let last = inv[rays.len() - 1];
+        inv[rays.len()..].fill(last);
+        f.inv = by_axis(&inv);
         Some(f)
     }
 
@@ -223,12 +218,17 @@ impl Bvh {
         // (`Slabs4`), and, when they differ, origins.
         let zero = L::splat(0.0);
         let (mut inv, mut inv_far, mut origins) = ([[zero; 3]; 4], [[zero; 3]; 4], [[zero; 3]; 4]);
+        let o = if SPREAD {
+            by_axis(&std::array::from_fn(|i| rays[i.min(n - 1)].o.into()))
+        } else {
+            [[0.0; PACKET_RAYS]; 3]
+        };
         for g in 0..groups {
             for a in 0..3 {
                 inv[g][a] = L::from_slice(&frame.inv[a][g * width..]);
                 inv_far[g][a] = inv[g][a] * L::splat(WIDEN);
                 if SPREAD {
-                    origins[g][a] = L::from_slice(&frame.o[a][g * width..]);
+                    origins[g][a] = L::from_slice(&o[a][g * width..]);
                 }
             }
         }
@@ -290,7 +290,7 @@ impl Bvh {
                         if pre.is_none() {
                             *pre = Some(RayLanes::new(&rays[first..n.min(first + width)], k));
                         }
-                        // SAFETY: set just above.
+                        // SAFETY: `Some`, made just above or at an earlier leaf.
                         let pre = unsafe { pre.as_ref().unwrap_unchecked() };
                         for j in 0..count {
                             let (i, lane) = (packets.start + j / PACKET, j % PACKET);
@@ -422,6 +422,23 @@ impl Bvh {
         counters.box_tests += box_tests;
         counters.triangle_tests += tri_tests;
     }
+}
+
+/// `v` (one per ray of a packet, spare slots repeating the last ray) by axis: element `i`
+/// of axis `a` is component `a` of `v[i]`. By 4x4 transposes (shuffles), not element by
+/// element.
+#[inline(always)]
+fn by_axis(v: &[Vec3A; PACKET_RAYS]) -> [[f32; PACKET_RAYS]; 3] {
+    let mut axes = [[0.0; PACKET_RAYS]; 3];
+    for g in 0..PACKET_RAYS / 4 {
+        let col = |i: usize| v[4 * g + i].extend(0.0);
+        let t = Mat4::from_cols(col(0), col(1), col(2), col(3)).transpose();
+        let quad = 4 * g..4 * g + 4;
+        t.x_axis.write_to_slice(&mut axes[0][quad.clone()]);
+        t.y_axis.write_to_slice(&mut axes[1][quad.clone()]);
+        t.z_axis.write_to_slice(&mut axes[2][quad]);
+    }
+    axes
 }
 
 /// Each component of `v` in all lanes.
@@ -608,10 +625,13 @@ mod tests {
                 let together = Frame::of(&rays).is_some_and(|f| f.shares_origin());
                 shared += together as usize;
                 two_permutations += (together && Permutation::shared(&rays).is_none()) as usize;
-                let mut hits = vec![None; rays.len()];
-                bvh.trace_packet(&rays, t_max, &mut hits, &mut c);
-                for (ray, got) in rays.iter().zip(&hits) {
-                    assert_eq!(*got, bvh.intersect(ray, t_max, &mut c), "{ray:?}");
+                // The whole packet, and a part of it (2 to 15 rays: spare lanes).
+                for rays in [&rays[..], &rays[..rays.len().min(2 + k % 14)]] {
+                    let mut hits = vec![None; rays.len()];
+                    bvh.trace_packet(rays, t_max, &mut hits, &mut c);
+                    for (ray, got) in rays.iter().zip(&hits) {
+                        assert_eq!(*got, bvh.intersect(ray, t_max, &mut c), "{ray:?}");
+                    }
                 }
             }
         }
@@ -704,12 +724,16 @@ mod tests {
                     t_max.push(if i % 5 == 0 { dist * 0.3 } else { dist });
                 }
                 spread += Frame::of(&rays).is_some() as usize;
-                let mut occluded = vec![false; rays.len()];
-                bvh.occlude_packet(&rays, &t_max, &mut occluded, &mut c);
-                for ((ray, &t), &got) in rays.iter().zip(&t_max).zip(&occluded) {
-                    assert_eq!(got, bvh.occluded(ray, t, &mut c), "{ray:?} {t}");
-                    blocked += got as usize;
-                    lit += !got as usize;
+                // The whole packet, and a part of it (2 to 15 rays: spare lanes).
+                for n in [rays.len(), rays.len().min(2 + k % 14)] {
+                    let (rays, t_max) = (&rays[..n], &t_max[..n]);
+                    let mut occluded = vec![false; n];
+                    bvh.occlude_packet(rays, t_max, &mut occluded, &mut c);
+                    for ((ray, &t), &got) in rays.iter().zip(t_max).zip(&occluded) {
+                        assert_eq!(got, bvh.occluded(ray, t, &mut c), "{ray:?} {t}");
+                        blocked += got as usize;
+                        lit += !got as usize;
+                    }
                 }
             }
         }

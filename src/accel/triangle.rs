@@ -288,7 +288,7 @@ pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3
     let [kx, ky, kz] = r.off;
     let p = [*axis_at(p, kx), *axis_at(p, ky), *axis_at(p, kz)];
     let h = watertight(&r.o, &r.s, &p, Vec4::splat(t_max))?;
-    h.nearest(0)
+    h.nearest()
 }
 
 /// The [`RayPre`]s of up to `L::LANES` rays that share one permutation, one ray a lane,
@@ -377,15 +377,15 @@ pub(super) struct LaneHits<L: Lanes> {
 }
 
 impl<L: Lanes> LaneHits<L> {
-    /// The nearest hit among lanes `first..first + 4` (one ray's four triangles), the
-    /// lowest lane on a tie: its lane (counted from `first`), `t` and barycentrics.
+    /// The nearest hit among the lanes (one ray's four triangles), the lowest lane on a
+    /// tie: its lane, `t` and barycentrics.
     #[inline(always)]
-    fn nearest(&self, first: usize) -> Option<(usize, f32, Vec3)> {
-        let mut hits = (self.hits >> first) & 15;
+    fn nearest(&self) -> Option<(usize, f32, Vec3)> {
+        let mut hits = self.hits;
         if hits == 0 {
             return None;
         }
-        let t = &self.t.as_ref()[first..first + 4];
+        let t = self.t.as_ref();
         let mut best = hits.trailing_zeros() as usize;
         hits &= hits - 1;
         while hits != 0 {
@@ -395,7 +395,7 @@ impl<L: Lanes> LaneHits<L> {
                 best = i;
             }
         }
-        Some((best, t[best], self.barycentrics(first + best)))
+        Some((best, t[best], self.barycentrics(best)))
     }
 
     /// Bit `i` set where lane `i` hit.
@@ -525,6 +525,36 @@ mod tests {
     use super::*;
     use crate::accel::bench::SplitMix64;
 
+    /// `$check::<L>(&mut counts)` for every lane width `L` this CPU runs, each compiled
+    /// for its instructions; returns the counts.
+    macro_rules! at_every_width {
+        ($check:ident) => {{
+            let mut counts = [0; 3];
+            $check::<Vec4>(&mut counts);
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2(counts: &mut [usize; 3]) {
+                    $check::<crate::accel::lanes::Lanes8>(counts);
+                }
+                #[target_feature(enable = "avx2,avx512f")]
+                unsafe fn avx512(counts: &mut [usize; 3]) {
+                    $check::<crate::accel::lanes::Lanes16>(counts);
+                }
+                // SAFETY: each only where the CPU has its instructions.
+                unsafe {
+                    if std::is_x86_feature_detected!("avx2") {
+                        avx2(&mut counts);
+                    }
+                    if std::is_x86_feature_detected!("avx512f") {
+                        avx512(&mut counts);
+                    }
+                }
+            }
+            counts
+        }};
+    }
+
     /// The permutation makes z the axis of the direction's largest magnitude, with pbrt's
     /// tie rule (x before y before z only when strictly larger), and x, y follow cyclically.
     #[test]
@@ -584,12 +614,9 @@ mod tests {
         assert!(hits > 10_000, "{hits} hits");
     }
 
-    /// A finite ray and a finite triangle whose sheared edge products overflow to
-    /// infinity (corners near 3e19) give `1 / det` 0 and a NaN `t`: every form of the test
-    /// misses it rather than report a hit at NaN (a reviewer's case), and the BVH with it
-    /// still finds the ordinary triangle behind.
-    #[test]
-    fn overflowing_edge_products_miss_and_never_hit_at_nan() {
+    /// A finite triangle whose sheared edge products overflow for the ray from the origin
+    /// along +z (corners near 3e19), and an ordinary one behind it at `z` = 2.
+    fn overflow_case() -> ([Vec3; 3], [Vec3; 3]) {
         let big = [
             Vec3::new(3e19, -3e19, 1.0),
             Vec3::new(-3e19, -3e19, 1.0),
@@ -600,6 +627,16 @@ mod tests {
             Vec3::new(-1.0, -1.0, 2.0),
             Vec3::new(0.0, 1.0, 2.0),
         ];
+        (big, small)
+    }
+
+    /// A finite ray and a finite triangle whose sheared edge products overflow to
+    /// infinity (corners near 3e19) give `1 / det` 0 and a NaN `t`: every form of the test
+    /// misses it rather than report a hit at NaN (a reviewer's case), and the BVH with it
+    /// still finds the ordinary triangle behind.
+    #[test]
+    fn overflowing_edge_products_miss_and_never_hit_at_nan() {
+        let (big, small) = overflow_case();
         let ray = Ray {
             o: Vec3::ZERO,
             d: Vec3::Z,
@@ -611,13 +648,8 @@ mod tests {
         assert_eq!(intersect4(&pre4, &Tri4::new(&[big]), f32::INFINITY), None);
         let four = intersect4(&pre4, &Tri4::new(&[big, small]), f32::INFINITY);
         assert_eq!(four.map(|h| (h.0, h.1)), Some((1, 2.0)));
-        let k = Permutation::of(ray.d);
-        let lanes = RayLanes::<Vec4>::new(&[ray], k);
-        let (big_lane, small_lane) = (Tri4::new(&[big, small]), Tri4::new(&[small, big]));
-        let t = Vec4::INFINITY;
-        assert!(intersect_lanes(&lanes, &big_lane, 0, t).is_none());
-        let lane = intersect_lanes(&lanes, &small_lane, 0, t).map(|h| h.hit(0).0);
-        assert_eq!(lane, Some(2.0));
+        let [_, _, widths] = at_every_width!(overflow_misses_in_lanes);
+        assert!(widths >= 1);
         let mut bvh = crate::accel::Bvh::build(&[big, small]);
         for kernel in crate::accel::bvh::Kernel::ALL {
             if kernel.is_supported() {
@@ -687,46 +719,29 @@ mod tests {
         assert!(hits > cases / 10, "{hits} hits of {cases}");
     }
 
-    /// Rays in lanes answer for each triangle exactly as each ray's one-triangle test, at
-    /// every width this CPU runs: rays from one point through a fan's shared vertex and
-    /// edges (exact zeros, decided in f64 lane by lane) and elsewhere, with ranges that
-    /// differ between the rays and lanes left spare.
+    /// Rays in lanes answer for each triangle exactly as each ray's one-triangle test, bit
+    /// for bit, at every width this CPU runs: rays from nearby origins aimed at a fan's
+    /// shared vertex and edges' midpoints (exact zeros, decided in f64 lane by lane) and
+    /// elsewhere, with ranges that differ between the rays and lanes left spare.
     #[test]
     fn ray_lanes_answer_bit_for_bit_as_each_ray_alone() {
-        let mut counts = [0; 3];
-        lanes_agree::<Vec4>(&mut counts);
-        #[cfg(target_arch = "x86_64")]
-        {
-            #[target_feature(enable = "avx2")]
-            unsafe fn avx2(counts: &mut [usize; 3]) {
-                lanes_agree::<crate::accel::lanes::Lanes8>(counts);
-            }
-            #[target_feature(enable = "avx2,avx512f")]
-            unsafe fn avx512(counts: &mut [usize; 3]) {
-                lanes_agree::<crate::accel::lanes::Lanes16>(counts);
-            }
-            // SAFETY: each only where the CPU has its instructions.
-            unsafe {
-                if std::is_x86_feature_detected!("avx2") {
-                    avx2(&mut counts);
-                }
-                if std::is_x86_feature_detected!("avx512f") {
-                    avx512(&mut counts);
-                }
-            }
-        }
-        let [hits, zeros, cases] = counts;
+        let [hits, aimed, cases] = at_every_width!(lanes_agree);
         assert!(hits > cases / 10, "{hits} hits of {cases}");
-        assert!(zeros > 100, "{zeros} rays through a shared vertex or edge");
+        assert!(
+            aimed > cases / 3,
+            "{aimed} rays aimed at a shared vertex or edge"
+        );
     }
 
     /// [`ray_lanes_answer_bit_for_bit_as_each_ray_alone`] at `L`'s width; counts hits,
-    /// rays through the fan's shared vertex or an edge midpoint, and cases.
+    /// rays aimed at the fan's shared vertex or an edge's midpoint, and cases.
     #[inline(always)]
     fn lanes_agree<L: Lanes>(counts: &mut [usize; 3]) {
+        let bits =
+            |h: Option<(f32, Vec3)>| h.map(|(t, b)| (t.to_bits(), b.to_array().map(f32::to_bits)));
         let mut rng = SplitMix64(5);
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
-        for _ in 0..1000 {
+        for round in 0..1000 {
             let c = v();
             let ring = [v(), v(), v(), v(), v()];
             let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
@@ -735,21 +750,26 @@ mod tests {
             }
             let packet = Tri4::new(&tris);
             let o = v() * 3.0;
+            // Each ray from its own origin, with what it was aimed at (0: the vertex, 1: an
+            // edge's midpoint, 2: anywhere).
             let mut rays = Vec::new();
             for i in 0..L::LANES as usize {
-                let target = match i % 3 {
+                let kind = i % 3;
+                let target = match kind {
                     0 => c,
                     1 => (c + ring[i % 5]) * 0.5,
                     _ => v(),
                 };
+                let o = o + v() * 0.01;
                 if target != o {
-                    rays.push(Ray { o, d: target - o });
+                    rays.push((Ray { o, d: target - o }, kind));
                 }
             }
             // The rays of the first one's permutation, some lanes spare.
-            let k = Permutation::of(rays[0].d);
-            rays.retain(|r| Permutation::of(r.d) == k);
-            rays.truncate(L::LANES as usize - (counts[2] % 3));
+            let k = Permutation::of(rays[0].0.d);
+            rays.retain(|(r, _)| Permutation::of(r.d) == k);
+            rays.truncate(L::LANES as usize - round % 3);
+            let (kinds, rays): (Vec<usize>, Vec<Ray>) = rays.iter().map(|&(r, k)| (k, r)).unzip();
             let lanes = RayLanes::<L>::new(&rays, k);
             let ranges = [f32::INFINITY, 1.0, 0.5, 2.0];
             let mut t = L::Array::default();
@@ -759,20 +779,41 @@ mod tests {
             for (lane, tri) in tris.iter().enumerate() {
                 let got = intersect_lanes(&lanes, &packet, lane, L::from_array(t));
                 for (i, ray) in rays.iter().enumerate() {
-                    let want =
-                        intersect_soa(&RayPre::new(ray), &TriSoa::new(&tris[lane]), t.as_ref()[i]);
+                    let want = intersect_soa(&RayPre::new(ray), &TriSoa::new(tri), t.as_ref()[i]);
                     let mut lane_hit = None;
                     if let Some(h) = &got {
                         if h.mask() & (1 << i) != 0 {
                             lane_hit = Some(h.hit(i));
                         }
                     }
-                    assert_eq!(lane_hit, want, "{ray:?} {tri:?}");
+                    assert_eq!(bits(lane_hit), bits(want), "{ray:?} {tri:?}");
                     counts[0] += want.is_some() as usize;
-                    counts[1] += (i % 3 < 2) as usize;
+                    counts[1] += (kinds[i] < 2) as usize;
                     counts[2] += 1;
                 }
             }
         }
+    }
+
+    /// The overflowing triangle of
+    /// [`overflowing_edge_products_miss_and_never_hit_at_nan`] in lanes at `L`'s width: a
+    /// miss, and the ordinary triangle behind it a hit at 2.
+    #[inline(always)]
+    fn overflow_misses_in_lanes<L: Lanes>(counts: &mut [usize; 3]) {
+        let (big, small) = overflow_case();
+        let ray = Ray {
+            o: Vec3::ZERO,
+            d: Vec3::Z,
+        };
+        let lanes = RayLanes::<L>::new(&[ray], Permutation::of(ray.d));
+        let t = L::splat(f32::INFINITY);
+        let packet = Tri4::new(&[big, small]);
+        assert!(intersect_lanes(&lanes, &packet, 0, t).is_none());
+        let mut behind = None;
+        if let Some(h) = intersect_lanes(&lanes, &packet, 1, t) {
+            behind = Some(h.hit(0).0);
+        }
+        assert_eq!(behind, Some(2.0));
+        counts[2] += 1;
     }
 }
