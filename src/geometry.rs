@@ -1,7 +1,7 @@
 //! Small geometric vocabulary shared by every module: bounding boxes, polygon normals,
 //! floating-point error bounds.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 /// An axis-aligned bounding box. The empty box has `min > max` so that a union with it is
 /// the identity.
@@ -143,20 +143,100 @@ pub fn newell_normal(points: impl IntoIterator<Item = Vec3> + Clone) -> Vec3 {
 /// The unit normal of a triangle, or `None` when it has no area (repeated or collinear
 /// vertices) or is so thin that its normal direction is meaningless in f32.
 pub fn triangle_normal(p0: Vec3, p1: Vec3, p2: Vec3) -> Option<Vec3> {
-    unit_or_none(
-        Vec3::cross(p1 - p0, p2 - p0),
-        (p1 - p0).length() * (p2 - p0).length(),
-    )
+    triangle_normal_a(p0.into(), p1.into(), p2.into()).map(Vec3::from)
+}
+
+/// [`triangle_normal`] of corners in SIMD registers' layout (their fourth lanes anything
+/// finite, never read into the first three): the cross product, lengths and division
+/// are the scalar ones lane by lane, in the scalar order, so the bits are the same.
+#[inline(always)]
+pub fn triangle_normal_a(p0: Vec3A, p1: Vec3A, p2: Vec3A) -> Option<Vec3A> {
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    unit_or_none_a(e1.cross(e2), e1.length() * e2.length())
 }
 
 /// `v / |v|` unless `|v|` is zero, not finite, or negligible against `scale` (the product
 /// of the lengths `v` was computed from), where the direction is rounding noise.
 pub fn unit_or_none(v: Vec3, scale: f32) -> Option<Vec3> {
+    unit_or_none_a(v.into(), scale).map(Vec3::from)
+}
+
+/// [`unit_or_none`] in SIMD registers' layout (the fourth lane anything finite): the
+/// same operations lane by lane, so the same bits; the result's finiteness is one
+/// compare of its lanes.
+#[inline(always)]
+pub fn unit_or_none_a(v: Vec3A, scale: f32) -> Option<Vec3A> {
     let len = v.length();
     if len.is_finite() && len > 0.0 && len > scale * 1e-12 {
         let n = v / len;
         n.is_finite().then_some(n)
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// Uniform floats in [-1, 1) from a xorshift generator seeded with `seed`.
+    pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        }
+    }
+
+    #[test]
+    fn triangle_normal_lanes_have_the_scalar_bits() {
+        // Random triangles (and slivers: a corner moved onto another's edge) against the
+        // scalar code written out: the cross product, the lengths' product and the
+        // tests of `unit_or_none`, component by component.
+        let mut next = uniform(0x6a09_e667_f3bc_c908);
+        let mut v = || Vec3::new(next(), next(), next());
+        let scalar = |p0: Vec3, p1: Vec3, p2: Vec3| {
+            let (a, b) = (p1 - p0, p2 - p0);
+            let c = Vec3::new(
+                a.y * b.z - b.y * a.z,
+                a.z * b.x - b.z * a.x,
+                a.x * b.y - b.x * a.y,
+            );
+            let len_of = |v: Vec3| ((v.x * v.x + v.y * v.y) + v.z * v.z).sqrt();
+            let (len, scale) = (len_of(c), len_of(a) * len_of(b));
+            if len.is_finite() && len > 0.0 && len > scale * 1e-12 {
+                let n = Vec3::new(c.x / len, c.y / len, c.z / len);
+                (n.x.is_finite() && n.y.is_finite() && n.z.is_finite()).then_some(n)
+            } else {
+                None
+            }
+        };
+        let bits = |n: Option<Vec3>| n.map(|n| n.to_array().map(f32::to_bits));
+        let mut some = 0;
+        for k in 0..10_000 {
+            let (p0, p1) = (v(), v());
+            let p2 = if k % 10 == 0 {
+                p0 + (p1 - p0) * 0.25
+            } else {
+                v()
+            };
+            let want = scalar(p0, p1, p2);
+            some += usize::from(want.is_some());
+            assert_eq!(
+                bits(triangle_normal(p0, p1, p2)),
+                bits(want),
+                "{p0} {p1} {p2}"
+            );
+            // The lane code with a finite fourth lane that is not the third component.
+            let got = triangle_normal_a(
+                Vec3A::from_vec4(p0.extend(0.5)),
+                Vec3A::from_vec4(p1.extend(7.0)),
+                Vec3A::from_vec4(p2.extend(-3.0)),
+            );
+            assert_eq!(bits(got.map(Vec3::from)), bits(want), "{p0} {p1} {p2}");
+        }
+        assert!(some > 9_000);
+        assert_eq!(triangle_normal(Vec3::ZERO, Vec3::X, Vec3::X * 2.0), None);
     }
 }

@@ -341,7 +341,7 @@ impl Facing {
     #[inline]
     pub(super) fn of(ray: &Ray, hit: &SurfaceHit) -> Facing {
         let v = -ray.d;
-        let ng = if sees_back(hit.ng, ray) {
+        let ng = if sees_back(hit.ng.into(), ray) {
             -hit.ng
         } else {
             hit.ng

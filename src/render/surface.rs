@@ -2,15 +2,16 @@
 //! everything shading needs. A triangle mesh with a shading field is one; the analytic
 //! surfaces of the accuracy experiments are another.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
-use crate::accel::offset::hit_point;
+use crate::accel::offset::hit_point_a;
 use crate::accel::packet::PACKET_RAYS;
 use crate::accel::patch::{self, PatchBvh};
 use crate::accel::{Counters, Hit, Intersect, Ray};
-use crate::geometry::triangle_normal;
+use crate::geometry::triangle_normal_a;
 use crate::smoothing::lagrange_surface::LagrangeSurfaceField;
-use crate::smoothing::{ShadingField, SurfacePoint, TriMesh};
+use crate::smoothing::phong::WideCorners;
+use crate::smoothing::{LaneHit, ShadingField, SurfacePoint, TriMesh};
 
 /// A shading-ready hit.
 #[derive(Debug, Clone, Copy)]
@@ -38,9 +39,12 @@ pub struct SurfaceHit {
 
 /// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
 /// test both the shading (`Facing`) and a hit's terminator point use, so they agree.
+/// `ng . d > 0` in SIMD registers' layout: the decision of `ng . -d < 0` (each product
+/// and sum of that one is this one's negated, exactly; where a sum is zero, or NaN, both
+/// are false), without the negation.
 #[inline(always)]
-pub fn sees_back(ng: Vec3, ray: &Ray) -> bool {
-    ng.dot(-ray.d) < 0.0
+pub fn sees_back(ng: Vec3A, ray: &Ray) -> bool {
+    ng.dot(ray.d.into()) > 0.0
 }
 
 /// A traceable, shadeable surface.
@@ -124,37 +128,52 @@ pub struct MeshSurface<'a, A, F> {
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// The shading-ready form of the triangle hit `h` along `ray`, with its terminator
-    /// point if `terminator`.
+    /// point if `terminator`. The corners are read as whole lanes under one set of index
+    /// checks ([`WideCorners`]), which the field's own per-vertex reads share, and the
+    /// hit point, its error bound and the normals stay in that layout until stored.
     #[inline]
     fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
-        let corners = self.mesh.corners(h.tri);
-        let (p, p_error) = hit_point(&corners, h.b);
-        let ng = triangle_normal(corners[0], corners[1], corners[2])
-            .unwrap_or_else(|| self.mesh.face_normal(h.tri));
-        let sp = SurfacePoint {
+        let mesh = self.mesh;
+        let wide = WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len());
+        let corners = match wide {
+            Some(w) => w.load(&mesh.positions),
+            None => corners_one_by_one(mesh, h.tri),
+        };
+        let (p, p_error) = hit_point_a(&corners, h.b);
+        let ng = triangle_normal_a(corners[0], corners[1], corners[2])
+            .unwrap_or_else(|| mesh.face_normal(h.tri).into());
+        let hit = LaneHit {
             tri: h.tri,
             b: h.b,
             p,
+            corners,
+            wide,
         };
-        let ns = self.field.shading_normal(self.mesh, &sp);
-        let shadow_from = if terminator {
-            self.field.shadow_point(self.mesh, &sp, sees_back(ng, ray))
-        } else {
-            p
-        };
+        let (ns, shadow_from) =
+            self.field
+                .normal_and_shadow_from(mesh, &hit, terminator, sees_back(ng, ray));
         SurfaceHit {
             t: h.t,
-            p,
-            p_error,
-            ng,
-            ns,
+            p: p.into(),
+            p_error: p_error.into(),
+            ng: ng.into(),
+            ns: ns.into(),
             tri: h.tri,
             b: h.b,
-            face: self.mesh.tri_face[h.tri as usize],
-            material: self.mesh.material(h.tri),
-            shadow_from,
+            face: mesh.tri_face[h.tri as usize],
+            material: mesh.material(h.tri),
+            shadow_from: shadow_from.into(),
         }
     }
+}
+
+/// The corners of `tri` in SIMD registers' layout, read one by one: where one is the last
+/// vertex, whose entry has no next one for a whole-lane load. Out of line and cold.
+#[cold]
+#[inline(never)]
+fn corners_one_by_one(mesh: &TriMesh, tri: u32) -> [Vec3A; 3] {
+    let [a, b, c] = mesh.corners(tri);
+    [a.into(), b.into(), c.into()]
 }
 
 impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
@@ -297,5 +316,30 @@ impl PatchSurface<'_> {
             material: self.mesh.material(h.patch),
             shadow_from: sp.p,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::tests::uniform;
+
+    #[test]
+    fn sees_back_is_the_negated_dot_products_decision() {
+        // Random normals and directions, and ones whose dot product is exactly zero.
+        let mut next = uniform(0xa54f_f53a_5f1d_36f1);
+        let mut v = || Vec3::new(next(), next(), next());
+        let mut cases: Vec<(Vec3, Vec3)> = (0..10_000).map(|_| (v(), v())).collect();
+        cases.extend([
+            (Vec3::X, Vec3::Y),
+            (Vec3::new(1.0, 1.0, 0.0), Vec3::new(1.0, -1.0, 0.0)),
+            (Vec3::new(-1.0, 1.0, 0.5), Vec3::new(1.0, 1.0, 0.0)),
+            (Vec3::ZERO, Vec3::Z),
+            (Vec3::new(f32::NAN, 0.0, 1.0), Vec3::Z),
+        ]);
+        for (ng, d) in cases {
+            let ray = Ray { o: Vec3::ONE, d };
+            assert_eq!(sees_back(ng.into(), &ray), ng.dot(-d) < 0.0, "{ng} {d}");
+        }
     }
 }

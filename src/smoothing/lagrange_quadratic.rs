@@ -35,8 +35,10 @@
 
 use glam::{Mat4, Vec3, Vec3A, Vec3Swizzles, Vec4};
 
-use super::phong::{normalize_or_else, shadow_point_a, wide_corners, PhongField};
-use super::{ShadingField, SurfacePoint, TriMesh};
+use super::phong::{
+    normalize_or_else, shadow_point_a, terminator_point_a, wide_corners, PhongField,
+};
+use super::{normal_and_shadow_point, LaneHit, ShadingField, SurfacePoint, TriMesh};
 use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
@@ -237,8 +239,7 @@ impl LagrangeQuadraticField {
     /// [`Self::corner_normals`] in SIMD registers' layout, each one 16-byte load where
     /// none cancelled and no corner is the last vertex ([`wide_corners`]; the fourth lanes
     /// hold the next normals' first components, which the P2 sum and its normalisation
-    /// never move into the first three). The terminator point made with the hit reads the
-    /// normals by the same loads, so the two share them and their checks.
+    /// never move into the first three).
     #[inline(always)]
     fn corner_normals_a(&self, mesh: &TriMesh, tri: u32) -> [Vec3A; 3] {
         if !self.cancelled {
@@ -492,6 +493,7 @@ impl ShadingField for LagrangeQuadraticField {
         normalize_or_else(p2_scaled(hit.b.into(), n, m, 4.0 / Q_SCALE), || {
             mesh.face_normal(hit.tri)
         })
+        .into()
     }
 
     #[inline(always)]
@@ -510,13 +512,63 @@ impl ShadingField for LagrangeQuadraticField {
         // Where some vertex normal cancelled, the corner normals are phong's.
         self.phong.shadow_point_rest(mesh, hit, back_facing)
     }
+
+    /// The vertex normals read as whole lanes at the corner indices the hit point's
+    /// corners were checked and read at ([`LaneHit::wide`]), so the hit's one set of
+    /// checks serves both; the terminator point from the corners already in registers,
+    /// made before the shading normal so that the corners are dead by the P2 sum. The
+    /// same operations as [`Self::shading_normal`] and [`Self::shadow_point`], so the same
+    /// bits. A cancelled vertex normal or a corner at the last vertex takes
+    /// [`Self::normal_and_shadow_from_rest`].
+    #[inline(always)]
+    fn normal_and_shadow_from(
+        &self,
+        mesh: &TriMesh,
+        hit: &LaneHit,
+        terminator: bool,
+        back_facing: bool,
+    ) -> (Vec3A, Vec3A) {
+        if let (false, Some(wide)) = (self.cancelled, hit.wide) {
+            let n = wide.load(&self.phong.vertex_normals);
+            let b = Vec3A::from(hit.b);
+            let from = if terminator {
+                terminator_point_a(hit.corners, n, b, hit.p, back_facing)
+            } else {
+                hit.p
+            };
+            let m = raw3(&self.mid_edge_normals[hit.tri as usize]);
+            let ns = normalize_or_else(p2_scaled(b, n, m, 4.0 / Q_SCALE), || {
+                mesh.face_normal(hit.tri)
+            });
+            return (ns, from);
+        }
+        self.normal_and_shadow_from_rest(mesh, hit.point(), terminator, back_facing)
+    }
+}
+
+impl LagrangeQuadraticField {
+    /// [`ShadingField::normal_and_shadow_from`] by the two calls, where the lanes cannot
+    /// be read: out of line and cold, and the point taken by value, so the common path
+    /// inlined into the hit neither calls nor stores it.
+    #[cold]
+    #[inline(never)]
+    fn normal_and_shadow_from_rest(
+        &self,
+        mesh: &TriMesh,
+        hit: SurfacePoint,
+        terminator: bool,
+        back_facing: bool,
+    ) -> (Vec3A, Vec3A) {
+        normal_and_shadow_point(self, mesh, &hit, terminator, back_facing)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::tests::uniform;
     use crate::mesh::primitives;
-    use crate::smoothing::phong::{shadow_point_from, terminator_point};
+    use crate::smoothing::phong::{shadow_point_from, terminator_point, WideCorners};
     use crate::smoothing::prepare;
     use crate::smoothing::Field;
 
@@ -548,16 +600,6 @@ mod tests {
                 Vec3::new(u, v, 1.0 - u - v)
             })
         })
-    }
-
-    /// Uniform floats in [-1, 1) from a xorshift generator seeded with `seed`.
-    fn uniform(mut seed: u64) -> impl FnMut() -> f32 {
-        move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-        }
     }
 
     /// `mesh` prepared as lagrange-quadratic by the `pn` rule.
@@ -652,6 +694,26 @@ mod tests {
                         "{} {t} {b}",
                         mesh.name
                     );
+                    // Both from the hit's lanes as the renderer makes them, against the
+                    // two calls.
+                    let lane_hit = LaneHit {
+                        tri: t,
+                        b,
+                        p: hit.p.into(),
+                        corners: c.map(Vec3A::from),
+                        wide: WideCorners::new(tm.tris[t as usize], tm.positions.len()),
+                    };
+                    let bits = |v: Vec3A| Vec3::from(v).to_array().map(f32::to_bits);
+                    for (terminator, back) in [(false, false), (true, false), (true, true)] {
+                        let (ns, from) = f.normal_and_shadow_from(tm, &lane_hit, terminator, back);
+                        let want_from = if terminator {
+                            f.shadow_point(tm, &hit, back)
+                        } else {
+                            hit.p
+                        };
+                        assert_eq!(bits(ns), bits(got.into()), "{} {t} {b}", mesh.name);
+                        assert_eq!(bits(from), bits(want_from.into()), "{} {t} {b}", mesh.name);
+                    }
                 }
             }
         }
@@ -679,6 +741,16 @@ mod tests {
             }
             let want = p + offset;
             assert_eq!(terminator_point(c, n, w, p).to_array(), want.to_array());
+            // Seen from the back: the normals negated, against the lanes' two sign flips.
+            let mut offset = Vec3::ZERO;
+            for k in 0..3 {
+                let d = (p - c[k]).dot(-n[k]).min(0.0);
+                offset -= w[k] * d * -n[k];
+            }
+            let want = (p + offset).to_array().map(f32::to_bits);
+            let lanes = |v: [Vec3; 3]| v.map(Vec3A::from);
+            let got = terminator_point_a(lanes(c), lanes(n), w.into(), p.into(), true);
+            assert_eq!(Vec3::from(got).to_array().map(f32::to_bits), want);
         }
     }
 

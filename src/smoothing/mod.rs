@@ -19,7 +19,7 @@ pub mod subdivision;
 use std::borrow::Cow;
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use crate::error::Result;
 use crate::mesh::topology::EdgeMap;
@@ -27,6 +27,7 @@ use crate::mesh::PolyMesh;
 use crate::method::Method;
 use crease::Creases;
 pub use crease::SmoothAngle;
+use phong::WideCorners;
 
 /// Triangles ready for tracing: the polygons of a mesh fan-triangulated, degenerate
 /// faces and triangles left out.
@@ -126,6 +127,36 @@ pub struct SurfacePoint {
     pub p: Vec3,
 }
 
+/// A hit on a triangle as the renderer has it when it asks for the shading: the
+/// [`SurfacePoint`] in SIMD registers' layout, with the corners it was made from.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneHit {
+    /// Triangle index in the [`TriMesh`].
+    pub tri: u32,
+    /// Barycentric coordinates, as in [`SurfacePoint::b`].
+    pub b: Vec3,
+    /// The hit point on the flat triangle (the fourth lane anything finite).
+    pub p: Vec3A,
+    /// The triangle's corner positions (the fourth lanes anything finite).
+    pub corners: [Vec3A; 3],
+    /// The corner indices as checked for whole-lane loads, where no corner is the last
+    /// vertex: any per-vertex array as long as the positions reads at them without checks
+    /// of its own.
+    pub wide: Option<WideCorners>,
+}
+
+impl LaneHit {
+    /// The [`SurfacePoint`] of the hit.
+    #[inline(always)]
+    pub fn point(&self) -> SurfacePoint {
+        SurfacePoint {
+            tri: self.tri,
+            b: self.b,
+            p: self.p.into(),
+        }
+    }
+}
+
 /// A shading-normal field over a triangle mesh. The renderer is generic over it, so the
 /// per-hit call is static and inlined.
 pub trait ShadingField: Sync {
@@ -141,6 +172,41 @@ pub trait ShadingField: Sync {
     fn shadow_point(&self, _mesh: &TriMesh, hit: &SurfacePoint, _back_facing: bool) -> Vec3 {
         hit.p
     }
+
+    /// The shading normal at `hit` and where its shadow rays start: the
+    /// [`ShadingField::shadow_point`] on the side `back_facing` if `terminator`, else the
+    /// hit point; both in SIMD registers' layout (the fourth lanes anything finite). What
+    /// a renderer's hit asks for: one call, so that a field whose two read the same corner
+    /// data can share the reads and their checks with the hit point's.
+    #[inline(always)]
+    fn normal_and_shadow_from(
+        &self,
+        mesh: &TriMesh,
+        hit: &LaneHit,
+        terminator: bool,
+        back_facing: bool,
+    ) -> (Vec3A, Vec3A) {
+        normal_and_shadow_point(self, mesh, &hit.point(), terminator, back_facing)
+    }
+}
+
+/// [`ShadingField::normal_and_shadow_from`] by the two calls: [`ShadingField::shading_normal`]
+/// and, if `terminator`, [`ShadingField::shadow_point`], else `hit.p`.
+#[inline(always)]
+pub fn normal_and_shadow_point<F: ShadingField + ?Sized>(
+    field: &F,
+    mesh: &TriMesh,
+    hit: &SurfacePoint,
+    terminator: bool,
+    back_facing: bool,
+) -> (Vec3A, Vec3A) {
+    let ns = field.shading_normal(mesh, hit);
+    let from = if terminator {
+        field.shadow_point(mesh, hit, back_facing)
+    } else {
+        hit.p
+    };
+    (ns.into(), from.into())
 }
 
 /// The shading field a method prepared, one variant per field type.

@@ -54,19 +54,20 @@ impl PhongField {
 /// two corners) fall back to the face normal.
 #[inline]
 pub fn normalize_or(n: Vec3, fallback: Vec3) -> Vec3 {
-    normalize_or_else(n.into(), || fallback)
+    normalize_or_else(n.into(), || fallback).into()
 }
 
 /// [`normalize_or`] of a vector in SIMD registers' layout (the same operations, so the
 /// same bits), with the fallback computed only when it is needed, so a hit that
-/// normalises (almost every hit) does not load it.
+/// normalises (almost every hit) does not load it. The result stays in the layout, so a
+/// hit that stores it does not pack and unpack it on the way.
 #[inline(always)]
-pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3 {
+pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3A {
     let len2 = n.length_squared();
     if len2 > 1e-12 && len2.is_finite() {
-        (n * len2.sqrt().recip()).into()
+        n * len2.sqrt().recip()
     } else {
-        fallback()
+        fallback().into()
     }
 }
 
@@ -76,21 +77,75 @@ pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3 {
 /// projections barycentrically.
 #[inline]
 pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3) -> Vec3 {
-    terminator_point_a(corners.map(Vec3A::from), normals.map(Vec3A::from), b, p)
+    let (c, n) = (corners.map(Vec3A::from), normals.map(Vec3A::from));
+    terminator_point_a(c, n, b.into(), p.into(), false).into()
 }
 
-/// [`terminator_point`] in SIMD registers' layout: each vector operation is the scalar
-/// one lane by lane and the dot product adds in the scalar order, so the bits are the
-/// scalar ones, in about half the instructions of a hit's shadow point.
+/// [`terminator_point`] in SIMD registers' layout, of the normals as wound or (`negated`)
+/// negated, with the bits of the scalar code. The three corners' tangent-plane distances
+/// are made side by side: the products `(p - c_k) n_k` transposed into one vector a
+/// component, so that one pair of additions sums the three dot products in the scalar
+/// order (x + y, then + z), one minimum clamps them and one product weights them by `b`.
+/// Negated normals negate each product and so each sum exactly (rounding is symmetric;
+/// where a sum is zero its sign may differ, which the clamp's minimum with +0 erases),
+/// and negate each weighted offset exactly: so the side is two sign flips, not three
+/// negated normals. The fourth lanes are never read into the first three.
 #[inline(always)]
-fn terminator_point_a(corners: [Vec3A; 3], normals: [Vec3A; 3], b: Vec3, p: Vec3) -> Vec3 {
-    let p = Vec3A::from(p);
-    let mut offset = Vec3A::ZERO;
-    for k in 0..3 {
-        let d = (p - corners[k]).dot(normals[k]).min(0.0);
-        offset -= b[k] * d * normals[k];
+pub(super) fn terminator_point_a(
+    corners: [Vec3A; 3],
+    normals: [Vec3A; 3],
+    b: Vec3A,
+    p: Vec3A,
+    negated: bool,
+) -> Vec3A {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            __m128, _mm_add_ps, _mm_min_ps, _mm_movelh_ps, _mm_mul_ps, _mm_set1_ps, _mm_setzero_ps,
+            _mm_shuffle_ps, _mm_sub_ps, _mm_unpackhi_ps, _mm_unpacklo_ps, _mm_xor_ps,
+        };
+        let [v0, v1, v2]: [__m128; 3] = [
+            ((p - corners[0]) * normals[0]).into(),
+            ((p - corners[1]) * normals[1]).into(),
+            ((p - corners[2]) * normals[2]).into(),
+        ];
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            // x0 x1 y0 y1 and z0 z1 w0 w1, then each component of the three products.
+            let (xy, zw) = (_mm_unpacklo_ps(v0, v1), _mm_unpackhi_ps(v0, v1));
+            let x = _mm_movelh_ps(xy, v2);
+            let y = _mm_shuffle_ps::<0b11_01_11_10>(xy, v2);
+            let z = _mm_shuffle_ps::<0b11_10_01_00>(zw, v2);
+            let sign = _mm_set1_ps(if negated { -0.0 } else { 0.0 });
+            let dot = _mm_xor_ps(_mm_add_ps(_mm_add_ps(x, y), z), sign);
+            let d = _mm_min_ps(dot, _mm_setzero_ps());
+            let s = _mm_xor_ps(_mm_mul_ps(b.into(), d), sign);
+            let mut offset = _mm_setzero_ps();
+            offset = _mm_sub_ps(
+                offset,
+                _mm_mul_ps(_mm_shuffle_ps::<0>(s, s), normals[0].into()),
+            );
+            offset = _mm_sub_ps(
+                offset,
+                _mm_mul_ps(_mm_shuffle_ps::<0b01_01_01_01>(s, s), normals[1].into()),
+            );
+            offset = _mm_sub_ps(
+                offset,
+                _mm_mul_ps(_mm_shuffle_ps::<0b10_10_10_10>(s, s), normals[2].into()),
+            );
+            p + Vec3A::from(offset)
+        }
     }
-    (p + offset).into()
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let mut offset = Vec3A::ZERO;
+        for k in 0..3 {
+            let n = if negated { -normals[k] } else { normals[k] };
+            let d = (p - corners[k]).dot(n).min(0.0);
+            offset -= b[k] * d * n;
+        }
+        p + offset
+    }
 }
 
 /// [`ShadingField::shadow_point`] of a field whose curved surface is the one the corner
@@ -116,8 +171,8 @@ pub fn shadow_point_from(
 
 /// [`shadow_point_from`] of corners and normals in SIMD registers' layout, whose fourth
 /// lanes it never reads into the first three (so they may hold anything finite). The back
-/// side's normals are negated, exactly as the product by -1 before negated them; the front
-/// side's are used as they are, which the product by 1 before left bit for bit.
+/// side's normals are the negated ones, exactly as the product by -1 before negated them
+/// (see [`terminator_point_a`]).
 #[inline(always)]
 pub fn shadow_point_a(
     corners: [Vec3A; 3],
@@ -125,38 +180,60 @@ pub fn shadow_point_a(
     normals: [Vec3A; 3],
     back_facing: bool,
 ) -> Vec3 {
-    let normals = if back_facing {
-        normals.map(|n| -n)
-    } else {
-        normals
-    };
-    terminator_point_a(corners, normals, hit.b, hit.p)
+    terminator_point_a(corners, normals, hit.b.into(), hit.p.into(), back_facing).into()
 }
 
-/// The entries of `v` at corners `t` in SIMD registers' layout, each read by one 16-byte
-/// load whose fourth lane is the next entry's first component, where every corner has a
-/// next entry; `None` where one is `v`'s last (or out of range). One load a corner where
-/// a 12-byte `Vec3` takes two and their packing; the three comparisons stand in for the
-/// bounds checks.
+/// Corner indices checked once against a vertex count `len`: each is below `len - 1`, so
+/// each entry of a per-vertex array at least that long can be read by one 16-byte load,
+/// whose fourth lane is the next entry's first component. One load a corner where a
+/// 12-byte `Vec3` takes two and their packing; the three comparisons, made once, stand
+/// in for the bounds checks of every array read at the corners (the positions and the
+/// vertex normals of a hit).
+#[derive(Debug, Clone, Copy)]
+pub struct WideCorners {
+    idx: [usize; 3],
+    len: usize,
+}
+
+impl WideCorners {
+    /// The corners `t` checked against `len`; `None` where one is the last vertex (or out
+    /// of range).
+    #[inline(always)]
+    pub fn new(t: [u32; 3], len: usize) -> Option<WideCorners> {
+        let below = len.saturating_sub(1);
+        let [a, b, c] = t.map(|i| i as usize);
+        (a < below && b < below && c < below).then_some(WideCorners {
+            idx: [a, b, c],
+            len,
+        })
+    }
+
+    /// The entries of `v` at the corners in SIMD registers' layout. Panics where `v` is
+    /// shorter than the count the corners were checked against.
+    #[inline(always)]
+    pub fn load(self, v: &[Vec3]) -> [Vec3A; 3] {
+        assert!(v.len() >= self.len, "fewer entries than vertices");
+        let [a, b, c] = self.idx;
+        #[cfg(target_arch = "x86_64")]
+        {
+            let f = v.as_ptr().cast::<f32>();
+            // SAFETY: an index below `self.len - 1 <= v.len() - 1` has the 16 bytes from
+            // its entry inside `v` (its own 12 and the first 4 of the next entry).
+            let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
+            [load(a).into(), load(b).into(), load(c).into()]
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            [v[a].into(), v[b].into(), v[c].into()]
+        }
+    }
+}
+
+/// The entries of `v` at corners `t` as [`WideCorners::load`] reads them, where every
+/// corner has a next entry; `None` where one is `v`'s last (or out of range).
 #[inline(always)]
 pub fn wide_corners(v: &[Vec3], t: [u32; 3]) -> Option<[Vec3A; 3]> {
-    let below = v.len().saturating_sub(1);
-    let [a, b, c] = t.map(|i| i as usize);
-    if !(a < below && b < below && c < below) {
-        return None;
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        let f = v.as_ptr().cast::<f32>();
-        // SAFETY: an index below `v.len() - 1` has the 16 bytes from its entry inside `v`
-        // (its own 12 and the first 4 of the next entry).
-        let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
-        Some([load(a).into(), load(b).into(), load(c).into()])
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        Some([v[a].into(), v[b].into(), v[c].into()])
-    }
+    Some(WideCorners::new(t, v.len())?.load(v))
 }
 
 impl ShadingField for PhongField {
