@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::flow::Session;
 use crate::measure::metrics;
 use crate::mesh::{Analytic, PolyMesh};
-use crate::render::surface::SurfaceHit;
+use crate::render::surface::{faced, SurfaceHit};
 use crate::render::{self, Frame, Pass, RenderOptions, Scene, SceneFile, Surface};
 
 /// An analytic surface as something the renderer traces: the exact hit (in f64) and the
@@ -49,7 +49,7 @@ impl Surface for AnalyticSurface {
             t: t as f32,
             p,
             p_error,
-            ng: n,
+            ng: faced(n, ray),
             ns: n,
             tri: 0,
             b: Vec3::ZERO,

@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use super::scene::{Light, Material, Scene, MAX_DEPTH};
-use super::surface::{sees_back, Surface, SurfaceHit};
+use super::surface::{faced, Surface, SurfaceHit};
 use crate::accel::offset::offset_ray_origin;
 use crate::accel::packet::PACKET_RAYS;
 use crate::accel::{Counters, Ray};
@@ -88,7 +88,7 @@ impl<S: Surface> Integrator<'_, S> {
                     t,
                     p,
                     p_error: p.abs() * crate::geometry::gamma(3),
-                    ng: Vec3::Y,
+                    ng: faced(Vec3::Y, ray),
                     ns: Vec3::Y,
                     tri: 0,
                     b: Vec3::ZERO,
@@ -341,11 +341,8 @@ impl Facing {
     #[inline]
     pub(super) fn of(ray: &Ray, hit: &SurfaceHit) -> Facing {
         let v = -ray.d;
-        let ng = if sees_back(hit.ng.into(), ray) {
-            -hit.ng
-        } else {
-            hit.ng
-        };
+        // Faced to `ray` with the hit already (`SurfaceHit::ng`).
+        let ng = hit.ng;
         let ns = if hit.ns.dot(ng) < 0.0 {
             -hit.ns
         } else {
@@ -462,7 +459,7 @@ mod tests {
                     p: ray.o + ray.d * t,
                     shadow_from: ray.o + ray.d * t,
                     p_error: Vec3::splat(1e-6),
-                    ng: Vec3::new(0.0, 0.0, nz),
+                    ng: faced(Vec3::new(0.0, 0.0, nz), ray),
                     ns: Vec3::new(0.0, 0.0, nz),
                     tri: 0,
                     b: Vec3::ZERO,

@@ -20,7 +20,9 @@ pub struct SurfaceHit {
     /// The hit point and a bound on its rounding error per axis.
     pub p: Vec3,
     pub p_error: Vec3,
-    /// Unit geometric normal, as wound (not yet faced to the viewer).
+    /// Unit geometric normal, faced to the ray that found the hit: negated where that ray
+    /// sees the side opposite the winding ([`sees_back`]), decided once a hit, for its
+    /// terminator point and for its shading's facing.
     pub ng: Vec3,
     /// Unit shading normal, as wound.
     pub ns: Vec3,
@@ -38,13 +40,24 @@ pub struct SurfaceHit {
 }
 
 /// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
-/// test both the shading (`Facing`) and a hit's terminator point use, so they agree.
+/// test that faces a hit's geometric normal ([`SurfaceHit::ng`]) and picks the side of its
+/// terminator point, so the two agree.
 /// `ng . d > 0` in SIMD registers' layout: the decision of `ng . -d < 0` (each product
 /// and sum of that one is this one's negated, exactly; where a sum is zero, or NaN, both
 /// are false), without the negation.
 #[inline(always)]
 pub fn sees_back(ng: Vec3A, ray: &Ray) -> bool {
     ng.dot(ray.d.into()) > 0.0
+}
+
+/// The geometric normal `ng`, as wound, faced to `ray` as [`SurfaceHit::ng`] is.
+#[inline]
+pub fn faced(ng: Vec3, ray: &Ray) -> Vec3 {
+    if sees_back(ng.into(), ray) {
+        -ng
+    } else {
+        ng
+    }
 }
 
 /// A traceable, shadeable surface.
@@ -149,14 +162,15 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             corners,
             wide,
         };
+        let back_facing = sees_back(ng, ray);
         let (ns, shadow_from) =
             self.field
-                .normal_and_shadow_from(mesh, &hit, terminator, sees_back(ng, ray));
+                .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
         SurfaceHit {
             t: h.t,
             p: p.into(),
             p_error: p_error.into(),
-            ng: ng.into(),
+            ng: if back_facing { -ng } else { ng }.into(),
             ns: ns.into(),
             tri: h.tri,
             b: h.b,
@@ -308,7 +322,7 @@ impl PatchSurface<'_> {
             t: h.t,
             p: sp.p,
             p_error: patch::hit_error(net, h.b),
-            ng,
+            ng: faced(ng, ray),
             ns,
             tri: h.patch,
             b: h.b,

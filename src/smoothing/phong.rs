@@ -83,13 +83,15 @@ pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3
 
 /// [`terminator_point`] in SIMD registers' layout, of the normals as wound or (`negated`)
 /// negated, with the bits of the scalar code. The three corners' tangent-plane distances
-/// are made side by side: the products `(p - c_k) n_k` transposed into one vector a
+/// are made side by side: the products `(c_k - p) n_k` transposed into one vector a
 /// component, so that one pair of additions sums the three dot products in the scalar
-/// order (x + y, then + z), one minimum clamps them and one product weights them by `b`.
-/// Negated normals negate each product and so each sum exactly (rounding is symmetric;
-/// where a sum is zero its sign may differ, which the clamp's minimum with +0 erases),
-/// and negate each weighted offset exactly: so the side is two sign flips, not three
-/// negated normals. The fourth lanes are never read into the first three.
+/// order (x + y, then + z), one sign flip makes them the scalar code's `(p - c_k) . n_k`,
+/// one minimum clamps them and one product weights them by `b`. A negated operand
+/// negates each product and so each sum exactly (rounding is symmetric; where a sum is
+/// zero its sign may differ, which the clamp's minimum with +0 erases): so `c_k - p`,
+/// which spares a copy of `p` a corner, is one flip of the sums, and the negated normals
+/// are one flip less of the sums and one flip of the weighted offsets, not three negated
+/// normals. The fourth lanes are never read into the first three.
 #[inline(always)]
 pub(super) fn terminator_point_a(
     corners: [Vec3A; 3],
@@ -105,9 +107,9 @@ pub(super) fn terminator_point_a(
             _mm_shuffle_ps, _mm_sub_ps, _mm_unpackhi_ps, _mm_unpacklo_ps, _mm_xor_ps,
         };
         let [v0, v1, v2]: [__m128; 3] = [
-            ((p - corners[0]) * normals[0]).into(),
-            ((p - corners[1]) * normals[1]).into(),
-            ((p - corners[2]) * normals[2]).into(),
+            ((corners[0] - p) * normals[0]).into(),
+            ((corners[1] - p) * normals[1]).into(),
+            ((corners[2] - p) * normals[2]).into(),
         ];
         // SAFETY: SSE2 is part of x86-64.
         unsafe {
@@ -117,7 +119,8 @@ pub(super) fn terminator_point_a(
             let y = _mm_shuffle_ps::<0b11_01_11_10>(xy, v2);
             let z = _mm_shuffle_ps::<0b11_10_01_00>(zw, v2);
             let sign = _mm_set1_ps(if negated { -0.0 } else { 0.0 });
-            let dot = _mm_xor_ps(_mm_add_ps(_mm_add_ps(x, y), z), sign);
+            let flip = _mm_xor_ps(sign, _mm_set1_ps(-0.0));
+            let dot = _mm_xor_ps(_mm_add_ps(_mm_add_ps(x, y), z), flip);
             let d = _mm_min_ps(dot, _mm_setzero_ps());
             let s = _mm_xor_ps(_mm_mul_ps(b.into(), d), sign);
             let mut offset = _mm_setzero_ps();
@@ -188,10 +191,12 @@ pub fn shadow_point_a(
 /// whose fourth lane is the next entry's first component. One load a corner where a
 /// 12-byte `Vec3` takes two and their packing; the three comparisons, made once, stand
 /// in for the bounds checks of every array read at the corners (the positions and the
-/// vertex normals of a hit).
+/// vertex normals of a hit), and the entries' offsets (three floats a vertex) are made
+/// once for all of them.
 #[derive(Debug, Clone, Copy)]
 pub struct WideCorners {
-    idx: [usize; 3],
+    /// The corners' offsets in floats, `3 t[k]`.
+    offsets: [usize; 3],
     len: usize,
 }
 
@@ -203,7 +208,7 @@ impl WideCorners {
         let below = len.saturating_sub(1);
         let [a, b, c] = t.map(|i| i as usize);
         (a < below && b < below && c < below).then_some(WideCorners {
-            idx: [a, b, c],
+            offsets: [3 * a, 3 * b, 3 * c],
             len,
         })
     }
@@ -213,18 +218,18 @@ impl WideCorners {
     #[inline(always)]
     pub fn load(self, v: &[Vec3]) -> [Vec3A; 3] {
         assert!(v.len() >= self.len, "fewer entries than vertices");
-        let [a, b, c] = self.idx;
+        let [a, b, c] = self.offsets;
         #[cfg(target_arch = "x86_64")]
         {
             let f = v.as_ptr().cast::<f32>();
-            // SAFETY: an index below `self.len - 1 <= v.len() - 1` has the 16 bytes from
-            // its entry inside `v` (its own 12 and the first 4 of the next entry).
-            let load = |i: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(3 * i)) };
+            // SAFETY: the offset of an index below `self.len - 1 <= v.len() - 1` has the
+            // 16 bytes from its entry inside `v` (its own 12 and the first 4 of the next).
+            let load = |o: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(o)) };
             [load(a).into(), load(b).into(), load(c).into()]
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            [v[a].into(), v[b].into(), v[c].into()]
+            [v[a / 3].into(), v[b / 3].into(), v[c / 3].into()]
         }
     }
 }
