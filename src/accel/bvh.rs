@@ -547,8 +547,22 @@ impl Bvh {
             Kernel::Avx2 => unsafe { self.traverse_avx2::<ANY>(ray, t_max, counters) },
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => unsafe { self.traverse_avx512::<ANY>(ray, t_max, counters) },
-            _ => self.traverse_body::<ANY, Slabs4>(ray, t_max, counters),
+            _ => self.traverse_baseline::<ANY>(ray, t_max, counters),
         }
+    }
+
+    /// The baseline kernel, out of line as the others are: inlined, its loop and stack
+    /// came with this dispatch into every caller's loop, whose registers the compiler
+    /// then shuffled around the other kernels' calls (the bench's per-ray loop, AVX2
+    /// kernel: 24 instructions a ray, 12 with this).
+    #[inline(never)]
+    fn traverse_baseline<const ANY: bool>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        counters: &mut Counters,
+    ) -> Option<Hit> {
+        self.traverse_body::<ANY, Slabs4>(ray, t_max, counters)
     }
 
     simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool]
