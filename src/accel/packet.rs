@@ -188,12 +188,12 @@ impl Bvh {
     /// the single-ray test bit for bit), and only the rays that enter its box test its
     /// triangles: each triangle against `L::LANES` rays at once, as Embree's packets test
     /// them ([`triangle::intersect_lanes`]), where the packet's rays share their
-    /// permutation and enough of a group's rays enter the leaf to make that fewer tests
-    /// than one packet of four triangles per ray, which is the test otherwise; each ray's
-    /// answer for each triangle is its single-ray one. A subtree carries the mask of the packet's rays
-    /// that may still hit in it. Counts one box test per child slot per node visit (the
-    /// interval test), one per ray per leaf box tested, and one triangle test per ray and
-    /// triangle.
+    /// permutation and enough of a group's rays enter the leaf to make that no more tests
+    /// than one test of four triangles per ray, which is the test otherwise. Each ray's
+    /// answer for each triangle is its single-ray one. A subtree carries the mask of the
+    /// packet's rays that may still hit in it. Counts one box test per child slot per node
+    /// visit (the interval test), one per ray per leaf box tested, and one triangle test
+    /// per ray and triangle.
     #[inline(always)]
     fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Lanes>(
         &self,
