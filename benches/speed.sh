@@ -5,6 +5,8 @@
 # lagrange-surface), each with the binary of a start point beside the one measured.
 #
 # Usage: benches/speed.sh START_BINARY END_BINARY
+#   INSTRUCTIONS=1 adds callgrind's instructions a ray for single rays (valgrind; about 10 more
+#   minutes).
 # Needs: ../shared/bench and what its README installs (numpy + embreex, povray).
 # Run it on an otherwise idle machine; it takes about 12 minutes.
 set -euo pipefail
@@ -72,6 +74,23 @@ LIBDIR=$(python3 -c "import embreex, os; print(os.path.realpath(os.path.join(os.
 LIB=$(basename "$(ls "$LIBDIR"/libembree4*.so* | head -1)")
 gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree16.c" -o "$W/embree16" \
   -L"$LIBDIR" -l:"$LIB" -Wl,-rpath,"$LIBDIR"
+
+if [ -n "${INSTRUCTIONS:-}" ]; then
+  echo "## Instructions a ray, single rays (callgrind; both on their AVX2 kernels, valgrind hides AVX-512)"
+  # lagrt: trace_all over the bench's six passes (a warm-up and five timed), divided by six;
+  # Embree: the difference of two runs and one, so loading and building cancel.
+  for m in ico6 bunny; do for k in coherent incoherent; do
+    f=$W/rays/${m}_$k.bin
+    cg() { valgrind --tool=callgrind --callgrind-out-file="$W/cg.out" "$@" >/dev/null 2>&1; awk '/^summary:/ {print $2}' "$W/cg.out"; }
+    e1=$(cg "$E" "$W/$m.obj" "$f" 1 1 0); e2=$(cg "$E" "$W/$m.obj" "$f" 1 2 0)
+    ls=$(cg --toggle-collect='*trace_all*' "$S" bench "$W/$m.obj" --rays-file "$f" --threads 1)
+    le=$(cg --toggle-collect='*trace_all*' "$L" bench "$W/$m.obj" --rays-file "$f" --threads 1)
+    python3 -c "
+n = $(stat -c %s "$f") / 24
+e, s, l = ($e2 - $e1) / n, $ls / 6 / n, $le / 6 / n
+print(f'$m $k: Embree {e:.0f}, lagrt start {s:.0f}, end {l:.0f} instructions a ray; Embree / end {e / l:.3f}')"
+  done; done
+fi
 
 echo "## Packets of 4x4 tiles: Embree's rtcIntersect16 against lagrt (Mrays/s, hits)"
 for m in ico6 bunny; do for i in 1 2 3; do

@@ -6,7 +6,9 @@
 //! subtrees that start beyond the closest hit so far.
 //!
 //! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
-//! together by the vectorised watertight test; the SAH counts leaf cost in packets. The
+//! together by the vectorised watertight test; the SAH counts leaf cost in packets. A
+//! single ray tests two packets at once in AVX2's eight lanes, and three or four in
+//! AVX-512's sixteen ([`triangle::intersect_leaf`]). The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
 //! (the AVX2 code with 32 registers; the packets' leaves in 512-bit lanes), and the BVH
 //! picks the widest the CPU runs
@@ -15,12 +17,14 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Vec3A, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 
 use super::bvh_build::SAH_DEPTH;
 use super::bvh_pages::PageVec;
-use super::lanes::Lanes;
-use super::triangle::{self, RayPre, RayPre4, Tri4};
+use super::lanes::{splat3, Lanes};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::{Lanes16, Lanes8};
+use super::triangle::{self, RayLanes, RayPre, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::gamma;
@@ -218,11 +222,10 @@ pub(super) struct Slabs4 {
 impl Slabs for Slabs4 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
-        let inv_far = widened(inv);
         Slabs4 {
-            o: [o.x, o.y, o.z].map(Vec4::splat),
-            inv: [inv.x, inv.y, inv.z].map(Vec4::splat),
-            inv_far: [inv_far.x, inv_far.y, inv_far.z].map(Vec4::splat),
+            o: splat3(o),
+            inv: splat3(inv),
+            inv_far: splat3(widened(inv)),
             near: near_planes(neg),
         }
     }
@@ -254,11 +257,18 @@ impl Slabs4 {
 }
 
 /// The slab test with one 256-bit operation per step; only inlined into AVX2 code.
+///
+/// It holds the negated inverse direction and computes each plane's `(o - b) * -inv`,
+/// which is [`slab`]'s `(b - o) * inv` bit for bit (rounding to nearest is symmetric, so
+/// `o - b` is exactly `-(b - o)`, and the two negations cancel in the product): with the
+/// plane `b` the second operand, its load folds into the subtraction, which saves an
+/// instruction a plane. (A NaN's sign may differ, but [`slab`]'s `max` and `min` never
+/// return one: it only decides which operand they pass on, the same either way.)
 #[cfg(target_arch = "x86_64")]
 pub(super) struct Slabs8 {
     o: [std::arch::x86_64::__m256; 3],
-    inv: [std::arch::x86_64::__m256; 3],
-    inv_far: [std::arch::x86_64::__m256; 3],
+    neg_inv: [std::arch::x86_64::__m256; 3],
+    neg_inv_far: [std::arch::x86_64::__m256; 3],
     near: [usize; 3],
 }
 
@@ -270,7 +280,7 @@ impl Slabs8 {
     fn slab(&self, n: &Node, t_max: f32) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
         use std::arch::x86_64::*;
         let [nx, ny, nz] = self.near;
-        let (o, inv, inv_far) = (&self.o, &self.inv, &self.inv_far);
+        let (o, inv, inv_far) = (&self.o, &self.neg_inv, &self.neg_inv_far);
         // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2; the
         // planes are 32-byte aligned (`Node` is, and each plane is 32 bytes).
         unsafe {
@@ -279,7 +289,7 @@ impl Slabs8 {
             macro_rules! slab {
                 ($p:expr, $a:expr, $inv:expr) => {
                     _mm256_mul_ps(
-                        _mm256_sub_ps(_mm256_load_ps(n.plane($p).as_ptr().cast::<f32>()), o[$a]),
+                        _mm256_sub_ps(o[$a], _mm256_load_ps(n.plane($p).as_ptr().cast::<f32>())),
                         $inv[$a],
                     )
                 };
@@ -303,7 +313,7 @@ impl Slabs for Slabs8 {
     #[inline(always)]
     fn new(o: Vec3A, inv: Vec3A, neg: [usize; 3]) -> Self {
         use std::arch::x86_64::_mm256_set1_ps;
-        let inv_far = widened(inv);
+        let (neg_inv, neg_inv_far) = (-inv, -widened(inv));
         // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2.
         unsafe {
             Slabs8 {
@@ -312,15 +322,15 @@ impl Slabs for Slabs8 {
                     _mm256_set1_ps(o.y),
                     _mm256_set1_ps(o.z),
                 ],
-                inv: [
-                    _mm256_set1_ps(inv.x),
-                    _mm256_set1_ps(inv.y),
-                    _mm256_set1_ps(inv.z),
+                neg_inv: [
+                    _mm256_set1_ps(neg_inv.x),
+                    _mm256_set1_ps(neg_inv.y),
+                    _mm256_set1_ps(neg_inv.z),
                 ],
-                inv_far: [
-                    _mm256_set1_ps(inv_far.x),
-                    _mm256_set1_ps(inv_far.y),
-                    _mm256_set1_ps(inv_far.z),
+                neg_inv_far: [
+                    _mm256_set1_ps(neg_inv_far.x),
+                    _mm256_set1_ps(neg_inv_far.y),
+                    _mm256_set1_ps(neg_inv_far.z),
                 ],
                 near: near_planes(neg),
             }
@@ -562,15 +572,16 @@ impl Bvh {
         t_max: f32,
         counters: &mut Counters,
     ) -> Option<Hit> {
-        self.traverse_body::<ANY, Slabs4>(ray, t_max, counters)
+        self.traverse_body::<ANY, Slabs4, Vec4, Vec4>(ray, t_max, counters)
     }
 
     simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool]
-        traverse_body::<ANY, Slabs8>(ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
+        traverse_body::<ANY, Slabs8, Lanes8, Lanes8> | <ANY, Slabs8, Lanes16, Lanes8>(
+        ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
-    fn traverse_body<const ANY: bool, S: Slabs>(
+    fn traverse_body<const ANY: bool, S: Slabs, W: Lanes, H: Lanes>(
         &self,
         ray: &Ray,
         mut t_max: f32,
@@ -582,11 +593,12 @@ impl Bvh {
         // No test of the whole tree's box first: the root node's test answers for it, and
         // most rays traced meet it. The triangle test's permutation and shear are made at
         // the first leaf, so a ray that meets none never pays for them.
-        let mut pre: Option<RayPre4> = None;
+        let mut pre: Option<RayLanes<Vec4>> = None;
         let slabs = S::of_ray(ray);
 
-        let mut hit: Option<Hit> = None;
+        // The closest hit so far is at `t_max`, of `best_tri` (`u32::MAX` before any).
         let mut best_tri = u32::MAX;
+        let mut best_b = Vec3::ZERO;
         // Counted in registers, added to `counters` on the way out.
         let (mut box_tests, mut tri_tests) = (0u64, 0u64);
         let mut mem = StackMem::new();
@@ -603,21 +615,28 @@ impl Bvh {
                         self.ids.get_unchecked(packets),
                     )
                 };
-                let pre = &*pre.get_or_insert_with(|| RayPre4::new(&RayPre::new(ray)));
-                for (tri4, id) in tris.iter().zip(ids) {
-                    if let Some((lane, t, b)) = triangle::intersect4(pre, tri4, t_max) {
-                        let tri = id[lane];
+                let pre = &*pre.get_or_insert_with(|| RayLanes::splat(&RayPre::new(ray)));
+                let mut j = 0;
+                while j < tris.len() {
+                    // SAFETY: `j` is below the leaf's packet count.
+                    let left = unsafe { tris.get_unchecked(j..) };
+                    let (took, found) = triangle::intersect_leaf::<W, H>(pre, left, t_max);
+                    if let Some((lane, t, b)) = found {
+                        // SAFETY: the lane is one of the `took` packets' from `j`.
+                        let tri = unsafe { ids.get_unchecked(j + lane / PACKET)[lane % PACKET] };
                         if replaces(t, tri, t_max, best_tri) {
                             t_max = t;
                             best_tri = tri;
-                            hit = Some(Hit { t, tri, b });
+                            best_b = b;
                             if ANY {
-                                counters.box_tests += box_tests;
-                                counters.triangle_tests += tri_tests;
-                                return hit;
+                                break;
                             }
                         }
                     }
+                    j += took;
+                }
+                if ANY && best_tri != u32::MAX {
+                    break;
                 }
             } else {
                 // SAFETY: `flatten` made every node ref of a node it had pushed.
@@ -636,13 +655,16 @@ impl Bvh {
             // Pop the next subtree that can still hold a closer hit.
             match stack.pop(t_max) {
                 Some(next) => cur = next,
-                None => {
-                    counters.box_tests += box_tests;
-                    counters.triangle_tests += tri_tests;
-                    return hit;
-                }
+                None => break,
             }
         }
+        counters.box_tests += box_tests;
+        counters.triangle_tests += tri_tests;
+        (best_tri != u32::MAX).then_some(Hit {
+            t: t_max,
+            tri: best_tri,
+            b: best_b,
+        })
     }
 }
 

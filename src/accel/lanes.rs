@@ -7,7 +7,7 @@
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
 
-use glam::{BVec4A, Vec4};
+use glam::{BVec4A, Vec3A, Vec4};
 
 /// A vector of `f32` lanes and the operations the triangle test uses.
 pub(super) trait Lanes:
@@ -37,11 +37,20 @@ pub(super) trait Lanes:
     fn from_array(a: Self::Array) -> Self;
     /// The first `LANES` values of `s` (which must hold them).
     fn from_slice(s: &[f32]) -> Self;
+    /// Lanes `4 i .. 4 i + 4` from `q[i]`, for the first `LANES / 4` of `q`: a leaf's
+    /// packets of four triangles side by side, one triangle a lane.
+    fn from_quads(q: [&Vec4; 4]) -> Self;
     /// Lane `i`.
     #[inline(always)]
     fn lane(self, i: usize) -> f32 {
         self.to_array().as_ref()[i]
     }
+}
+
+/// Each component of `v` in all lanes.
+#[inline(always)]
+pub(super) fn splat3<L: Lanes>(v: Vec3A) -> [L; 3] {
+    [L::splat(v.x), L::splat(v.y), L::splat(v.z)]
 }
 
 impl Lanes for Vec4 {
@@ -100,6 +109,10 @@ impl Lanes for Vec4 {
     #[inline(always)]
     fn from_slice(s: &[f32]) -> Self {
         Vec4::from_slice(s)
+    }
+    #[inline(always)]
+    fn from_quads(q: [&Vec4; 4]) -> Self {
+        *q[0]
     }
     #[inline(always)]
     fn lane(self, i: usize) -> f32 {
@@ -177,6 +190,8 @@ mod avx2 {
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
 
+    use glam::Vec4;
+
     use super::Lanes;
 
     #[derive(Clone, Copy)]
@@ -240,6 +255,11 @@ mod avx2 {
             // SAFETY: only inlined into code compiled for AVX2 (the module doc).
             unsafe { _mm256_movemask_ps(m.0) as u32 }
         }
+        #[inline(always)]
+        fn from_quads(q: [&Vec4; 4]) -> Self {
+            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
+            unsafe { Lanes8(_mm256_set_m128((*q[1]).into(), (*q[0]).into())) }
+        }
         register!(
             Lanes8,
             8,
@@ -262,6 +282,8 @@ pub(super) use avx512::Lanes16;
 mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Sub};
+
+    use glam::Vec4;
 
     use super::Lanes;
 
@@ -303,6 +325,16 @@ mod avx512 {
         #[inline(always)]
         fn bitmask(m: u16) -> u32 {
             m as u32
+        }
+        #[inline(always)]
+        fn from_quads(q: [&Vec4; 4]) -> Self {
+            // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
+            unsafe {
+                let v = _mm512_castps128_ps512((*q[0]).into());
+                let v = _mm512_insertf32x4::<1>(v, (*q[1]).into());
+                let v = _mm512_insertf32x4::<2>(v, (*q[2]).into());
+                Lanes16(_mm512_insertf32x4::<3>(v, (*q[3]).into()))
+            }
         }
         register!(
             Lanes16,

@@ -24,10 +24,10 @@ use super::bvh::{
     leaf_packets, simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN,
     WIDTH,
 };
-use super::lanes::Lanes;
+use super::lanes::{splat3, Lanes};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{Lanes16, Lanes8};
-use super::triangle::{self, Permutation, RayLanes, RayPre, RayPre4};
+use super::triangle::{self, Permutation, RayLanes, RayPre};
 use super::{Counters, Hit, Intersect, Ray};
 
 /// Most rays in a packet: a 4x4 tile.
@@ -239,7 +239,7 @@ impl Bvh {
         // lanes, else each ray alone.
         let mut shared: Option<Option<Permutation>> = None;
         let mut pre_lanes: [Option<RayLanes<L>>; 4] = [None; 4];
-        let mut pre = [const { MaybeUninit::<RayPre4>::uninit() }; PACKET_RAYS];
+        let mut pre = [const { MaybeUninit::<RayLanes<Vec4>>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
         let all: u16 = if n == PACKET_RAYS {
             u16::MAX
@@ -321,20 +321,24 @@ impl Bvh {
                     let ray = m.trailing_zeros() as usize;
                     m &= m - 1;
                     if made & (1 << ray) == 0 {
-                        pre[ray].write(RayPre4::new(&RayPre::new(&rays[ray])));
+                        pre[ray].write(RayLanes::splat(&RayPre::new(&rays[ray])));
                         made |= 1 << ray;
                     }
                     // SAFETY: written just above or at an earlier leaf (`made`).
                     let pre = unsafe { pre[ray].assume_init_ref() };
-                    for i in packets.clone() {
-                        let found = triangle::intersect4(pre, &self.tris[i], closest.t[ray]);
-                        let Some((lane, t, b)) = found else {
-                            continue;
-                        };
-                        if closest.offer(ray, t, self.ids[i][lane], b, hits) && ANY {
-                            live &= !(1 << ray);
-                            break;
+                    let mut i = packets.start;
+                    while i < packets.end {
+                        let left = &self.tris[i..packets.end];
+                        let (took, found) =
+                            triangle::intersect_leaf::<L, N>(pre, left, closest.t[ray]);
+                        if let Some((lane, t, b)) = found {
+                            let tri = self.ids[i + lane / PACKET][lane % PACKET];
+                            if closest.offer(ray, t, tri, b, hits) && ANY {
+                                live &= !(1 << ray);
+                                break;
+                            }
                         }
+                        i += took;
                     }
                 }
                 if ANY && live == 0 {
@@ -439,12 +443,6 @@ fn by_axis(v: &[Vec3A; PACKET_RAYS]) -> [[f32; PACKET_RAYS]; 3] {
         t.z_axis.write_to_slice(&mut axes[2][quad]);
     }
     axes
-}
-
-/// Each component of `v` in all lanes.
-#[inline(always)]
-fn splat3<N: Lanes>(v: Vec3A) -> [N; 3] {
-    [N::splat(v.x), N::splat(v.y), N::splat(v.z)]
 }
 
 /// The least and greatest slab distance to the planes `b` (one lane a slot, on one axis)

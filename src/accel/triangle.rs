@@ -47,7 +47,7 @@ impl TriSoa {
     }
 }
 
-/// Four triangles transposed across SIMD lanes, for [`intersect4`]: `p[axis][k]` holds
+/// Four triangles transposed across SIMD lanes, for [`intersect_packets`]: `p[axis][k]` holds
 /// corner `k`'s coordinate on `axis` of the four triangles (lanes 0..4), so a ray's
 /// permutation picks an axis by one offset. A leaf of fewer than four fills the spare lanes
 /// with copies of its last triangle, which can only repeat that triangle's answer.
@@ -73,36 +73,14 @@ impl Tri4 {
     }
 }
 
-/// [`RayPre`] splatted to four lanes, for [`intersect4`].
-#[derive(Debug, Clone, Copy)]
-pub struct RayPre4 {
-    /// The permutation as byte offsets of the axes in a [`Tri4`], so a test adds them to
-    /// the packet's address with no arithmetic of its own (private: [`RayPre4::new`] makes
-    /// each the offset of an axis that exists).
-    off: [usize; 3],
-    o: [Vec4; 3],
-    s: [Vec4; 3],
-}
-
-impl RayPre4 {
-    #[inline]
-    pub fn new(r: &RayPre) -> RayPre4 {
-        RayPre4 {
-            off: r.k.offsets(),
-            o: r.o.map(|c| Vec4::splat(c.x)),
-            s: r.s.map(|c| Vec4::splat(c.x)),
-        }
-    }
-}
-
 /// Bytes of one axis (three corners of four lanes) in a [`Tri4`].
 const AXIS_BYTES: usize = std::mem::size_of::<[Vec4; 3]>();
 
-/// The axis of `p` at byte offset `off`, one of [`RayPre4`]'s.
+/// The axis of `p` at byte offset `off`, one of [`RayLanes`]'s.
 #[inline(always)]
 fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
     debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri4>());
-    // SAFETY: `Permutation::offsets` (through `RayPre4::new` and `RayLanes::new`) makes
+    // SAFETY: `Permutation::offsets` (through `RayLanes::new` and `RayLanes::splat`) makes
     // every offset that of one of `p.p`'s three axes, each a `[Vec4; 3]` at a multiple of
     // its size.
     unsafe { &*(p as *const Tri4).cast::<u8>().add(off).cast::<[Vec4; 3]>() }
@@ -279,31 +257,92 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
 }
 
-/// [`intersect_soa`] on four triangles at once, one per lane: the same operations in the
-/// same order, so each lane's answer is bit for bit the one-triangle answer. Returns the
-/// lane of the nearest hit with `0 < t <= t_max` (the lowest such lane on a tie), its `t`
-/// and barycentrics.
+/// [`intersect_soa`] on one to `L::LANES / 4` packets of a leaf at once, packet `i` in lanes
+/// `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]): the same operations in the
+/// same order, so each lane's answer is bit for bit the one-triangle answer. Fewer packets
+/// than fill the lanes repeat the last, whose lanes can only repeat its answers. Returns
+/// the lane of the nearest hit with `0 < t <= t_max` (the lowest such lane on a tie), its
+/// `t` and barycentrics: the answer of the packets tested one after another in order,
+/// each with the range cut to the nearest hit before it (a tie there keeps the earlier).
 #[inline(always)]
-pub fn intersect4(r: &RayPre4, p: &Tri4, t_max: f32) -> Option<(usize, f32, Vec3)> {
+pub(super) fn intersect_packets<L: Lanes>(
+    r: &RayLanes<L>,
+    p: &[Tri4],
+    t_max: f32,
+) -> Option<(usize, f32, Vec3)> {
+    debug_assert!(!p.is_empty() && p.len() <= L::LANES as usize / 4);
+    let last = p.len() - 1;
+    // SAFETY: every index is at most `last`, and `p` is not empty.
+    let q = unsafe {
+        [
+            p.get_unchecked(0),
+            p.get_unchecked(last.min(1)),
+            p.get_unchecked(last.min(2)),
+            p.get_unchecked(last.min(3)),
+        ]
+    };
+    // A macro, not a closure (see `RayLanes::new`).
+    macro_rules! corners {
+        ($off:expr) => {{
+            let a = [
+                axis_at(q[0], $off),
+                axis_at(q[1], $off),
+                axis_at(q[2], $off),
+                axis_at(q[3], $off),
+            ];
+            [
+                L::from_quads([&a[0][0], &a[1][0], &a[2][0], &a[3][0]]),
+                L::from_quads([&a[0][1], &a[1][1], &a[2][1], &a[3][1]]),
+                L::from_quads([&a[0][2], &a[1][2], &a[2][2], &a[3][2]]),
+            ]
+        }};
+    }
     let [kx, ky, kz] = r.off;
-    let p = [*axis_at(p, kx), *axis_at(p, ky), *axis_at(p, kz)];
-    let h = watertight(&r.o, &r.s, &p, Vec4::splat(t_max))?;
-    h.nearest()
+    let p = [corners!(kx), corners!(ky), corners!(kz)];
+    watertight(&r.o, &r.s, &p, L::splat(t_max))?.nearest()
 }
 
 /// The [`RayPre`]s of up to `L::LANES` rays that share one permutation, one ray a lane,
 /// for [`intersect_lanes`]: where a packet's rays share a leaf, one test of a triangle
-/// serves them all. Spare lanes repeat the last ray. Made only where `L`'s instructions run
+/// serves them all. Spare lanes repeat the last ray. Or one ray's in every lane
+/// ([`RayLanes::splat`]), for [`intersect_packets`]. Made only where `L`'s instructions run
 /// (a [`super::lanes::Lanes16`] in the AVX-512 kernel, and so on).
 #[derive(Clone, Copy)]
 pub(super) struct RayLanes<L: Lanes> {
-    /// The shared permutation as [`RayPre4`]'s byte offsets.
+    /// The shared permutation as byte offsets of the axes in a [`Tri4`], so a test adds
+    /// them to the packet's address with no arithmetic of its own (private: the
+    /// constructors make each the offset of an axis that exists).
     off: [usize; 3],
     o: [L; 3],
     s: [L; 3],
 }
 
+impl RayLanes<Vec4> {
+    /// One ray's [`RayPre`] in every lane, for [`intersect_packets`] and
+    /// [`intersect_leaf`].
+    #[inline]
+    pub(super) fn splat(r: &RayPre) -> RayLanes<Vec4> {
+        RayLanes {
+            off: r.k.offsets(),
+            o: [0, 1, 2].map(|a| Vec4::splat(r.o[a].x)),
+            s: [0, 1, 2].map(|a| Vec4::splat(r.s[a].x)),
+        }
+    }
+}
+
 impl<L: Lanes> RayLanes<L> {
+    /// One ray's set-up ([`RayLanes::splat`]) in `L`'s lanes: a broadcast from memory for
+    /// each of its six values, made for each test wider than four lanes rather than kept
+    /// beside it, so a ray set up but never tested that wide costs nothing more.
+    #[inline(always)]
+    pub(super) fn widen(r: &RayLanes<Vec4>) -> RayLanes<L> {
+        RayLanes {
+            off: r.off,
+            o: [L::splat(r.o[0].x), L::splat(r.o[1].x), L::splat(r.o[2].x)],
+            s: [L::splat(r.s[0].x), L::splat(r.s[1].x), L::splat(r.s[2].x)],
+        }
+    }
+
     /// `rays` (one to `L::LANES`) of permutation `k`, each lane its ray's [`RayPre`] bit for
     /// bit: the same divisions, lane by lane.
     #[inline(always)]
@@ -336,6 +375,31 @@ impl<L: Lanes> RayLanes<L> {
                 L::from_array(num[2]) / den,
             ],
         }
+    }
+}
+
+/// The packets of a leaf from its first to test next (`p`, at least one) against one ray
+/// (`r`, [`RayLanes::splat`]), as many at once as the widest lanes a kernel runs hold:
+/// four (one packet), `H`'s (two, where `H` has eight) or `W`'s (three or four, where `W`
+/// has sixteen). Returns how many packets it tested and [`intersect_packets`]' answer for
+/// them. Only where `W`'s and `H`'s instructions run.
+#[inline(always)]
+pub(super) fn intersect_leaf<W: Lanes, H: Lanes>(
+    r: &RayLanes<Vec4>,
+    p: &[Tri4],
+    t_max: f32,
+) -> (usize, Option<(usize, f32, Vec3)>) {
+    if W::LANES >= 16 && p.len() >= 3 {
+        let take = p.len().min(4);
+        // SAFETY: `take` is at most `p.len()`.
+        let p = unsafe { p.get_unchecked(..take) };
+        (take, intersect_packets(&RayLanes::<W>::widen(r), p, t_max))
+    } else if H::LANES >= 8 && p.len() >= 2 {
+        // SAFETY: `p` holds at least two.
+        let p = unsafe { p.get_unchecked(..2) };
+        (2, intersect_packets(&RayLanes::<H>::widen(r), p, t_max))
+    } else {
+        (1, intersect_packets(r, &p[..1], t_max))
     }
 }
 
@@ -607,8 +671,7 @@ mod tests {
             );
             assert_eq!(intersect(&pre, &tri, ulp(1)).map(|h| h.0), Some(t));
             assert_eq!(intersect(&pre, &tri, ulp(-1)), None, "{ray:?} {tri:?}");
-            let pre4 = RayPre4::new(&pre);
-            let four = intersect4(&pre4, &Tri4::new(&[tri]), t);
+            let four = intersect_packets(&RayLanes::<Vec4>::splat(&pre), &[Tri4::new(&[tri])], t);
             assert_eq!(four.map(|h| h.1), Some(t));
         }
         assert!(hits > 10_000, "{hits} hits");
@@ -644,9 +707,10 @@ mod tests {
         let pre = RayPre::new(&ray);
         assert!(!is_degenerate(&big));
         assert_eq!(intersect(&pre, &big, f32::INFINITY), None);
-        let pre4 = RayPre4::new(&pre);
-        assert_eq!(intersect4(&pre4, &Tri4::new(&[big]), f32::INFINITY), None);
-        let four = intersect4(&pre4, &Tri4::new(&[big, small]), f32::INFINITY);
+        let pre4 = RayLanes::<Vec4>::splat(&pre);
+        let inf = f32::INFINITY;
+        assert_eq!(intersect_packets(&pre4, &[Tri4::new(&[big])], inf), None);
+        let four = intersect_packets(&pre4, &[Tri4::new(&[big, small])], inf);
         assert_eq!(four.map(|h| (h.0, h.1)), Some((1, 2.0)));
         let [_, _, widths] = at_every_width!(overflow_misses_in_lanes);
         assert!(widths >= 1);
@@ -661,62 +725,62 @@ mod tests {
         }
     }
 
-    /// Each lane of the four-wide test answers exactly as the one-triangle test, including
-    /// rays through shared vertices and edges (exact zeros) and a finite range.
+    /// A leaf's packets in lanes (one to `LANES / 4` of them, at every width this CPU runs)
+    /// answer exactly as the one-triangle test of each of their triangles, the nearest and
+    /// on a tie the lowest, including rays through shared vertices and edges (exact zeros)
+    /// and a finite range.
     #[test]
-    fn four_lanes_answer_bit_for_bit_as_one_triangle() {
+    fn packets_in_lanes_answer_bit_for_bit_as_one_triangle_each() {
+        let [hits, _, cases] = at_every_width!(packets_agree);
+        assert!(hits > cases / 10, "{hits} hits of {cases}");
+    }
+
+    /// [`packets_in_lanes_answer_bit_for_bit_as_one_triangle_each`] at `L`'s width; counts
+    /// hits and cases.
+    #[inline(always)]
+    fn packets_agree<L: Lanes>(counts: &mut [usize; 3]) {
+        let bits = |h: Option<(usize, f32, Vec3)>| {
+            h.map(|(i, t, b)| (i, t.to_bits(), b.to_array().map(f32::to_bits)))
+        };
         let mut rng = SplitMix64(7);
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
-        let (mut hits, mut cases) = (0, 0);
-        for _ in 0..4000 {
-            // A fan of four triangles about one vertex, so rays through it hit exact zeros.
+        for round in 0..4000 {
+            // A fan of triangles about one vertex, so rays through it hit exact zeros, in
+            // one to `LANES / 4` packets, the last of one to four triangles.
+            let packets = 1 + round % (L::LANES as usize / 4);
+            let n = 4 * packets - round / 7 % 4;
             let c = v();
-            let ring = [v(), v(), v(), v(), v()];
-            let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            let ring: Vec<Vec3> = (0..=n).map(|_| v()).collect();
+            let tris: Vec<[Vec3; 3]> = (0..n).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            if tris.iter().any(is_degenerate) {
+                continue;
+            }
+            let leaf: Vec<Tri4> = tris.chunks(4).map(Tri4::new).collect();
             let o = v() * 3.0;
-            let targets = [
-                c,
-                (c + ring[1]) * 0.5,
-                v(),
-                tris[2][0] * 0.2 + tris[2][1] * 0.3 + tris[2][2] * 0.5,
-            ];
-            for target in targets {
+            let mid = tris[n / 2][0] * 0.2 + tris[n / 2][1] * 0.3 + tris[n / 2][2] * 0.5;
+            for target in [c, (c + ring[1]) * 0.5, v(), mid] {
                 let ray = Ray { o, d: target - o };
                 if ray.d == Vec3::ZERO {
                     continue;
                 }
                 let pre = RayPre::new(&ray);
-                let pre4 = RayPre4::new(&pre);
-                let packet = Tri4::new(&tris);
+                let lanes = RayLanes::<L>::widen(&RayLanes::splat(&pre));
                 for t_max in [f32::INFINITY, 1.0, 0.5] {
-                    cases += 1;
-                    let one: Vec<_> = tris
-                        .iter()
-                        .map(|t| {
-                            if is_degenerate(t) {
-                                None
-                            } else {
-                                intersect_soa(&pre, &TriSoa::new(t), t_max)
+                    let mut nearest: Option<(usize, f32, Vec3)> = None;
+                    for (i, tri) in tris.iter().enumerate() {
+                        if let Some((t, b)) = intersect_soa(&pre, &TriSoa::new(tri), t_max) {
+                            if nearest.is_none_or(|best| t < best.1) {
+                                nearest = Some((i, t, b));
                             }
-                        })
-                        .collect();
-                    if tris.iter().any(is_degenerate) {
-                        continue;
+                        }
                     }
-                    let nearest = (0..4).filter_map(|i| one[i].map(|(t, b)| (i, t, b))).fold(
-                        None,
-                        |best: Option<(usize, f32, Vec3)>, h| match best {
-                            Some(b) if b.1 <= h.1 => Some(b),
-                            _ => Some(h),
-                        },
-                    );
-                    let four = intersect4(&pre4, &packet, t_max);
-                    assert_eq!(four, nearest, "{ray:?} {tris:?} t_max {t_max}");
-                    hits += four.is_some() as usize;
+                    let got = intersect_packets(&lanes, &leaf, t_max);
+                    assert_eq!(bits(got), bits(nearest), "{ray:?} {tris:?} t_max {t_max}");
+                    counts[0] += got.is_some() as usize;
+                    counts[2] += 1;
                 }
             }
         }
-        assert!(hits > cases / 10, "{hits} hits of {cases}");
     }
 
     /// Rays in lanes answer for each triangle exactly as each ray's one-triangle test, bit
