@@ -77,12 +77,18 @@ gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree16.c" -o "$W/embree1
 
 if [ -n "${INSTRUCTIONS:-}" ]; then
   echo "## Instructions a ray, single rays (callgrind; both on their AVX2 kernels, valgrind hides AVX-512)"
-  # lagrt: trace_all over the bench's six passes (a warm-up and five timed), divided by six;
-  # Embree: the difference of two runs and one, so loading and building cancel.
+  # lagrt: trace_all over the bench's six passes (a warm-up and five timed), divided by six.
+  # Embree: one run on the ray file written twice less one run on the file (embree_native
+  # builds its scene once a run), so loading and building cancel.
+  cg() {
+    rm -f "$W/cg.out"
+    valgrind --tool=callgrind --callgrind-out-file="$W/cg.out" "$@" >/dev/null 2>&1 || return 1
+    awk '/^summary:/ {print $2}' "$W/cg.out"
+  }
   for m in ico6 bunny; do for k in coherent incoherent; do
     f=$W/rays/${m}_$k.bin
-    cg() { valgrind --tool=callgrind --callgrind-out-file="$W/cg.out" "$@" >/dev/null 2>&1; awk '/^summary:/ {print $2}' "$W/cg.out"; }
-    e1=$(cg "$E" "$W/$m.obj" "$f" 1 1 0); e2=$(cg "$E" "$W/$m.obj" "$f" 1 2 0)
+    cat "$f" "$f" > "$W/twice.bin"
+    e1=$(cg "$E" "$W/$m.obj" "$f" 1 1 0); e2=$(cg "$E" "$W/$m.obj" "$W/twice.bin" 1 1 0)
     ls=$(cg --toggle-collect='*trace_all*' "$S" bench "$W/$m.obj" --rays-file "$f" --threads 1)
     le=$(cg --toggle-collect='*trace_all*' "$L" bench "$W/$m.obj" --rays-file "$f" --threads 1)
     python3 -c "
@@ -90,6 +96,7 @@ n = $(stat -c %s "$f") / 24
 e, s, l = ($e2 - $e1) / n, $ls / 6 / n, $le / 6 / n
 print(f'$m $k: Embree {e:.0f}, lagrt start {s:.0f}, end {l:.0f} instructions a ray; Embree / end {e / l:.3f}')"
   done; done
+  rm -f "$W/twice.bin"
 fi
 
 echo "## Packets of 4x4 tiles: Embree's rtcIntersect16 against lagrt (Mrays/s, hits)"

@@ -7,8 +7,8 @@
 //!
 //! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
 //! together by the vectorised watertight test; the SAH counts leaf cost in packets. A
-//! single ray tests two packets at once in AVX2's eight lanes, and three or four in
-//! AVX-512's sixteen ([`triangle::intersect_leaf`]). The
+//! single ray tests a leaf's two packets at once in eight lanes on the AVX2 and AVX-512
+//! kernels ([`triangle::intersect_leaf`]). The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
 //! (the AVX2 code with 32 registers; the packets' leaves in 512-bit lanes), and the BVH
 //! picks the widest the CPU runs
@@ -21,9 +21,9 @@ use glam::{Vec3, Vec3A, Vec4};
 
 use super::bvh_build::SAH_DEPTH;
 use super::bvh_pages::PageVec;
-use super::lanes::{splat3, Lanes};
 #[cfg(target_arch = "x86_64")]
-use super::lanes::{Lanes16, Lanes8};
+use super::lanes::Lanes8;
+use super::lanes::{splat3, Lanes, Quads};
 use super::triangle::{self, RayLanes, RayPre, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
@@ -61,7 +61,7 @@ pub(super) fn widened(inv: Vec3A) -> Vec3A {
 /// shortens the chain of dependent operations by one on each side; they are exact, and an
 /// operand that is NaN (0 * inf) drops out of them as it did in a chain, since `max` and
 /// `min` return their second operand then. The AVX2 kernel's [`Slabs8`] computes the same
-/// operations in the same order on eight lanes; the lanes may hold one ray and several
+/// values on eight lanes (by the operations its doc gives); the lanes may hold one ray and several
 /// boxes or several rays and one box (the packets' leaves).
 #[inline(always)]
 pub(super) fn slab<L: Lanes>(
@@ -174,8 +174,8 @@ impl Node {
 }
 
 /// A ray's slab test against a node's eight boxes, one implementation per kernel; each
-/// lane is computed by the same operations in the same order (pbrt's conservative test),
-/// so every kernel gives the same entry distances and hits bit for bit.
+/// lane's value is that of pbrt's conservative test ([`slab`]), so every kernel gives the
+/// same entry distances and hits bit for bit.
 pub(super) trait Slabs {
     /// The ray's origin and inverse direction; `neg` holds the signs of the direction
     /// (1 where negative), which pick each axis's near plane.
@@ -258,12 +258,15 @@ impl Slabs4 {
 
 /// The slab test with one 256-bit operation per step; only inlined into AVX2 code.
 ///
-/// It holds the negated inverse direction and computes each plane's `(o - b) * -inv`,
-/// which is [`slab`]'s `(b - o) * inv` bit for bit (rounding to nearest is symmetric, so
-/// `o - b` is exactly `-(b - o)`, and the two negations cancel in the product): with the
-/// plane `b` the second operand, its load folds into the subtraction, which saves an
-/// instruction a plane. (A NaN's sign may differ, but [`slab`]'s `max` and `min` never
-/// return one: it only decides which operand they pass on, the same either way.)
+/// It holds the negated inverse direction and computes each plane's `(o - b) * -inv`
+/// rather than [`slab`]'s `(b - o) * inv`: with the plane `b` the second operand, its load
+/// folds into the subtraction, which saves an instruction a plane. The two give the same
+/// entry distances and masks bit for bit. Rounding to nearest is symmetric, so where `b !=
+/// o` the difference is exactly negated and the negations cancel in the product. Where `b
+/// == o` both differences are `+0`, so the product is a zero of the other sign; but a zero
+/// only ever meets `max` with the `+0` at the end of the entry chain, which returns `+0`
+/// for either, and the exit only meets `<=`, for which the zeros are equal. A NaN (`0 *
+/// inf`) is x86's default NaN either way.
 #[cfg(target_arch = "x86_64")]
 pub(super) struct Slabs8 {
     o: [std::arch::x86_64::__m256; 3],
@@ -572,16 +575,15 @@ impl Bvh {
         t_max: f32,
         counters: &mut Counters,
     ) -> Option<Hit> {
-        self.traverse_body::<ANY, Slabs4, Vec4, Vec4>(ray, t_max, counters)
+        self.traverse_body::<ANY, Slabs4, Vec4>(ray, t_max, counters)
     }
 
     simd_kernels!(traverse_avx2, traverse_avx512: [const ANY: bool]
-        traverse_body::<ANY, Slabs8, Lanes8, Lanes8> | <ANY, Slabs8, Lanes16, Lanes8>(
-        ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
+        traverse_body::<ANY, Slabs8, Lanes8>(ray: &Ray, t_max: f32, counters: &mut Counters) -> Option<Hit>);
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
-    fn traverse_body<const ANY: bool, S: Slabs, W: Lanes, H: Lanes>(
+    fn traverse_body<const ANY: bool, S: Slabs, H: Quads>(
         &self,
         ray: &Ray,
         mut t_max: f32,
@@ -620,7 +622,7 @@ impl Bvh {
                 while j < tris.len() {
                     // SAFETY: `j` is below the leaf's packet count.
                     let left = unsafe { tris.get_unchecked(j..) };
-                    let (took, found) = triangle::intersect_leaf::<W, H>(pre, left, t_max);
+                    let (took, found) = triangle::intersect_leaf::<H>(pre, left, t_max);
                     if let Some((lane, t, b)) = found {
                         // SAFETY: the lane is one of the `took` packets' from `j`.
                         let tri = unsafe { ids.get_unchecked(j + lane / PACKET)[lane % PACKET] };

@@ -37,13 +37,25 @@ pub(super) trait Lanes:
     fn from_array(a: Self::Array) -> Self;
     /// The first `LANES` values of `s` (which must hold them).
     fn from_slice(s: &[f32]) -> Self;
-    /// Lanes `4 i .. 4 i + 4` from `q[i]`, for the first `LANES / 4` of `q`: a leaf's
-    /// packets of four triangles side by side, one triangle a lane.
-    fn from_quads(q: [&Vec4; 4]) -> Self;
     /// Lane `i`.
     #[inline(always)]
     fn lane(self, i: usize) -> f32 {
         self.to_array().as_ref()[i]
+    }
+}
+
+/// Lanes filled from a leaf's packets of four triangles side by side, one triangle a lane:
+/// the single ray's leaf test, which takes one packet in four lanes and two in eight (the
+/// builder's leaves hold at most two).
+pub(super) trait Quads: Lanes {
+    /// Lanes `4 i .. 4 i + 4` from `q[i]`, for the first `LANES / 4` of `q`.
+    fn from_quads(q: [&Vec4; 2]) -> Self;
+}
+
+impl Quads for Vec4 {
+    #[inline(always)]
+    fn from_quads(q: [&Vec4; 2]) -> Self {
+        *q[0]
     }
 }
 
@@ -109,10 +121,6 @@ impl Lanes for Vec4 {
     #[inline(always)]
     fn from_slice(s: &[f32]) -> Self {
         Vec4::from_slice(s)
-    }
-    #[inline(always)]
-    fn from_quads(q: [&Vec4; 4]) -> Self {
-        *q[0]
     }
     #[inline(always)]
     fn lane(self, i: usize) -> f32 {
@@ -192,13 +200,21 @@ mod avx2 {
 
     use glam::Vec4;
 
-    use super::Lanes;
+    use super::{Lanes, Quads};
 
     #[derive(Clone, Copy)]
     pub(in crate::accel) struct Lanes8(__m256);
 
     #[derive(Clone, Copy)]
     pub(in crate::accel) struct Mask8(__m256);
+
+    impl Quads for Lanes8 {
+        #[inline(always)]
+        fn from_quads(q: [&Vec4; 2]) -> Self {
+            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
+            unsafe { Lanes8(_mm256_set_m128((*q[1]).into(), (*q[0]).into())) }
+        }
+    }
 
     binary!(Lanes8: Add, add, _mm256_add_ps);
     binary!(Lanes8: Sub, sub, _mm256_sub_ps);
@@ -255,11 +271,6 @@ mod avx2 {
             // SAFETY: only inlined into code compiled for AVX2 (the module doc).
             unsafe { _mm256_movemask_ps(m.0) as u32 }
         }
-        #[inline(always)]
-        fn from_quads(q: [&Vec4; 4]) -> Self {
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-            unsafe { Lanes8(_mm256_set_m128((*q[1]).into(), (*q[0]).into())) }
-        }
         register!(
             Lanes8,
             8,
@@ -282,8 +293,6 @@ pub(super) use avx512::Lanes16;
 mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Sub};
-
-    use glam::Vec4;
 
     use super::Lanes;
 
@@ -325,16 +334,6 @@ mod avx512 {
         #[inline(always)]
         fn bitmask(m: u16) -> u32 {
             m as u32
-        }
-        #[inline(always)]
-        fn from_quads(q: [&Vec4; 4]) -> Self {
-            // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
-            unsafe {
-                let v = _mm512_castps128_ps512((*q[0]).into());
-                let v = _mm512_insertf32x4::<1>(v, (*q[1]).into());
-                let v = _mm512_insertf32x4::<2>(v, (*q[2]).into());
-                Lanes16(_mm512_insertf32x4::<3>(v, (*q[3]).into()))
-            }
         }
         register!(
             Lanes16,

@@ -24,7 +24,7 @@ use super::bvh::{
     leaf_packets, simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN,
     WIDTH,
 };
-use super::lanes::{splat3, Lanes};
+use super::lanes::{splat3, Lanes, Quads};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{Lanes16, Lanes8};
 use super::triangle::{self, Permutation, RayLanes, RayPre};
@@ -189,13 +189,14 @@ impl Bvh {
     /// triangles: each triangle against `L::LANES` rays at once, as Embree's packets test
     /// them ([`triangle::intersect_lanes`]), where the packet's rays share their
     /// permutation and enough of a group's rays enter the leaf to make that no more tests
-    /// than one test of four triangles per ray, which is the test otherwise. Each ray's
+    /// than one test of four triangles per ray; otherwise each ray tests the leaf alone,
+    /// as a single ray does ([`triangle::intersect_leaf`]). Each ray's
     /// answer for each triangle is its single-ray one. A subtree carries the mask of the
     /// packet's rays that may still hit in it. Counts one box test per child slot per node
     /// visit (the interval test), one per ray per leaf box tested, and one triangle test
     /// per ray and triangle.
     #[inline(always)]
-    fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Lanes>(
+    fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Quads>(
         &self,
         rays: &[Ray],
         frame: &Frame,
@@ -282,7 +283,8 @@ impl Bvh {
                         let first = g * width;
                         let mut m = (active >> first) & group_rays;
                         // One test a triangle for the group, against one a packet of
-                        // four for each of its rays.
+                        // four for each of its rays (the rule from before a ray alone
+                        // tested two packets at once on the AVX kernels, not retuned).
                         if (m.count_ones() as usize) * count.div_ceil(PACKET) < count {
                             alone |= m << first;
                             continue;
@@ -330,7 +332,7 @@ impl Bvh {
                     while i < packets.end {
                         let left = &self.tris[i..packets.end];
                         let (took, found) =
-                            triangle::intersect_leaf::<L, N>(pre, left, closest.t[ray]);
+                            triangle::intersect_leaf::<N>(pre, left, closest.t[ray]);
                         if let Some((lane, t, b)) = found {
                             let tri = self.ids[i + lane / PACKET][lane % PACKET];
                             if closest.offer(ray, t, tri, b, hits) && ANY {

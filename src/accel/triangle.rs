@@ -7,7 +7,7 @@
 
 use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 
-use super::lanes::Lanes;
+use super::lanes::{Lanes, Quads};
 use super::Ray;
 use crate::geometry::gamma;
 
@@ -257,43 +257,33 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
 }
 
-/// [`intersect_soa`] on one to `L::LANES / 4` packets of a leaf at once, packet `i` in lanes
-/// `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]): the same operations in the
-/// same order, so each lane's answer is bit for bit the one-triangle answer. Fewer packets
-/// than fill the lanes repeat the last, whose lanes can only repeat its answers. Returns
-/// the lane of the nearest hit with `0 < t <= t_max` (the lowest such lane on a tie), its
-/// `t` and barycentrics: the answer of the packets tested one after another in order,
-/// each with the range cut to the nearest hit before it (a tie there keeps the earlier).
+/// [`intersect_soa`] on one or two packets of a leaf at once (`L`'s lanes hold one a
+/// four), packet `i` in lanes `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]):
+/// the same operations in the same order, so each lane's answer is bit for bit the
+/// one-triangle answer. One packet in eight lanes is tested twice over (its lanes can only
+/// repeat its answers). Returns the lane of the nearest hit with `0 < t <= t_max` (the
+/// lowest such lane on a tie), its `t` and barycentrics, or `None` for no packet.
+///
+/// That is the answer of the packets tested one after another, each with the range cut to
+/// the nearest hit before it (a tie there keeps the earlier): a lane's t-independent tests
+/// do not depend on `t_max`, and [`RANGE_WIDEN`] makes the range test refuse no hit whose
+/// `t` is within range (for normal numbers; below them `delta_t` refuses the hit).
 #[inline(always)]
-pub(super) fn intersect_packets<L: Lanes>(
+pub(super) fn intersect_packets<L: Quads>(
     r: &RayLanes<L>,
     p: &[Tri4],
     t_max: f32,
 ) -> Option<(usize, f32, Vec3)> {
-    debug_assert!(!p.is_empty() && p.len() <= L::LANES as usize / 4);
-    let last = p.len() - 1;
-    // SAFETY: every index is at most `last`, and `p` is not empty.
-    let q = unsafe {
-        [
-            p.get_unchecked(0),
-            p.get_unchecked(last.min(1)),
-            p.get_unchecked(last.min(2)),
-            p.get_unchecked(last.min(3)),
-        ]
-    };
+    debug_assert!(p.len() <= L::LANES as usize / 4);
+    let (first, second) = (p.first()?, p.last()?);
     // A macro, not a closure (see `RayLanes::new`).
     macro_rules! corners {
         ($off:expr) => {{
-            let a = [
-                axis_at(q[0], $off),
-                axis_at(q[1], $off),
-                axis_at(q[2], $off),
-                axis_at(q[3], $off),
-            ];
+            let (a, b) = (axis_at(first, $off), axis_at(second, $off));
             [
-                L::from_quads([&a[0][0], &a[1][0], &a[2][0], &a[3][0]]),
-                L::from_quads([&a[0][1], &a[1][1], &a[2][1], &a[3][1]]),
-                L::from_quads([&a[0][2], &a[1][2], &a[2][2], &a[3][2]]),
+                L::from_quads([&a[0], &b[0]]),
+                L::from_quads([&a[1], &b[1]]),
+                L::from_quads([&a[2], &b[2]]),
             ]
         }};
     }
@@ -379,25 +369,21 @@ impl<L: Lanes> RayLanes<L> {
 }
 
 /// The packets of a leaf from its first to test next (`p`, at least one) against one ray
-/// (`r`, [`RayLanes::splat`]), as many at once as the widest lanes a kernel runs hold:
-/// four (one packet), `H`'s (two, where `H` has eight) or `W`'s (three or four, where `W`
-/// has sixteen). Returns how many packets it tested and [`intersect_packets`]' answer for
-/// them. Only where `W`'s and `H`'s instructions run.
+/// (`r`, [`RayLanes::splat`]): two at once where the kernel has eight lanes (`H`: the AVX2
+/// and AVX-512 kernels; the builder's leaves hold at most two packets, so sixteen lanes
+/// would hold copies), else one. Returns how many packets it tested and
+/// [`intersect_packets`]' answer for them. Only where `H`'s instructions run.
 #[inline(always)]
-pub(super) fn intersect_leaf<W: Lanes, H: Lanes>(
+pub(super) fn intersect_leaf<H: Quads>(
     r: &RayLanes<Vec4>,
     p: &[Tri4],
     t_max: f32,
 ) -> (usize, Option<(usize, f32, Vec3)>) {
-    if W::LANES >= 16 && p.len() >= 3 {
-        let take = p.len().min(4);
-        // SAFETY: `take` is at most `p.len()`.
-        let p = unsafe { p.get_unchecked(..take) };
-        (take, intersect_packets(&RayLanes::<W>::widen(r), p, t_max))
-    } else if H::LANES >= 8 && p.len() >= 2 {
-        // SAFETY: `p` holds at least two.
-        let p = unsafe { p.get_unchecked(..2) };
-        (2, intersect_packets(&RayLanes::<H>::widen(r), p, t_max))
+    if H::LANES >= 8 && p.len() >= 2 {
+        (
+            2,
+            intersect_packets(&RayLanes::<H>::widen(r), &p[..2], t_max),
+        )
     } else {
         (1, intersect_packets(r, &p[..1], t_max))
     }
@@ -441,8 +427,8 @@ pub(super) struct LaneHits<L: Lanes> {
 }
 
 impl<L: Lanes> LaneHits<L> {
-    /// The nearest hit among the lanes (one ray's four triangles), the lowest lane on a
-    /// tie: its lane, `t` and barycentrics.
+    /// The nearest hit among the lanes (one ray's triangles, a lane each), the lowest lane
+    /// on a tie: its lane, `t` and barycentrics.
     #[inline(always)]
     fn nearest(&self) -> Option<(usize, f32, Vec3)> {
         let mut hits = self.hits;
@@ -725,33 +711,50 @@ mod tests {
         }
     }
 
-    /// A leaf's packets in lanes (one to `LANES / 4` of them, at every width this CPU runs)
-    /// answer exactly as the one-triangle test of each of their triangles, the nearest and
-    /// on a tie the lowest, including rays through shared vertices and edges (exact zeros)
-    /// and a finite range.
+    /// A leaf's packets tested as a single ray's traversal tests them ([`intersect_leaf`],
+    /// one or two at a time, on every kernel's lanes this CPU runs), with the traversal's
+    /// tie rule, answer exactly as the one-triangle test of each triangle: the nearest and
+    /// on a tie the lowest. Leaves of one to eight triangles (partial last packets), rays
+    /// through the fan's shared vertex and edges (exact zeros), finite ranges, a range
+    /// ending exactly at the nearest hit, and ties across the two packets (a triangle
+    /// repeated in both).
     #[test]
-    fn packets_in_lanes_answer_bit_for_bit_as_one_triangle_each() {
-        let [hits, _, cases] = at_every_width!(packets_agree);
+    fn a_leaf_in_lanes_answers_bit_for_bit_as_one_triangle_each() {
+        let mut counts = [0; 3];
+        leaf_agrees::<Vec4>(&mut counts);
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2(counts: &mut [usize; 3]) {
+                leaf_agrees::<crate::accel::lanes::Lanes8>(counts);
+            }
+            // SAFETY: AVX2 was detected just above.
+            unsafe { avx2(&mut counts) };
+        }
+        let [hits, ties, cases] = counts;
         assert!(hits > cases / 10, "{hits} hits of {cases}");
+        assert!(ties > 100, "{ties} ties across packets");
     }
 
-    /// [`packets_in_lanes_answer_bit_for_bit_as_one_triangle_each`] at `L`'s width; counts
-    /// hits and cases.
+    /// [`a_leaf_in_lanes_answers_bit_for_bit_as_one_triangle_each`] at `H`'s width; counts
+    /// hits, hits on a triangle repeated across the packets, and cases.
     #[inline(always)]
-    fn packets_agree<L: Lanes>(counts: &mut [usize; 3]) {
-        let bits = |h: Option<(usize, f32, Vec3)>| {
+    fn leaf_agrees<H: Quads>(counts: &mut [usize; 3]) {
+        let bits = |h: Option<(u32, f32, Vec3)>| {
             h.map(|(i, t, b)| (i, t.to_bits(), b.to_array().map(f32::to_bits)))
         };
         let mut rng = SplitMix64(7);
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
         for round in 0..4000 {
-            // A fan of triangles about one vertex, so rays through it hit exact zeros, in
-            // one to `LANES / 4` packets, the last of one to four triangles.
-            let packets = 1 + round % (L::LANES as usize / 4);
-            let n = 4 * packets - round / 7 % 4;
+            // A fan of triangles about one vertex, so rays through it hit exact zeros.
+            let n = 1 + round % 8;
             let c = v();
             let ring: Vec<Vec3> = (0..=n).map(|_| v()).collect();
-            let tris: Vec<[Vec3; 3]> = (0..n).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            let mut tris: Vec<[Vec3; 3]> = (0..n).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            let repeated = n > 4 && round % 3 == 0;
+            if repeated {
+                tris[4] = tris[3];
+            }
             if tris.iter().any(is_degenerate) {
                 continue;
             }
@@ -764,19 +767,38 @@ mod tests {
                     continue;
                 }
                 let pre = RayPre::new(&ray);
-                let lanes = RayLanes::<L>::widen(&RayLanes::splat(&pre));
-                for t_max in [f32::INFINITY, 1.0, 0.5] {
-                    let mut nearest: Option<(usize, f32, Vec3)> = None;
+                let lanes = RayLanes::splat(&pre);
+                let nearest = |t_max: f32| {
+                    let mut best: Option<(u32, f32, Vec3)> = None;
                     for (i, tri) in tris.iter().enumerate() {
                         if let Some((t, b)) = intersect_soa(&pre, &TriSoa::new(tri), t_max) {
-                            if nearest.is_none_or(|best| t < best.1) {
-                                nearest = Some((i, t, b));
+                            if best.is_none_or(|best| t < best.1) {
+                                best = Some((i as u32, t, b));
                             }
                         }
                     }
-                    let got = intersect_packets(&lanes, &leaf, t_max);
-                    assert_eq!(bits(got), bits(nearest), "{ray:?} {tris:?} t_max {t_max}");
-                    counts[0] += got.is_some() as usize;
+                    best
+                };
+                let at = nearest(f32::INFINITY).map_or(1.0, |h| h.1);
+                for t_max in [f32::INFINITY, 1.0, 0.5, at] {
+                    // The traversal's loop over the leaf (`Bvh::traverse_body`).
+                    let (mut t, mut got) = (t_max, None::<(u32, f32, Vec3)>);
+                    let mut j = 0;
+                    while j < leaf.len() {
+                        let (took, found) = intersect_leaf::<H>(&lanes, &leaf[j..], t);
+                        if let Some((lane, ht, b)) = found {
+                            let tri = (4 * j + lane).min(n - 1) as u32;
+                            let best = got.map_or(u32::MAX, |g| g.0);
+                            if crate::accel::bvh::replaces(ht, tri, t, best) {
+                                (t, got) = (ht, Some((tri, ht, b)));
+                            }
+                        }
+                        j += took;
+                    }
+                    let want = nearest(t_max);
+                    assert_eq!(bits(got), bits(want), "{ray:?} {tris:?} t_max {t_max}");
+                    counts[0] += want.is_some() as usize;
+                    counts[1] += (repeated && want.is_some_and(|w| w.0 == 3)) as usize;
                     counts[2] += 1;
                 }
             }
