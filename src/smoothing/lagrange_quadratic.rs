@@ -33,8 +33,10 @@
 //!   absorbs the quantised normals' length error (under 3e-5). O(1) per hit, no search.
 //! - Shadow rays start from Hanika's terminator point over the vertex normals, as phong's.
 
-use glam::{Mat4, Vec3, Vec3A, Vec3Swizzles, Vec4};
+use glam::{Vec3, Vec3A};
 
+#[cfg(target_arch = "x86_64")]
+use super::phong::WideCorners;
 use super::phong::{
     normalize_or_else, shadow_point_a, terminator_point_a, wide_corners, PhongField,
 };
@@ -93,9 +95,11 @@ pub fn encode_normal(v: Vec3) -> QNormal {
 /// cast are a libm call and a few branches on baseline x86-64, this is an add and a move.
 #[inline(always)]
 fn snorm16(c: f32) -> i16 {
-    const SHIFT: f32 = 12_582_912.0;
-    (c.clamp(-1.0, 1.0) * Q_SCALE + SHIFT).to_bits() as u16 as i16
+    (c.clamp(-1.0, 1.0) * Q_SCALE + SNORM_SHIFT).to_bits() as u16 as i16
 }
+
+/// 1.5 * 2^23, the shift that rounds a scaled component to its [`snorm16`] step.
+const SNORM_SHIFT: f32 = 12_582_912.0;
 
 /// The quantised components of `q` as floats, not yet scaled by `1 / i16::MAX`.
 #[inline(always)]
@@ -156,7 +160,7 @@ impl LagrangeQuadraticField {
     /// normal itself, from the end points in index order, so every triangle on the edge
     /// gets the same bits without an edge map. The edge map is built only when some edge
     /// needs the faces on it: the `faces` rule, a cancelled vertex normal, or a rule that
-    /// degenerates. Triangles go eight at a time through [`EdgeLanes`], with the scalar
+    /// degenerates. Triangles go four at a time through [`EdgeLanes`], with the scalar
     /// [`corner_normal`] for the rest and for any corner off the common path.
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
@@ -164,31 +168,8 @@ impl LagrangeQuadraticField {
         let mut mid_edge_normals = PageVec::new();
         mid_edge_normals.reserve(whole_huge_pages::<[QNormal; 3]>(tri.tris.len()));
         let mut needs_faces = Vec::new();
-        // The `faces` rule needs the edge map for every edge: no batches.
-        let batched = match rule {
-            MidEdgeRule::Faces => 0,
-            _ => tri.tris.len() / BATCH_TRIS * BATCH_TRIS,
-        };
-        let records = if batched > 0 {
-            vertex_records(tri, vn)
-        } else {
-            PageVec::new()
-        };
-        for t0 in (0..batched).step_by(BATCH_TRIS) {
-            let lanes = EdgeLanes::gather(tri, &records, t0);
-            let mut out = [[[0i16; 3]; 3]; BATCH_TRIS];
-            for k in 0..3 {
-                let (q, fast) = lanes.encoded(k, rule);
-                for (t, out) in out.iter_mut().enumerate() {
-                    out[k] = if fast[t] {
-                        [q[0][t], q[1][t], q[2][t]]
-                    } else {
-                        corner_normal(tri, vn, t0 + t, k, rule, &mut needs_faces)
-                    };
-                }
-            }
-            mid_edge_normals.extend_from_slice(&out);
-        }
+        let batched =
+            batch_mid_edge_normals(tri, vn, rule, &mut mid_edge_normals, &mut needs_faces);
         for t in batched..tri.tris.len() {
             let out: [QNormal; 3] =
                 std::array::from_fn(|k| corner_normal(tri, vn, t, k, rule, &mut needs_faces));
@@ -252,22 +233,63 @@ impl LagrangeQuadraticField {
     }
 }
 
-/// A vertex as the mid-edge batches read it: its position and its vertex normal, each
-/// padded to four lanes (the fourth is zero and unused). 32 bytes, so a corner is one
-/// cache line where the separate position and normal arrays cost two, and each half is
-/// one aligned vector load.
-type VertexRecord = [Vec4; 2];
-
-/// The [`VertexRecord`] of every vertex of `tri` with vertex normals `vn`, in huge pages
-/// (5.2 MB on icosphere:7's 163,842 vertices, written once and read by every triangle's
-/// corners; freed when the mid-edge normals are made).
-fn vertex_records(tri: &TriMesh, vn: &[Vec3]) -> PageVec<VertexRecord> {
-    let mut records = PageVec::new();
-    records.reserve(whole_huge_pages::<VertexRecord>(vn.len()));
-    for (p, n) in tri.positions.iter().zip(vn) {
-        records.push([p.extend(0.0), n.extend(0.0)]);
+/// The mid-edge normals of the first triangles of `tri`, [`BATCH_TRIS`] at a time through
+/// [`EdgeLanes`], appended to `out`: how many triangles that is (a multiple of
+/// [`BATCH_TRIS`]; none under the `faces` rule, which needs the edge map for every edge).
+/// A corner off the lanes' common path takes [`corner_normal`], which pushes it onto
+/// `needs_faces` where the end points are not enough.
+#[cfg(target_arch = "x86_64")]
+fn batch_mid_edge_normals(
+    tri: &TriMesh,
+    vn: &[Vec3],
+    rule: MidEdgeRule,
+    out: &mut PageVec<[QNormal; 3]>,
+    needs_faces: &mut Vec<usize>,
+) -> usize {
+    let batched = match rule {
+        MidEdgeRule::Faces => 0,
+        _ => tri.tris.len() / BATCH_TRIS * BATCH_TRIS,
+    };
+    if batched == 0 {
+        return 0;
     }
-    records
+    let (p, n) = (&tri.positions[..], &vn[..tri.positions.len()]);
+    for t0 in (0..batched).step_by(BATCH_TRIS) {
+        // Placeholders, overwritten in place by the lanes' stores while in the cache: the
+        // lanes write each triangle's 18 bytes from registers, with no copy between.
+        out.resize(t0 + BATCH_TRIS, [[0; 3]; 3]);
+        let batch: &mut [[QNormal; 3]; BATCH_TRIS] =
+            (&mut out[t0..]).try_into().expect("a whole batch");
+        // A batch with a corner at the last vertex (whose entries have no next one for a
+        // whole-lane load) goes to the scalar code whole.
+        let kept = match EdgeLanes::gather(tri, p, n, t0) {
+            Some(lanes) => lanes.encode(rule, batch),
+            None => [0; 3],
+        };
+        for (k, kept) in kept.into_iter().enumerate() {
+            if kept == 0b1111 {
+                continue;
+            }
+            for (t, m) in batch.iter_mut().enumerate() {
+                if kept & (1 << t) == 0 {
+                    m[k] = corner_normal(tri, vn, t0 + t, k, rule, needs_faces);
+                }
+            }
+        }
+    }
+    batched
+}
+
+/// Without SSE lanes every triangle takes the scalar [`corner_normal`]: none batched.
+#[cfg(not(target_arch = "x86_64"))]
+fn batch_mid_edge_normals(
+    _tri: &TriMesh,
+    _vn: &[Vec3],
+    _rule: MidEdgeRule,
+    _out: &mut PageVec<[QNormal; 3]>,
+    _needs_faces: &mut Vec<usize>,
+) -> usize {
+    0
 }
 
 /// The encoded mid-edge normal of corner `k` of triangle `t` (the edge from corner `k` to
@@ -291,16 +313,16 @@ fn corner_normal(
     encode_normal(m)
 }
 
-/// Triangles per [`EdgeLanes`] batch: two SSE vectors a component.
-const BATCH_TRIS: usize = 8;
+/// Triangles per [`EdgeLanes`] batch: one SSE vector a component.
+#[cfg(target_arch = "x86_64")]
+const BATCH_TRIS: usize = 4;
 
-/// One value per triangle of an [`EdgeLanes`] batch.
-type Lanes<T> = [T; BATCH_TRIS];
-
-/// The corners of [`BATCH_TRIS`] consecutive triangles, one array a corner and
-/// component (`n[c][axis][t]` is the vertex normal at corner `c` of triangle `t`), so that
-/// [`from_end_points`] and [`encode_normal`] of each corner's edge run as branch-free
-/// loops the compiler vectorises: less than half the scalar instructions a corner.
+/// The corners of [`BATCH_TRIS`] consecutive triangles in SSE lanes, one vector a corner
+/// and component (lane `t` of `n[c][axis]` is the vertex normal at corner `c` of triangle
+/// `t`), so that [`from_end_points`] and [`encode_normal`] of each corner's edge run four
+/// triangles an instruction, written out in intrinsics: the compiler's vectorisation of
+/// eight-lane loops spilled most of its registers (425 instructions an edge and eight
+/// triangles, 116 of them register copies and spills).
 ///
 /// The lanes take an edge's end points in corner order, where the scalar code orders them
 /// by vertex index so that both triangles on the edge compute the same bits. Swapping the
@@ -309,84 +331,236 @@ type Lanes<T> = [T; BATCH_TRIS];
 /// `d.d` does not, and `v d` keeps its bits, zeros' signs included. The other operations
 /// are the scalar ones in the same order, so every lane has the scalar bits (a test
 /// compares them).
+#[cfg(target_arch = "x86_64")]
 struct EdgeLanes {
     /// The corners' vertex normals.
-    n: [[Lanes<f32>; 3]; 3],
+    n: [[std::arch::x86_64::__m128; 3]; 3],
     /// The corners' positions.
-    p: [[Lanes<f32>; 3]; 3],
+    p: [[std::arch::x86_64::__m128; 3]; 3],
 }
 
+#[cfg(target_arch = "x86_64")]
 impl EdgeLanes {
-    /// The corners of triangles `t0 .. t0 + BATCH_TRIS`, from their vertices' `records`.
-    ///
-    /// Four triangles' records at a corner are transposed in registers (a 4x4 transpose of
-    /// positions, one of normals) and each lane row stored as one vector: the lanes are
-    /// then read back by vector loads of what vector stores wrote. Written one float at a
-    /// time, each vector load of the lanes waited for four scalar stores it could not be
-    /// forwarded from.
+    /// The corners of triangles `t0 .. t0 + BATCH_TRIS`, their positions from `p` and
+    /// vertex normals from `n` (as long as `p`): each corner's entry one 16-byte load
+    /// ([`WideCorners`], under the triangle's one set of index checks), the four
+    /// triangles' entries at a corner transposed in registers (three rows of a 4x4
+    /// transpose; the fourth lanes, the next entries' first components, are dropped).
+    /// `None` where a corner is the last vertex. Read from the arrays themselves, where a
+    /// temporary 32-byte record a vertex (position and normal side by side) cost a pass
+    /// over the vertices and 5.2 MB of fresh pages on icosphere:7.
     #[inline(always)]
-    fn gather(tri: &TriMesh, records: &[VertexRecord], t0: usize) -> Self {
-        let mut l = EdgeLanes {
-            n: [[[0.0; BATCH_TRIS]; 3]; 3],
-            p: [[[0.0; BATCH_TRIS]; 3]; 3],
-        };
-        let tris = &tri.tris[t0..t0 + BATCH_TRIS];
-        for (quad, tris) in tris.chunks_exact(4).enumerate() {
-            let lanes = 4 * quad..4 * quad + 4;
-            for corner in 0..3 {
-                // Written out: a map whose closure indexes compiles to an out-of-line call.
-                let at = |t: usize| records[tris[t][corner] as usize];
-                let [r0, r1, r2, r3] = [at(0), at(1), at(2), at(3)];
-                let p = Mat4::from_cols(r0[0], r1[0], r2[0], r3[0]).transpose();
-                let n = Mat4::from_cols(r0[1], r1[1], r2[1], r3[1]).transpose();
-                for axis in 0..3 {
-                    l.p[corner][axis][lanes.clone()].copy_from_slice(&p.col(axis).to_array());
-                    l.n[corner][axis][lanes.clone()].copy_from_slice(&n.col(axis).to_array());
-                }
-            }
-        }
-        l
+    fn gather(tri: &TriMesh, p: &[Vec3], n: &[Vec3], t0: usize) -> Option<Self> {
+        let t: &[[u32; 3]; BATCH_TRIS] = tri.tris[t0..t0 + BATCH_TRIS]
+            .try_into()
+            .expect("a whole batch");
+        let len = p.len();
+        let w = [
+            WideCorners::new(t[0], len)?,
+            WideCorners::new(t[1], len)?,
+            WideCorners::new(t[2], len)?,
+            WideCorners::new(t[3], len)?,
+        ];
+        let [p0, p1, p2, p3] = [w[0].load(p), w[1].load(p), w[2].load(p), w[3].load(p)];
+        let [n0, n1, n2, n3] = [w[0].load(n), w[1].load(n), w[2].load(n), w[3].load(n)];
+        Some(EdgeLanes {
+            n: [
+                transpose3([n0[0], n1[0], n2[0], n3[0]]),
+                transpose3([n0[1], n1[1], n2[1], n3[1]]),
+                transpose3([n0[2], n1[2], n2[2], n3[2]]),
+            ],
+            p: [
+                transpose3([p0[0], p1[0], p2[0], p3[0]]),
+                transpose3([p0[1], p1[1], p2[1], p3[1]]),
+                transpose3([p0[2], p1[2], p2[2], p3[2]]),
+            ],
+        })
     }
 
     /// Every triangle's [`encode_normal`]`(`[`from_end_points`]`(..))` by `rule` (`Average`
-    /// or `Pn`) for its edge from corner `k` to `k + 1`, and whether the lane took the
-    /// common path: both vertex normals present, the mean not cancelled, the result unit
-    /// to within [`encode_normal`]'s tolerance. A lane that did not is left to the scalar
-    /// code.
+    /// or `Pn`) for its edge from corner `k` to `k + 1`, as `out[t][k]`, and per corner the
+    /// mask of the lanes that took the common path (bit `t` for triangle `t`): both vertex
+    /// normals present, the mean not cancelled, the result unit to within
+    /// [`encode_normal`]'s tolerance. A lane that did not holds a placeholder, which the
+    /// caller replaces by the scalar code's result.
+    ///
+    /// Where the PN reflection `r = s - v d` is not finite (a zero-length edge), the scalar
+    /// code takes the mean `s / |s|` instead; here `r / |s|` is not finite either, fails
+    /// the unit test and so leaves the lane to the scalar code, which spares every lane
+    /// the choice.
     #[inline(always)]
-    fn encoded(&self, k: usize, rule: MidEdgeRule) -> ([Lanes<i16>; 3], Lanes<bool>) {
-        let (a, b) = (k, (k + 1) % 3);
-        let (ni, nj, pi, pj) = (&self.n[a], &self.n[b], &self.p[a], &self.p[b]);
-        let mut q = [[0i16; BATCH_TRIS]; 3];
-        let mut fast = [false; BATCH_TRIS];
-        for i in 0..BATCH_TRIS {
-            let present = |n: &[Lanes<f32>; 3]| n[0][i] != 0.0 || n[1][i] != 0.0 || n[2][i] != 0.0;
-            let d = [0, 1, 2].map(|c| pj[c][i] - pi[c][i]);
-            let s = [0, 1, 2].map(|c| ni[c][i] + nj[c][i]);
-            let len = ((s[0] * s[0] + s[1] * s[1]) + s[2] * s[2]).sqrt();
-            let dd = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2];
-            let ds = (d[0] * s[0] + d[1] * s[1]) + d[2] * s[2];
-            let v = 2.0 * ds / dd;
-            let r = [0, 1, 2].map(|c| s[c] - v * d[c]);
-            let r_finite = r[0].is_finite() && r[1].is_finite() && r[2].is_finite();
-            // The numerator is chosen before the one division by `len` (the scalar code
-            // divides both and then chooses). Where `len` is finite and above 2e-4, as on
-            // every lane kept, `r / len` is not finite only where `r` is not, or where it
-            // overflows, which makes the result not unit and sends the lane to the scalar
-            // code: on every kept lane the choice and so the bits are the scalar ones.
-            let num = if rule == MidEdgeRule::Pn && r_finite {
-                r
-            } else {
-                s
-            };
-            let m = num.map(|x| x / len);
-            let unit = (((m[0] * m[0] + m[1] * m[1]) + m[2] * m[2]) - 1.0).abs() < 1e-6;
-            fast[i] = present(ni) && present(nj) && len.is_finite() && len > 2e-4 && unit;
-            for c in 0..3 {
-                q[c][i] = snorm16(m[c]);
+    fn encode(&self, rule: MidEdgeRule, out: &mut [[QNormal; 3]; BATCH_TRIS]) -> [i32; 3] {
+        use std::arch::x86_64::{
+            _mm_add_ps, _mm_and_ps, _mm_castps_si128, _mm_castsi128_ps, _mm_cmpgt_ps, _mm_cmplt_ps,
+            _mm_div_ps, _mm_max_ps, _mm_min_ps, _mm_movemask_ps, _mm_mul_ps, _mm_set1_epi32,
+            _mm_set1_ps, _mm_setzero_si128, _mm_sqrt_ps, _mm_sub_ps,
+        };
+        let present = [present(self.n[0]), present(self.n[1]), present(self.n[2])];
+        let mut kept = [0; 3];
+        // SAFETY: SSE2 is part of x86-64.
+        let q = unsafe {
+            let mut q = [[_mm_setzero_si128(); 3]; 3];
+            let abs = _mm_castsi128_ps(_mm_set1_epi32(i32::MAX));
+            for k in 0..3 {
+                let (a, b) = (k, (k + 1) % 3);
+                let (ni, nj, pi, pj) = (self.n[a], self.n[b], self.p[a], self.p[b]);
+                let d = [
+                    _mm_sub_ps(pj[0], pi[0]),
+                    _mm_sub_ps(pj[1], pi[1]),
+                    _mm_sub_ps(pj[2], pi[2]),
+                ];
+                let s = [
+                    _mm_add_ps(ni[0], nj[0]),
+                    _mm_add_ps(ni[1], nj[1]),
+                    _mm_add_ps(ni[2], nj[2]),
+                ];
+                let len = _mm_sqrt_ps(dot3(s, s));
+                let num = if rule == MidEdgeRule::Pn {
+                    let v = _mm_div_ps(_mm_mul_ps(_mm_set1_ps(2.0), dot3(d, s)), dot3(d, d));
+                    [
+                        _mm_sub_ps(s[0], _mm_mul_ps(v, d[0])),
+                        _mm_sub_ps(s[1], _mm_mul_ps(v, d[1])),
+                        _mm_sub_ps(s[2], _mm_mul_ps(v, d[2])),
+                    ]
+                } else {
+                    s
+                };
+                let m = [
+                    _mm_div_ps(num[0], len),
+                    _mm_div_ps(num[1], len),
+                    _mm_div_ps(num[2], len),
+                ];
+                let off = _mm_and_ps(_mm_sub_ps(dot3(m, m), _mm_set1_ps(1.0)), abs);
+                let unit = _mm_cmplt_ps(off, _mm_set1_ps(1e-6));
+                let len_ok = _mm_and_ps(
+                    _mm_cmpgt_ps(len, _mm_set1_ps(2e-4)),
+                    _mm_cmplt_ps(len, _mm_set1_ps(f32::INFINITY)),
+                );
+                let fast = _mm_and_ps(_mm_and_ps(present[a], present[b]), _mm_and_ps(len_ok, unit));
+                kept[k] = _mm_movemask_ps(fast);
+                // `snorm16` lane by lane: clamped (the kept lanes are finite, where the
+                // minimum and maximum are `f32::clamp`), scaled and shifted, the code in
+                // each lane's low 16 bits.
+                for c in 0..3 {
+                    let clamped = _mm_min_ps(_mm_max_ps(m[c], _mm_set1_ps(-1.0)), _mm_set1_ps(1.0));
+                    let shifted = _mm_add_ps(
+                        _mm_mul_ps(clamped, _mm_set1_ps(Q_SCALE)),
+                        _mm_set1_ps(SNORM_SHIFT),
+                    );
+                    q[k][c] = _mm_castps_si128(shifted);
+                }
             }
+            q
+        };
+        store_codes(q, out);
+        kept
+    }
+}
+
+/// Rows 0-2 of the 4x4 transpose of `v`: the first three components of four vectors, one
+/// vector a component (the fourth lanes dropped).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn transpose3(v: [Vec3A; 4]) -> [std::arch::x86_64::__m128; 3] {
+    use std::arch::x86_64::{_mm_movehl_ps, _mm_movelh_ps, _mm_unpackhi_ps, _mm_unpacklo_ps};
+    let [a, b, c, d] = [v[0].into(), v[1].into(), v[2].into(), v[3].into()];
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        // a0 b0 a1 b1, c0 d0 c1 d1 and a2 b2 a3 b3, c2 d2 c3 d3.
+        let (ab, cd) = (_mm_unpacklo_ps(a, b), _mm_unpacklo_ps(c, d));
+        let (ab2, cd2) = (_mm_unpackhi_ps(a, b), _mm_unpackhi_ps(c, d));
+        [
+            _mm_movelh_ps(ab, cd),
+            _mm_movehl_ps(cd, ab),
+            _mm_movelh_ps(ab2, cd2),
+        ]
+    }
+}
+
+/// `(u0 v0 + u1 v1) + u2 v2` lane by lane: the scalar dot product's order.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn dot3(
+    u: [std::arch::x86_64::__m128; 3],
+    v: [std::arch::x86_64::__m128; 3],
+) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::{_mm_add_ps, _mm_mul_ps};
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        _mm_add_ps(
+            _mm_add_ps(_mm_mul_ps(u[0], v[0]), _mm_mul_ps(u[1], v[1])),
+            _mm_mul_ps(u[2], v[2]),
+        )
+    }
+}
+
+/// The lanes where the vector `n` (one vector a component) is not zero: the scalar
+/// `n != Vec3::ZERO` (a NaN component counts as present, a negative zero does not).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn present(n: [std::arch::x86_64::__m128; 3]) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::{_mm_cmpneq_ps, _mm_or_ps, _mm_setzero_ps};
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        let zero = _mm_setzero_ps();
+        _mm_or_ps(
+            _mm_or_ps(_mm_cmpneq_ps(n[0], zero), _mm_cmpneq_ps(n[1], zero)),
+            _mm_cmpneq_ps(n[2], zero),
+        )
+    }
+}
+
+/// The codes `q[k][c]` (component `c` of corner `k`'s mid-edge normal, lane `t` for
+/// triangle `t`, in each lane's low 16 bits) stored as `out[t][k][c]`. A triangle's nine
+/// codes are 18 bytes: codes 0-7 paired into 32-bit words, the four words transposed into
+/// one 16-byte row a triangle and stored whole, code 8 stored alone after it. Written one
+/// code at a time, the stores were 36 extractions and 36 stores a batch.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn store_codes(q: [[std::arch::x86_64::__m128i; 3]; 3], out: &mut [[QNormal; 3]; BATCH_TRIS]) {
+    use std::arch::x86_64::{
+        __m128i, _mm_and_si128, _mm_extract_epi16, _mm_or_si128, _mm_set1_epi32, _mm_slli_epi32,
+        _mm_storeu_si128, _mm_unpackhi_epi32, _mm_unpackhi_epi64, _mm_unpacklo_epi32,
+        _mm_unpacklo_epi64,
+    };
+    // SAFETY: SSE2 is part of x86-64; the row of triangle `t` is stored at byte `18 t`, its
+    // 16 bytes inside the 72 of `out` (the last row ends at byte 70).
+    unsafe {
+        let pair = |lo: __m128i, hi: __m128i| {
+            _mm_or_si128(
+                _mm_and_si128(lo, _mm_set1_epi32(0xffff)),
+                _mm_slli_epi32::<16>(hi),
+            )
+        };
+        let w = [
+            pair(q[0][0], q[0][1]),
+            pair(q[0][2], q[1][0]),
+            pair(q[1][1], q[1][2]),
+            pair(q[2][0], q[2][1]),
+        ];
+        let (lo01, lo23) = (
+            _mm_unpacklo_epi32(w[0], w[1]),
+            _mm_unpacklo_epi32(w[2], w[3]),
+        );
+        let (hi01, hi23) = (
+            _mm_unpackhi_epi32(w[0], w[1]),
+            _mm_unpackhi_epi32(w[2], w[3]),
+        );
+        let rows = [
+            _mm_unpacklo_epi64(lo01, lo23),
+            _mm_unpackhi_epi64(lo01, lo23),
+            _mm_unpacklo_epi64(hi01, hi23),
+            _mm_unpackhi_epi64(hi01, hi23),
+        ];
+        let bytes = out.as_mut_ptr().cast::<u8>();
+        for (t, row) in rows.into_iter().enumerate() {
+            _mm_storeu_si128(bytes.add(18 * t).cast(), row);
         }
-        (q, fast)
+        let last = q[2][2];
+        out[0][2][2] = _mm_extract_epi16::<0>(last) as i16;
+        out[1][2][2] = _mm_extract_epi16::<2>(last) as i16;
+        out[2][2][2] = _mm_extract_epi16::<4>(last) as i16;
+        out[3][2][2] = _mm_extract_epi16::<6>(last) as i16;
     }
 }
 
@@ -406,11 +580,30 @@ pub fn p2_interpolate(w: Vec3, n: [Vec3; 3], m: [Vec3; 3]) -> Vec3 {
 #[inline(always)]
 fn p2_scaled(w: Vec3A, n: [Vec3A; 3], m: [Vec3A; 3], mid: f32) -> Vec3A {
     let corner = w * (2.0 * w - 1.0);
-    let edge = w * w.yzx();
+    let edge = w * yzx(w);
     n[0] * corner.x
         + n[1] * corner.y
         + n[2] * corner.z
         + (m[0] * edge.x + m[1] * edge.y + m[2] * edge.z) * mid
+}
+
+/// `v.yzx()` as one shuffle of `v`'s lanes (the fourth lane is `v`'s own). glam's swizzle
+/// left the compiler rebuilding the vector from its scalar components for the shuffle, four
+/// instructions more a hit.
+#[inline(always)]
+fn yzx(v: Vec3A) -> Vec3A {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::_mm_shuffle_ps;
+        let v = v.into();
+        // SAFETY: SSE2 is part of x86-64.
+        Vec3A::from(unsafe { _mm_shuffle_ps::<0b11_00_10_01>(v, v) })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        use glam::Vec3Swizzles;
+        v.yzx()
+    }
 }
 
 /// `v / |v|` when `v` is not negligible against `mass` (the summed lengths that made it);
@@ -873,6 +1066,7 @@ mod tests {
         PolyMesh::from_faces("hard", positions, &faces)
     }
 
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn simd_lanes_have_the_scalar_bits() {
         // Random triangles, the first 128 over twelve special vertices only (so their
@@ -901,7 +1095,7 @@ mod tests {
             let n = if special { 12 } else { vertices };
             ((next() + 1.0) * 0.5 * n as f32) as usize % n
         };
-        let tris: Vec<[u32; 3]> = (0..BATCH_TRIS * 2048)
+        let tris: Vec<[u32; 3]> = (0..16_384)
             .map(|t| std::array::from_fn(|_| vertex(t < 128) as u32))
             .collect();
         let tri = TriMesh {
@@ -912,24 +1106,22 @@ mod tests {
             tris,
         };
         let mut fast_lanes = 0;
-        let records = vertex_records(&tri, &vn);
         for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
             for t0 in (0..tri.tris.len()).step_by(BATCH_TRIS) {
-                let lanes = EdgeLanes::gather(&tri, &records, t0);
-                for k in 0..3 {
-                    let (q, fast) = lanes.encoded(k, rule);
-                    for t in 0..BATCH_TRIS {
+                let mut out = [[[0; 3]; 3]; BATCH_TRIS];
+                // A batch at the last vertex is the scalar code's whole.
+                let Some(lanes) = EdgeLanes::gather(&tri, &tri.positions, &vn, t0) else {
+                    continue;
+                };
+                let kept = lanes.encode(rule, &mut out);
+                for (k, kept) in kept.into_iter().enumerate() {
+                    for (t, out) in out.iter().enumerate() {
                         let mut needs_faces = Vec::new();
                         let want = corner_normal(&tri, &vn, t0 + t, k, rule, &mut needs_faces);
-                        if fast[t] {
+                        if kept & (1 << t) != 0 {
                             fast_lanes += 1;
                             assert!(needs_faces.is_empty(), "triangle {} corner {k}", t0 + t);
-                            assert_eq!(
-                                [q[0][t], q[1][t], q[2][t]],
-                                want,
-                                "triangle {} corner {k} {rule:?}",
-                                t0 + t
-                            );
+                            assert_eq!(out[k], want, "triangle {} corner {k} {rule:?}", t0 + t);
                         }
                     }
                 }
@@ -964,7 +1156,7 @@ mod tests {
             &[vec![0, 1, 3], vec![1, 2, 3]],
         );
         // The hard cases again, four times over in one mesh, so that they land in the
-        // SIMD batches of eight triangles too, not only in the scalar tail.
+        // SIMD batches of four triangles too, not only in the scalar tail.
         let hard = concat(&[
             &sheet, &fin, &along, &sheet, &fin, &along, &sheet, &fin, &along, &along,
         ]);
