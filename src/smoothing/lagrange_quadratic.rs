@@ -253,6 +253,42 @@ fn batch_mid_edge_normals(
     if batched == 0 {
         return 0;
     }
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        unsafe { batches_avx2(tri, vn, rule, batched, out, needs_faces) };
+    } else {
+        batches(tri, vn, rule, batched, out, needs_faces);
+    }
+    batched
+}
+
+/// [`batches`] compiled for AVX2: the same IEEE operations (no fused multiply-adds), so
+/// the same bits, in VEX's three-operand forms, which spare the register copies that
+/// SSE's two-operand ones need wherever an input lives on.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn batches_avx2(
+    tri: &TriMesh,
+    vn: &[Vec3],
+    rule: MidEdgeRule,
+    batched: usize,
+    out: &mut PageVec<[QNormal; 3]>,
+    needs_faces: &mut Vec<usize>,
+) {
+    batches(tri, vn, rule, batched, out, needs_faces)
+}
+
+/// The first `batched` triangles' mid-edge normals for [`batch_mid_edge_normals`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn batches(
+    tri: &TriMesh,
+    vn: &[Vec3],
+    rule: MidEdgeRule,
+    batched: usize,
+    out: &mut PageVec<[QNormal; 3]>,
+    needs_faces: &mut Vec<usize>,
+) {
     let (p, n) = (&tri.positions[..], &vn[..tri.positions.len()]);
     for t0 in (0..batched).step_by(BATCH_TRIS) {
         // Placeholders, overwritten in place by the lanes' stores while in the cache: the
@@ -277,7 +313,6 @@ fn batch_mid_edge_normals(
             }
         }
     }
-    batched
 }
 
 /// Without SSE lanes every triangle takes the scalar [`corner_normal`]: none batched.
@@ -1133,6 +1168,20 @@ mod tests {
             fast_lanes > lanes / 2 && fast_lanes < lanes,
             "{fast_lanes} of {lanes}"
         );
+        // The batches compiled for AVX2 against the baseline ones, special vertices and
+        // scalar fallbacks included.
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let batched = tri.tris.len() / BATCH_TRIS * BATCH_TRIS;
+            for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
+                let (mut baseline, mut avx2) = (PageVec::new(), PageVec::new());
+                let (mut baseline_faces, mut avx2_faces) = (Vec::new(), Vec::new());
+                batches(&tri, &vn, rule, batched, &mut baseline, &mut baseline_faces);
+                // SAFETY: the CPU has AVX2.
+                unsafe { batches_avx2(&tri, &vn, rule, batched, &mut avx2, &mut avx2_faces) };
+                assert_eq!(avx2[..], baseline[..], "{rule:?}");
+                assert_eq!(avx2_faces, baseline_faces, "{rule:?}");
+            }
+        }
     }
 
     #[test]
