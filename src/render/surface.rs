@@ -50,6 +50,28 @@ pub fn sees_back(ng: Vec3A, ray: &Ray) -> bool {
     ng.dot(ray.d.into()) > 0.0
 }
 
+/// `v`, negated if `negate`: the lanes' sign bits flipped by a mask of `-0.0` or `+0.0`,
+/// the mask `phong::terminator_point_a` makes from the same flag, so
+/// that one mask serves both where they are inlined together. Negation is that flip, so
+/// the bits are `-v`'s.
+#[inline(always)]
+fn flip_if(v: Vec3A, negate: bool) -> Vec3A {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_set1_ps, _mm_xor_ps};
+        // SAFETY: SSE2 is part of x86-64.
+        Vec3A::from(unsafe { _mm_xor_ps(v.into(), _mm_set1_ps(if negate { -0.0 } else { 0.0 })) })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        if negate {
+            -v
+        } else {
+            v
+        }
+    }
+}
+
 /// The geometric normal `ng`, as wound, faced to `ray` as [`SurfaceHit::ng`] is.
 #[inline]
 pub fn faced(ng: Vec3, ray: &Ray) -> Vec3 {
@@ -144,7 +166,9 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// point if `terminator`. The corners are read as whole lanes under one set of index
     /// checks ([`WideCorners`]), which the field's own per-vertex reads share, and the
     /// hit point, its error bound and the normals stay in that layout until stored.
-    #[inline]
+    /// Inlined into [`Self::surface_hit_avx2`] and [`Self::surface_hit_baseline`], so
+    /// that it is compiled for each instruction set.
+    #[inline(always)]
     fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
         let mesh = self.mesh;
         let wide = WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len());
@@ -163,6 +187,11 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             wide,
         };
         let back_facing = sees_back(ng, ray);
+        // Faced here, before the field's work, so that the dot product that decided it
+        // is dead by then (it was spilled across the field's code and read back); a sign
+        // flip of the lanes by the mask the terminator point takes its side from, so the
+        // two share it.
+        let ng = flip_if(ng, back_facing);
         let (ns, shadow_from) =
             self.field
                 .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
@@ -170,7 +199,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             t: h.t,
             p: p.into(),
             p_error: p_error.into(),
-            ng: if back_facing { -ng } else { ng }.into(),
+            ng: ng.into(),
             ns: ns.into(),
             tri: h.tri,
             b: h.b,
@@ -178,6 +207,53 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             material: mesh.material(h.tri),
             shadow_from: shadow_from.into(),
         }
+    }
+}
+
+impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
+    /// [`Self::surface_hit`] of each of the triangle hits `found` along `rays`, into
+    /// `hits`: compiled for AVX2 where the CPU has it (checked once a packet), else for the
+    /// baseline. The operations are the same IEEE ones either way (no fused
+    /// multiply-adds), so the bits are; AVX's three-operand forms spare the register copies
+    /// that SSE's two-operand ones need before every shuffle and product whose inputs live
+    /// on, which a smooth field's hit has more of than a flat one's (28 against 15 copies a
+    /// hit in `surface_hit` on the uv-sphere, baseline). Each hit is its own call: inlined
+    /// into the loop, the hit's values and the loop's competed for the registers.
+    #[inline]
+    fn make_hits(
+        &self,
+        found: &[Option<Hit>],
+        rays: &[Ray],
+        terminator: bool,
+        hits: &mut [Option<SurfaceHit>],
+    ) {
+        let hits = hits.iter_mut().zip(found).zip(rays);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            for ((hit, h), ray) in hits {
+                // SAFETY: the CPU has AVX2.
+                *hit = h.map(|h| unsafe { self.surface_hit_avx2(h, ray, terminator) });
+            }
+            return;
+        }
+        for ((hit, h), ray) in hits {
+            *hit = h.map(|h| self.surface_hit_baseline(h, ray, terminator));
+        }
+    }
+
+    /// [`Self::surface_hit`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+        self.surface_hit(h, ray, terminator)
+    }
+
+    /// [`Self::surface_hit`] for the baseline instruction set, out of line as the AVX2
+    /// one is.
+    #[inline(never)]
+    fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+        self.surface_hit(h, ray, terminator)
     }
 }
 
@@ -200,7 +276,9 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
         c: &mut Counters,
     ) -> Option<SurfaceHit> {
         let h = self.accel.intersect(ray, t_max, c)?;
-        Some(self.surface_hit(h, ray, terminator))
+        let mut hit = [None];
+        self.make_hits(&[Some(h)], std::slice::from_ref(ray), terminator, &mut hit);
+        hit[0]
     }
 
     #[inline]
@@ -215,9 +293,7 @@ impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
         let mut found = [None; PACKET_RAYS];
         let found = &mut found[..rays.len()];
         self.accel.intersect_packet(rays, t_max, found, c);
-        for ((hit, h), ray) in hits.iter_mut().zip(found).zip(rays) {
-            *hit = h.map(|h| self.surface_hit(h, ray, terminator));
-        }
+        self.make_hits(found, rays, terminator, hits);
     }
 
     #[inline]
@@ -337,6 +413,92 @@ impl PatchSurface<'_> {
 mod tests {
     use super::*;
     use crate::geometry::tests::uniform;
+
+    /// Every hit of `rays` on `mesh` made by the AVX2 copy of the hit and by the baseline
+    /// one, with and without terminator points: the same bits in every field (the debug
+    /// form writes each float's shortest round-trip, so it tells any two apart). How many
+    /// rays hit.
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_and_baseline_hits<F: ShadingField>(mesh: &TriMesh, field: &F, rays: &[Ray]) -> usize {
+        let tris: Vec<_> = (0..mesh.tris.len() as u32)
+            .map(|t| mesh.corners(t))
+            .collect();
+        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let surface = MeshSurface {
+            mesh,
+            accel: &bvh,
+            field,
+        };
+        let mut hits = 0;
+        for ray in rays {
+            let Some(h) = bvh.intersect(ray, f32::INFINITY, &mut Counters::default()) else {
+                continue;
+            };
+            hits += 1;
+            for terminator in [false, true] {
+                let baseline = surface.surface_hit_baseline(h, ray, terminator);
+                // SAFETY: the caller checked that the CPU has AVX2.
+                let avx2 = unsafe { surface.surface_hit_avx2(h, ray, terminator) };
+                assert_eq!(
+                    format!("{avx2:?}"),
+                    format!("{baseline:?}"),
+                    "{} {ray:?}",
+                    mesh.tris.len()
+                );
+            }
+        }
+        hits
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_hits_have_the_baseline_bits() {
+        use crate::mesh::{primitives, PolyMesh};
+        use crate::method::{MidEdgeRule, NormalWeight};
+        use crate::smoothing::flat::FlatField;
+        use crate::smoothing::lagrange_quadratic::LagrangeQuadraticField;
+        use crate::smoothing::phong::PhongField;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        // Rays from a sphere of radius 3 towards points in the unit box, so they meet the
+        // meshes from every side; the sheet's vertex normals all cancel.
+        let mut next = uniform(0x510e_527f_ade6_82d1);
+        let mut v = || Vec3::new(next(), next(), next());
+        let rays: Vec<Ray> = (0..2_000)
+            .map(|_| {
+                let o = v().normalize_or(Vec3::X) * 3.0;
+                Ray {
+                    o,
+                    d: (v() - o).normalize(),
+                }
+            })
+            .collect();
+        let sheet = PolyMesh::from_faces(
+            "sheet",
+            vec![-Vec3::ONE, Vec3::X, Vec3::Z, Vec3::ONE],
+            &[vec![0, 1, 2], vec![0, 2, 1], vec![1, 3, 2], vec![1, 2, 3]],
+        );
+        for poly in [
+            primitives::uv_sphere(12, 8, Vec3::ONE),
+            primitives::torus(9, 7),
+            sheet,
+        ] {
+            let mesh = TriMesh::from_poly(&poly);
+            let phong = PhongField::of(&poly, &mesh, NormalWeight::Mean);
+            let lq = LagrangeQuadraticField::new(&poly, &mesh, MidEdgeRule::Pn);
+            let hits = [
+                avx2_and_baseline_hits(&mesh, &FlatField, &rays),
+                avx2_and_baseline_hits(&mesh, &phong, &rays),
+                avx2_and_baseline_hits(&mesh, &lq, &rays),
+            ];
+            assert!(
+                hits.iter().all(|&h| h == hits[0] && h > 100),
+                "{} {hits:?}",
+                poly.name
+            );
+        }
+    }
 
     #[test]
     fn sees_back_is_the_negated_dot_products_decision() {
