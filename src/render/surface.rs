@@ -192,21 +192,27 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         // flip of the lanes by the mask the terminator point takes its side from, so the
         // two share it.
         let ng = flip_if(ng, back_facing);
-        let (ns, shadow_from) =
-            self.field
-                .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
-        SurfaceHit {
+        // Everything but the field's part written before the field's work, so that the
+        // hit point's error bound, the geometric normal and the rest are not held in
+        // registers (or spilled) across it.
+        let mut out = SurfaceHit {
             t: h.t,
             p: p.into(),
             p_error: p_error.into(),
             ng: ng.into(),
-            ns: ns.into(),
+            ns: Vec3::ZERO,
             tri: h.tri,
             b: h.b,
             face: mesh.tri_face[h.tri as usize],
             material: mesh.material(h.tri),
-            shadow_from: shadow_from.into(),
-        }
+            shadow_from: Vec3::ZERO,
+        };
+        let (ns, shadow_from) =
+            self.field
+                .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
+        out.ns = ns.into();
+        out.shadow_from = shadow_from.into();
+        out
     }
 }
 
