@@ -218,7 +218,8 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// [`Self::surface_hit`] of each of the triangle hits `found` along `rays`, into
-    /// `hits`: compiled for AVX2 where the CPU has it (checked once a packet), else for the
+    /// `hits`: compiled for AVX2 where the CPU has it (checked once a packet, or once a
+    /// hit for single rays: a cached feature flag), else for the
     /// baseline. The operations are the same IEEE ones either way (no fused
     /// multiply-adds), so the bits are; AVX's three-operand forms spare the register copies
     /// that SSE's two-operand ones need before every shuffle and product whose inputs live
@@ -422,8 +423,8 @@ mod tests {
 
     /// Every hit of `rays` on `mesh` made by the AVX2 copy of the hit and by the baseline
     /// one, with and without terminator points: the same bits in every field (the debug
-    /// form writes each float's shortest round-trip, so it tells any two apart). How many
-    /// rays hit.
+    /// form writes each float's shortest round-trip, so it tells any two finite floats
+    /// and the zeros' signs apart; a NaN's sign or payload it does not). How many rays hit.
     #[cfg(target_arch = "x86_64")]
     fn avx2_and_baseline_hits<F: ShadingField>(mesh: &TriMesh, field: &F, rays: &[Ray]) -> usize {
         let tris: Vec<_> = (0..mesh.tris.len() as u32)
@@ -468,12 +469,18 @@ mod tests {
             return;
         }
         // Rays from a sphere of radius 3 towards points in the unit box, so they meet the
-        // meshes from every side; the sheet's vertex normals all cancel.
+        // meshes from every side, and every other ray from near the centre, so it meets
+        // the sphere from inside (back-facing hits with real vertex normals); the sheet's
+        // vertex normals all cancel.
         let mut next = uniform(0x510e_527f_ade6_82d1);
         let mut v = || Vec3::new(next(), next(), next());
         let rays: Vec<Ray> = (0..2_000)
-            .map(|_| {
-                let o = v().normalize_or(Vec3::X) * 3.0;
+            .map(|i| {
+                let o = if i % 2 == 0 {
+                    v().normalize_or(Vec3::X) * 3.0
+                } else {
+                    v() * 0.3
+                };
                 Ray {
                     o,
                     d: (v() - o).normalize(),

@@ -160,7 +160,7 @@ impl LagrangeQuadraticField {
     /// normal itself, from the end points in index order, so every triangle on the edge
     /// gets the same bits without an edge map. The edge map is built only when some edge
     /// needs the faces on it: the `faces` rule, a cancelled vertex normal, or a rule that
-    /// degenerates. Triangles go four at a time through [`EdgeLanes`], with the scalar
+    /// degenerates. Triangles go four at a time through SSE or AVX2 lanes, with the scalar
     /// [`corner_normal`] for the rest and for any corner off the common path.
     pub fn new(poly: &PolyMesh, tri: &TriMesh, rule: MidEdgeRule) -> Self {
         let phong = PhongField::of(poly, tri, NormalWeight::Mean);
@@ -234,7 +234,7 @@ impl LagrangeQuadraticField {
 }
 
 /// The mid-edge normals of the first triangles of `tri`, [`BATCH_TRIS`] at a time through
-/// [`EdgeLanes`], appended to `out`: how many triangles that is (a multiple of
+/// [`EdgeLanes`], into `out` (which must be empty): how many triangles that is (a multiple of
 /// [`BATCH_TRIS`]; none under the `faces` rule, which needs the edge map for every edge).
 /// A corner off the lanes' common path takes [`corner_normal`], which pushes it onto
 /// `needs_faces` where the end points are not enough.
@@ -289,6 +289,7 @@ fn batches(
     out: &mut PageVec<[QNormal; 3]>,
     needs_faces: &mut Vec<usize>,
 ) {
+    debug_assert!(out.is_empty() && batched.is_multiple_of(BATCH_TRIS));
     let (p, n) = (&tri.positions[..], &vn[..tri.positions.len()]);
     for t0 in (0..batched).step_by(BATCH_TRIS) {
         // Placeholders, overwritten in place by the lanes' stores while in the cache: the
@@ -361,11 +362,13 @@ const BATCH_TRIS: usize = 4;
 ///
 /// The lanes take an edge's end points in corner order, where the scalar code orders them
 /// by vertex index so that both triangles on the edge compute the same bits. Swapping the
-/// end points changes no bit of the result: `N_i + N_j` commutes; the edge vector `d`
-/// changes sign exactly (rounding to nearest is symmetric), so `d.s` and `v` do too and
-/// `d.d` does not, and `v d` keeps its bits, zeros' signs included. The other operations
-/// are the scalar ones in the same order, so every lane has the scalar bits (a test
-/// compares them).
+/// end points changes no bit of the codes: `N_i + N_j` commutes; the edge vector `d`
+/// changes sign exactly where its coordinates differ (rounding to nearest is symmetric), so
+/// `d.s` and `v` do too and `d.d` does not, and `v d` keeps its bits. Where two
+/// coordinates are equal, `x - x` is `+0` in either order, so a zero component of `v d`
+/// and of the normal may change sign; no code sees that (both zeros encode to 0, and the
+/// unit-length test squares). The other operations are the scalar ones in the same order,
+/// so every lane has the scalar codes (a test compares them).
 #[cfg(target_arch = "x86_64")]
 struct EdgeLanes {
     /// The corners' vertex normals.
