@@ -42,6 +42,7 @@ pub struct SurfaceHit {
 /// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
 /// test that faces a hit's geometric normal ([`SurfaceHit::ng`]) and picks the side of its
 /// terminator point, so the two agree.
+///
 /// `ng . d > 0` in SIMD registers' layout: the decision of `ng . -d < 0` (each product
 /// and sum of that one is this one's negated, exactly; where a sum is zero, or NaN, both
 /// are false), without the negation.
