@@ -257,8 +257,8 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
 }
 
-/// [`intersect_soa`] on one or two packets of a leaf at once (`L`'s lanes hold one a
-/// four), packet `i` in lanes `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]):
+/// [`intersect_soa`] on one or two packets of a leaf at once (one packet to each four of
+/// `L`'s lanes), packet `i` in lanes `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]):
 /// the same operations in the same order, so each lane's answer is bit for bit the
 /// one-triangle answer. One packet in eight lanes is tested twice over (its lanes can only
 /// repeat its answers). Returns the lane of the nearest hit with `0 < t <= t_max` (the
