@@ -5,13 +5,20 @@
 //! eight or sixteen of its rays. Every operation is the IEEE operation of its lane, with no
 //! fused multiply-add, so a lane's answer does not depend on the width it ran at.
 
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
 use glam::{BVec4A, Vec3A, Vec4};
 
-/// A vector of `f32` lanes and the operations the triangle test uses.
+/// A vector of `f32` lanes and the operations the triangle test uses. Not in closures or
+/// `array::map`: they are not compiled for the caller's target features, so the AVX
+/// operations in them would be calls rather than instructions; the callers use macros.
 pub(super) trait Lanes:
-    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
 {
     /// The result of a comparison, one bit a lane.
     type Mask: Copy + BitOr<Output = Self::Mask> + BitAnd<Output = Self::Mask>;
@@ -196,7 +203,7 @@ pub(super) use avx2::Lanes8;
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use std::arch::x86_64::*;
-    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
     use glam::Vec4;
 
@@ -220,6 +227,16 @@ mod avx2 {
     binary!(Lanes8: Sub, sub, _mm256_sub_ps);
     binary!(Lanes8: Mul, mul, _mm256_mul_ps);
     binary!(Lanes8: Div, div, _mm256_div_ps);
+
+    impl Neg for Lanes8 {
+        type Output = Lanes8;
+        /// The sign bit flipped, as glam's `Vec4` negates.
+        #[inline(always)]
+        fn neg(self) -> Lanes8 {
+            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
+            unsafe { Lanes8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))) }
+        }
+    }
 
     impl BitOr for Mask8 {
         type Output = Mask8;
@@ -292,7 +309,7 @@ pub(super) use avx512::Lanes16;
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
-    use std::ops::{Add, Div, Mul, Sub};
+    use std::ops::{Add, Div, Mul, Neg, Sub};
 
     use super::Lanes;
 
@@ -303,6 +320,16 @@ mod avx512 {
     binary!(Lanes16: Sub, sub, _mm512_sub_ps);
     binary!(Lanes16: Mul, mul, _mm512_mul_ps);
     binary!(Lanes16: Div, div, _mm512_div_ps);
+
+    impl Neg for Lanes16 {
+        type Output = Lanes16;
+        /// The sign bit flipped, as glam's `Vec4` negates.
+        #[inline(always)]
+        fn neg(self) -> Lanes16 {
+            // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
+            unsafe { Lanes16(_mm512_xor_ps(self.0, _mm512_set1_ps(-0.0))) }
+        }
+    }
 
     /// A comparison with the predicate SSE's `cmpps` of the same name uses (ordered:
     /// false where a lane is NaN, as in glam's four lanes).

@@ -34,15 +34,19 @@ use super::{Counters, Hit, Intersect, Ray};
 pub const PACKET_RAYS: usize = 16;
 
 /// What bounds the rays of a packet: the box of their origins and, per axis, the least and
-/// greatest inverse direction component (whose signs they share); and each ray's inverse
-/// direction by axis (spare slots repeat the last ray), which the leaves' per-ray slab
-/// tests load into lanes.
+/// greatest inverse direction component (whose signs they share); each ray's direction
+/// and inverse direction by axis (spare slots repeat the last ray), which the leaves' per-ray
+/// tests load into lanes; and the triangle test's permutation, where the rays share it.
 struct Frame {
     o_lo: Vec3A,
     o_hi: Vec3A,
+    /// True when every ray starts at one point, bit for bit (the signs of zeros too).
+    shares_origin: bool,
     inv_lo: Vec3A,
     inv_hi: Vec3A,
+    d: [[f32; PACKET_RAYS]; 3],
     inv: [[f32; PACKET_RAYS]; 3],
+    k: Option<Permutation>,
 }
 
 impl Frame {
@@ -56,22 +60,33 @@ impl Frame {
         let mut f = Frame {
             o_lo: Vec3A::from(first.o),
             o_hi: Vec3A::from(first.o),
+            shares_origin: false,
             inv_lo: Vec3A::splat(f32::INFINITY),
             inv_hi: Vec3A::splat(f32::NEG_INFINITY),
+            d: [[0.0; PACKET_RAYS]; 3],
             inv: [[0.0; PACKET_RAYS]; 3],
+            k: None,
         };
-        let mut inv = [Vec3A::ZERO; PACKET_RAYS];
+        let (mut d, mut inv) = ([Vec3A::ZERO; PACKET_RAYS], [Vec3A::ZERO; PACKET_RAYS]);
         // `x * 0` is zero for a finite `x` and NaN for an infinity or a NaN, so one test
-        // of the sum over the packet finds a ray that is not finite; the signs are
-        // compared once too, as the union and the intersection of the rays' sign masks.
+        // of the sum over the packet finds a ray that is not finite. The signs of the
+        // directions and of the origins (whose zeros `==` does not tell apart), and the
+        // axes of the directions' largest magnitudes, are compared once too: each as the
+        // union and the intersection of the rays' masks.
         let mut finite = Vec3A::ZERO;
         let (mut neg_any, mut neg_all) = (0, 0b111);
-        for (r, inv) in rays.iter().zip(&mut inv) {
-            let (o, d) = (Vec3A::from(r.o), Vec3A::from(r.d));
-            *inv = Vec3A::ONE / d;
+        let (mut o_neg_any, mut o_neg_all) = (0, 0b111);
+        let mut largest_any = 0;
+        for ((r, d), inv) in rays.iter().zip(&mut d).zip(&mut inv) {
+            let o = Vec3A::from(r.o);
+            *d = Vec3A::from(r.d);
+            *inv = Vec3A::ONE / *d;
             finite = finite + o * 0.0 + *inv * 0.0;
             let neg = d.cmplt(Vec3A::ZERO).bitmask();
             (neg_any, neg_all) = (neg_any | neg, neg_all & neg);
+            let o_neg = o.is_negative_bitmask();
+            (o_neg_any, o_neg_all) = (o_neg_any | o_neg, o_neg_all & o_neg);
+            largest_any |= Permutation::largest_bit(*d);
             f.inv_lo = f.inv_lo.min(*inv);
             f.inv_hi = f.inv_hi.max(*inv);
             f.o_lo = f.o_lo.min(o);
@@ -80,15 +95,14 @@ impl Frame {
         if finite != Vec3A::ZERO || neg_any != neg_all {
             return None;
         }
-        let last = inv[rays.len() - 1];
-        inv[rays.len()..].fill(last);
-        f.inv = by_axis(&inv);
+        f.shares_origin = f.o_lo == f.o_hi && o_neg_any == o_neg_all;
+        f.k = Permutation::of_largest_bits(largest_any);
+        let n = rays.len();
+        let (last_d, last_inv) = (d[n - 1], inv[n - 1]);
+        d[n..].fill(last_d);
+        inv[n..].fill(last_inv);
+        (f.d, f.inv) = (by_axis(&d), by_axis(&inv));
         Some(f)
-    }
-
-    /// True when every ray starts at one point.
-    fn shares_origin(&self) -> bool {
-        self.o_lo == self.o_hi
     }
 }
 
@@ -105,7 +119,7 @@ impl Bvh {
     ) {
         assert!(rays.len() <= PACKET_RAYS && hits.len() == rays.len());
         // One ray alone is faster by itself.
-        let Some(frame) = Frame::of(rays).filter(|f| rays.len() > 1 && f.shares_origin()) else {
+        let Some(frame) = Frame::of(rays).filter(|f| rays.len() > 1 && f.shares_origin) else {
             for (ray, hit) in rays.iter().zip(hits) {
                 *hit = self.intersect(ray, t_max, counters);
             }
@@ -235,10 +249,9 @@ impl Bvh {
         }
         let origin = splat3::<L>(frame.o_lo);
         // The triangle-test set-up, made at the first leaf that needs it (as a single
-        // ray's): a packet that reaches no leaf never pays for it. `shared` is the
-        // permutation all the rays share, if they do; each group's rays are then set up in
-        // lanes, else each ray alone.
-        let mut shared: Option<Option<Permutation>> = None;
+        // ray's): a packet that reaches no leaf never pays for it. Where the rays share
+        // their permutation (`frame.k`) each group's rays are set up in lanes, else each
+        // ray alone.
         let mut pre_lanes: [Option<RayLanes<L>>; 4] = [None; 4];
         let mut pre = [const { MaybeUninit::<RayLanes<Vec4>>::uninit() }; PACKET_RAYS];
         let mut made = 0u16;
@@ -247,13 +260,10 @@ impl Bvh {
         } else {
             (1 << n) - 1
         };
-        let mut closest = Closest {
-            t: t_max,
-            tri: [u32::MAX; PACKET_RAYS],
-        };
+        let mut closest = Closest::new(t_max, n);
         // The rays still looking for a hit: all but those found occluded (`ANY`).
         let mut live = all;
-        let mut packet_t = closest.farthest::<ANY>(n, live);
+        let mut packet_t = closest.farthest();
         // The near plane of each axis, shared because the direction signs are.
         let neg = frame.inv_lo.cmplt(Vec3A::ZERO);
         let near = [0, 1, 2].map(|a| 2 * a + (neg.test(a) as usize & 1));
@@ -271,13 +281,10 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
                 tri_tests += (count as u32 * active.count_ones()) as u64;
-                if shared.is_none() {
-                    shared = Some(Permutation::shared(rays));
-                }
                 // The rays tested one at a time: all where their permutations differ, and
                 // those of a group with too few rays in this leaf to fill the lanes.
                 let mut alone = active;
-                if let Some(Some(k)) = shared {
+                if let Some(k) = frame.k {
                     alone = 0;
                     for (g, pre) in pre_lanes.iter_mut().enumerate().take(groups) {
                         let first = g * width;
@@ -290,7 +297,13 @@ impl Bvh {
                             continue;
                         }
                         if pre.is_none() {
-                            *pre = Some(RayLanes::new(&rays[first..n.min(first + width)], k));
+                            let o = if SPREAD { &origins[g] } else { &origin };
+                            let d = [
+                                L::from_slice(&frame.d[0][first..]),
+                                L::from_slice(&frame.d[1][first..]),
+                                L::from_slice(&frame.d[2][first..]),
+                            ];
+                            *pre = Some(RayLanes::new(o, &d, &inv[g], k));
                         }
                         // SAFETY: `Some`, made just above or at an earlier leaf.
                         let pre = unsafe { pre.as_ref().unwrap_unchecked() };
@@ -308,6 +321,7 @@ impl Bvh {
                                 found &= found - 1;
                                 let (t, b) = h.hit(k);
                                 if closest.offer(first + k, t, tri, b, hits) && ANY {
+                                    closest.retire(first + k);
                                     live &= !(1 << (first + k));
                                     m &= !(1 << k);
                                 }
@@ -336,6 +350,7 @@ impl Bvh {
                         if let Some((lane, t, b)) = found {
                             let tri = self.ids[i + lane / PACKET][lane % PACKET];
                             if closest.offer(ray, t, tri, b, hits) && ANY {
+                                closest.retire(ray);
                                 live &= !(1 << ray);
                                 break;
                             }
@@ -346,7 +361,7 @@ impl Bvh {
                 if ANY && live == 0 {
                     break;
                 }
-                packet_t = closest.farthest::<ANY>(n, live);
+                packet_t = closest.farthest();
             } else {
                 let node = &self.nodes[cur as usize];
                 box_tests += WIDTH as u64;
@@ -470,13 +485,31 @@ fn interval<N: Lanes, const SPREAD: bool>(b: N, o: [N; 2], inv: [N; 2]) -> (N, N
 
 /// Each ray's closest hit so far in a packet traversal.
 struct Closest {
-    /// Its distance: the range the ray still searches.
+    /// Its distance: the range the ray still searches; -inf in spare slots and, in an
+    /// any-hit traversal, for the rays found occluded, which no test then hits and no
+    /// bound counts.
     t: [f32; PACKET_RAYS],
     /// Its triangle, `u32::MAX` before any.
     tri: [u32; PACKET_RAYS],
 }
 
 impl Closest {
+    /// No hit yet for the first `n` rays, whose ranges end at `t_max`.
+    #[inline(always)]
+    fn new(mut t_max: [f32; PACKET_RAYS], n: usize) -> Closest {
+        t_max[n..].fill(f32::NEG_INFINITY);
+        Closest {
+            t: t_max,
+            tri: [u32::MAX; PACKET_RAYS],
+        }
+    }
+
+    /// `ray` is done (found occluded): its range becomes empty.
+    #[inline(always)]
+    fn retire(&mut self, ray: usize) {
+        self.t[ray] = f32::NEG_INFINITY;
+    }
+
     /// Offer `ray` the hit of triangle `tri` at `t` (barycentrics `b`), which the triangle
     /// test accepted against its range: true when it replaces the ray's closest hit
     /// ([`super::bvh::replaces`]), which is then written to `hits` too.
@@ -490,13 +523,15 @@ impl Closest {
         true
     }
 
-    /// The farthest any of the first `n` rays may still hit; with `ANY`, only the rays of
-    /// `live` count.
+    /// The farthest any ray may still hit: the greatest range, in four lanes (spare and
+    /// retired slots are -inf).
     #[inline(always)]
-    fn farthest<const ANY: bool>(&self, n: usize, live: u16) -> f32 {
-        let t = self.t[..n].iter().enumerate();
-        t.filter(|&(i, _)| !ANY || live & (1 << i) != 0)
-            .fold(f32::NEG_INFINITY, |a, (_, &t)| a.max(t))
+    fn farthest(&self) -> f32 {
+        let quad = |i: usize| Vec4::from_slice(&self.t[i..]);
+        quad(0)
+            .max(quad(4))
+            .max(quad(8).max(quad(12)))
+            .max_element()
     }
 }
 
@@ -585,6 +620,26 @@ mod tests {
     use super::*;
     use crate::accel::bench::{self, RayKind};
 
+    /// Rays share their origin for a packet only bit for bit: origins that differ in a
+    /// zero's sign, which `==` does not tell apart, are not one origin (the packet's
+    /// triangle set-up takes the shared origin for each ray's).
+    #[test]
+    fn one_origin_means_the_same_bits() {
+        let ray = |o: Vec3| Ray {
+            o,
+            d: Vec3::new(0.1, 0.2, -1.0),
+        };
+        let same = [ray(Vec3::new(0.0, 1.0, 2.0)), ray(Vec3::new(0.0, 1.0, 2.0))];
+        let zeros = [
+            ray(Vec3::new(0.0, 1.0, 2.0)),
+            ray(Vec3::new(-0.0, 1.0, 2.0)),
+        ];
+        let apart = [ray(Vec3::new(0.0, 1.0, 2.0)), ray(Vec3::new(0.0, 1.5, 2.0))];
+        assert!(Frame::of(&same).unwrap().shares_origin);
+        assert!(!Frame::of(&zeros).unwrap().shares_origin);
+        assert!(!Frame::of(&apart).unwrap().shares_origin);
+    }
+
     /// Packets find each ray's single-ray closest hit, the same triangle at the same `t`
     /// with the same barycentrics; on every kernel; packets of two permutations test
     /// their rays one by one, and packets of mixed signs fall back to single rays.
@@ -622,7 +677,12 @@ mod tests {
             for (k, rays) in tiles.chain(mixed).chain(diagonal).enumerate() {
                 let rays: Vec<Ray> = rays;
                 let t_max = if k % 3 == 0 { 2.5 } else { f32::INFINITY };
-                let together = Frame::of(&rays).is_some_and(|f| f.shares_origin());
+                let frame = Frame::of(&rays);
+                if let Some(f) = &frame {
+                    let first = &rays[..rays.len().min(PACKET_RAYS)];
+                    assert_eq!(f.k, Permutation::shared(first), "{rays:?}");
+                }
+                let together = frame.is_some_and(|f| f.shares_origin);
                 shared += together as usize;
                 two_permutations += (together && Permutation::shared(&rays).is_none()) as usize;
                 // The whole packet, and a part of it (2 to 15 rays: spare lanes).

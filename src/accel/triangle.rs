@@ -125,25 +125,41 @@ pub(super) struct Permutation([usize; 3]);
 impl Permutation {
     #[inline(always)]
     fn of(d: Vec3) -> Permutation {
+        Permutation::of_largest(Permutation::largest_bit(d.into()).trailing_zeros() as usize)
+    }
+
+    /// `1 << kz`, `kz` the axis that becomes z for direction `d`: pbrt's `x > y ? (x > z ?
+    /// 0 : 2) : (y > z ? 1 : 2)` on the magnitudes, its three comparisons made at once and
+    /// looked up, with no branch (a packet ORs its rays' bits to see whether they share
+    /// one).
+    #[inline(always)]
+    pub(super) fn largest_bit(d: Vec3A) -> u32 {
+        // Indexed by the bits (x > y, x > z, y > z), lowest first.
+        const KZ_BIT: [u8; 8] = [4, 4, 4, 1, 2, 4, 2, 1];
         let a = d.abs();
-        let kz = if a.x > a.y {
-            if a.x > a.z {
-                0
-            } else {
-                2
-            }
-        } else if a.y > a.z {
-            1
-        } else {
-            2
-        };
+        KZ_BIT[a.xxy().cmpgt(a.yzz()).bitmask() as usize & 7] as u32
+    }
+
+    /// The permutation whose z is `kz`: x and y follow it cyclically.
+    #[inline(always)]
+    fn of_largest(kz: usize) -> Permutation {
+        debug_assert!(kz < 3);
         let kx = if kz == 2 { 0 } else { kz + 1 };
         let ky = if kx == 2 { 0 } else { kx + 1 };
         Permutation([kx, ky, kz])
     }
 
-    /// The permutation all of `rays` share, or `None` when two differ.
-    #[inline]
+    /// The permutation of rays whose [`Permutation::largest_bit`]s ORed are `bits`: `None`
+    /// unless they name one axis.
+    #[inline(always)]
+    pub(super) fn of_largest_bits(bits: u32) -> Option<Permutation> {
+        (bits.is_power_of_two() && bits < 8)
+            .then(|| Permutation::of_largest(bits.trailing_zeros() as usize))
+    }
+
+    /// The permutation all of `rays` share, or `None` when two differ: ray by ray, the
+    /// reference for a packet's [`Permutation::of_largest_bits`].
+    #[cfg(test)]
     pub(super) fn shared(rays: &[Ray]) -> Option<Permutation> {
         let k = Permutation::of(rays.first()?.d);
         rays.iter().all(|r| Permutation::of(r.d) == k).then_some(k)
@@ -276,7 +292,7 @@ pub(super) fn intersect_packets<L: Quads>(
 ) -> Option<(usize, f32, Vec3)> {
     debug_assert!(p.len() <= L::LANES as usize / 4);
     let (first, second) = (p.first()?, p.last()?);
-    // A macro, not a closure (see `RayLanes::new`).
+    // A macro, not a closure (see [`Lanes`]).
     macro_rules! corners {
         ($off:expr) => {{
             let (a, b) = (axis_at(first, $off), axis_at(second, $off));
@@ -333,37 +349,19 @@ impl<L: Lanes> RayLanes<L> {
         }
     }
 
-    /// `rays` (one to `L::LANES`) of permutation `k`, each lane its ray's [`RayPre`] bit for
-    /// bit: the same divisions, lane by lane.
+    /// Up to `L::LANES` rays of permutation `k`, one a lane, from their origins `o`,
+    /// directions `d` and inverse directions `inv = 1 / d` by axis (unpermuted): each lane
+    /// its ray's [`RayPre`] bit for bit. The shear's `1 / d[kz]` is `inv`'s lane, the same
+    /// division; `-d[kx] / d[kz]` is computed as `d[kx] / -d[kz]`, which rounds to the
+    /// same value (a quotient's magnitude does not depend on its operands' signs).
     #[inline(always)]
-    pub(super) fn new(rays: &[Ray], k: Permutation) -> RayLanes<L> {
-        debug_assert!(Permutation::shared(rays) == Some(k));
+    pub(super) fn new(o: &[L; 3], d: &[L; 3], inv: &[L; 3], k: Permutation) -> RayLanes<L> {
         let [kx, ky, kz] = k.0;
-        let mut o = [L::Array::default(); 3];
-        let mut num = [L::Array::default(); 3];
-        let mut den = L::Array::default();
-        for i in 0..L::LANES as usize {
-            let r = &rays[i.min(rays.len() - 1)];
-            let (d, p) = (r.d.to_array(), r.o.to_array());
-            (o[0].as_mut()[i], o[1].as_mut()[i], o[2].as_mut()[i]) = (p[kx], p[ky], p[kz]);
-            (num[0].as_mut()[i], num[1].as_mut()[i]) = (-d[kx], -d[ky]);
-            (num[2].as_mut()[i], den.as_mut()[i]) = (1.0, d[kz]);
-        }
-        // No closure or `array::map` over lanes: neither is compiled for the kernel's
-        // instructions, so its operations would become calls.
-        let den = L::from_array(den);
+        let neg_dz = -*axis(d, kz);
         RayLanes {
             off: k.offsets(),
-            o: [
-                L::from_array(o[0]),
-                L::from_array(o[1]),
-                L::from_array(o[2]),
-            ],
-            s: [
-                L::from_array(num[0]) / den,
-                L::from_array(num[1]) / den,
-                L::from_array(num[2]) / den,
-            ],
+            o: [*axis(o, kx), *axis(o, ky), *axis(o, kz)],
+            s: [*axis(d, kx) / neg_dz, *axis(d, ky) / neg_dz, *axis(inv, kz)],
         }
     }
 }
@@ -400,14 +398,16 @@ pub(super) fn intersect_lanes<L: Lanes>(
     lane: usize,
     t_max: L,
 ) -> Option<LaneHits<L>> {
-    // The triangle's corners broadcast: a macro, not a closure (see `RayLanes::new`).
+    // The triangle's corners broadcast: a macro, not a closure (see [`Lanes`]).
     macro_rules! corners {
         ($off:expr) => {{
+            // As arrays: `Vec4`'s own index is a match on the lane, which compiled
+            // to a jump table before every test.
             let axis = axis_at(p, $off);
             [
-                L::splat(axis[0][lane]),
-                L::splat(axis[1][lane]),
-                L::splat(axis[2][lane]),
+                L::splat(axis[0].as_ref()[lane]),
+                L::splat(axis[1].as_ref()[lane]),
+                L::splat(axis[2].as_ref()[lane]),
             ]
         }};
     }
@@ -495,7 +495,7 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
         x[0] * y[1] - y[0] * x[1],
     ];
     let zero = L::bitmask(e[0].cmpeq(zero4) | e[1].cmpeq(zero4) | e[2].cmpeq(zero4));
-    if zero == 0 && signs(&e) == all {
+    if zero == 0 && surely_both_signs(&e) == all {
         // Every lane has edges of both signs and no zero to reconsider: the common miss.
         return None;
     }
@@ -564,6 +564,18 @@ fn signs<L: Lanes>(e: &[L; 3]) -> u32 {
     L::bitmask(neg & pos)
 }
 
+/// [`signs`] by the least and the greatest edge function, in fewer operations, for the
+/// early miss. It equals `signs` where no lane is NaN. A NaN drops out of `min` and `max`
+/// (they return their second operand), which can clear a lane that `signs` sets but never
+/// set one it clears: the least and the greatest are each one of the `e`. So the early
+/// miss is taken only where `signs` would take it.
+#[inline(always)]
+fn surely_both_signs<L: Lanes>(e: &[L; 3]) -> u32 {
+    let zero = L::splat(0.0);
+    let (lo, hi) = (e[0].min(e[1]).min(e[2]), e[0].max(e[1]).max(e[2]));
+    L::bitmask(lo.cmplt(zero) & hi.cmpgt(zero))
+}
+
 /// Three vectors of lanes as arrays.
 #[inline(always)]
 fn to_arrays<L: Lanes>(v: &[L; 3]) -> [L::Array; 3] {
@@ -625,6 +637,52 @@ mod tests {
             let r = RayPre::new(&Ray { o: Vec3::ZERO, d });
             assert_eq!(r.k.0, [(kz + 1) % 3, (kz + 2) % 3, kz], "{d}");
         }
+    }
+
+    /// The table of [`Permutation::largest_bit`] is pbrt's branches, on every ordering of
+    /// three magnitudes with ties, signs, zeros of both signs, infinities and NaN; and a
+    /// packet's ORed bits name a permutation only where its rays share one.
+    #[test]
+    fn the_permutation_table_is_pbrts_branches() {
+        let pbrt = |d: Vec3| {
+            let a = d.abs();
+            if a.x > a.y {
+                if a.x > a.z {
+                    0
+                } else {
+                    2
+                }
+            } else if a.y > a.z {
+                1
+            } else {
+                2
+            }
+        };
+        let values = [0.0, -0.0, 1.0, -1.0, 2.0, -2.0, f32::INFINITY, f32::NAN];
+        let mut dirs = Vec::new();
+        for x in values {
+            for y in values {
+                for z in values {
+                    dirs.push(Vec3::new(x, y, z));
+                }
+            }
+        }
+        for &d in &dirs {
+            assert_eq!(Permutation::of(d).0[2], pbrt(d), "{d}");
+            assert_eq!(Permutation::largest_bit(d.into()), 1 << pbrt(d), "{d}");
+        }
+        for &a in &dirs {
+            for &b in &dirs {
+                let bits = Permutation::largest_bit(a.into()) | Permutation::largest_bit(b.into());
+                let rays = [a, b].map(|d| Ray { o: Vec3::ZERO, d });
+                assert_eq!(
+                    Permutation::of_largest_bits(bits),
+                    Permutation::shared(&rays),
+                    "{a} {b}"
+                );
+            }
+        }
+        assert_eq!(Permutation::of_largest_bits(0), None);
     }
 
     /// A hit is kept when the range ends at its own `t`, or one unit in the last place
@@ -819,6 +877,36 @@ mod tests {
         );
     }
 
+    /// [`RayLanes::new`] of `rays` (one to `L::LANES`, spare lanes repeating the last), as
+    /// a packet's frame gives it their origins and directions.
+    #[inline(always)]
+    fn lanes_of<L: Lanes>(rays: &[Ray], k: Permutation) -> RayLanes<L> {
+        let (mut o, mut d, mut inv) = (
+            [L::Array::default(); 3],
+            [L::Array::default(); 3],
+            [L::Array::default(); 3],
+        );
+        for i in 0..L::LANES as usize {
+            let r = &rays[i.min(rays.len() - 1)];
+            for a in 0..3 {
+                o[a].as_mut()[i] = r.o[a];
+                d[a].as_mut()[i] = r.d[a];
+                inv[a].as_mut()[i] = 1.0 / r.d[a];
+            }
+        }
+        // A macro, not a closure (see [`Lanes`]).
+        macro_rules! lanes {
+            ($v:expr) => {
+                [
+                    L::from_array($v[0]),
+                    L::from_array($v[1]),
+                    L::from_array($v[2]),
+                ]
+            };
+        }
+        RayLanes::new(&lanes!(o), &lanes!(d), &lanes!(inv), k)
+    }
+
     /// [`ray_lanes_answer_bit_for_bit_as_each_ray_alone`] at `L`'s width; counts hits,
     /// rays aimed at the fan's shared vertex or an edge's midpoint, and cases.
     #[inline(always)]
@@ -856,7 +944,7 @@ mod tests {
             rays.retain(|(r, _)| Permutation::of(r.d) == k);
             rays.truncate(L::LANES as usize - round % 3);
             let (kinds, rays): (Vec<usize>, Vec<Ray>) = rays.iter().map(|&(r, k)| (k, r)).unzip();
-            let lanes = RayLanes::<L>::new(&rays, k);
+            let lanes = lanes_of::<L>(&rays, k);
             let ranges = [f32::INFINITY, 1.0, 0.5, 2.0];
             let mut t = L::Array::default();
             for (i, t) in t.as_mut().iter_mut().enumerate() {
@@ -891,7 +979,7 @@ mod tests {
             o: Vec3::ZERO,
             d: Vec3::Z,
         };
-        let lanes = RayLanes::<L>::new(&[ray], Permutation::of(ray.d));
+        let lanes = lanes_of::<L>(&[ray], Permutation::of(ray.d));
         let t = L::splat(f32::INFINITY);
         let packet = Tri4::new(&[big, small]);
         assert!(intersect_lanes(&lanes, &packet, 0, t).is_none());
