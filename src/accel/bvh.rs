@@ -382,13 +382,13 @@ macro_rules! simd_kernels {
         $body:ident::<$($targs:tt),*> | <$($wide:tt),*>($($arg:ident: $ty:ty),*)
         $(-> $ret:ty)?) => {
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
         unsafe fn $avx2<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
             self.$body::<$($targs),*>($($arg),*)
         }
 
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,avx512f,avx512vl,avx512bw,avx512dq")]
+        #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
         unsafe fn $avx512<$($generics)*>(&self, $($arg: $ty),*) $(-> $ret)? {
             self.$body::<$($wide),*>($($arg),*)
         }
@@ -401,7 +401,8 @@ pub(super) use simd_kernels;
 pub enum Kernel {
     /// What every CPU of the target runs (SSE2 on x86-64).
     Baseline,
-    /// AVX2 (x86-64 only, detected at run time).
+    /// AVX2, with the bit instructions that come with it (x86-64 only, detected at run
+    /// time).
     Avx2,
     /// The AVX2 traversal compiled with AVX-512 (F, VL, BW, DQ) enabled: the same 256-bit
     /// operations, with 32 vector registers instead of 16 (no spills of the ray's
@@ -431,11 +432,11 @@ impl Kernel {
         match self {
             Kernel::Baseline => true,
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            Kernel::Avx2 => Kernel::has_avx2_set(),
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => {
                 use std::arch::is_x86_feature_detected as has;
-                has!("avx2")
+                Kernel::has_avx2_set()
                     && has!("avx512f")
                     && has!("avx512vl")
                     && has!("avx512bw")
@@ -444,6 +445,15 @@ impl Kernel {
             #[cfg(not(target_arch = "x86_64"))]
             Kernel::Avx2 | Kernel::Avx512 => false,
         }
+    }
+
+    /// AVX2 and the bit instructions every CPU with it has (BMI1 and 2, LZCNT, POPCNT),
+    /// which the kernels enable too: without them a mask's `count_ones` was a dozen
+    /// instructions of shifts and masks, and `m & (m - 1)` two.
+    #[cfg(target_arch = "x86_64")]
+    fn has_avx2_set() -> bool {
+        use std::arch::is_x86_feature_detected as has;
+        has!("avx2") && has!("bmi1") && has!("bmi2") && has!("lzcnt") && has!("popcnt")
     }
 
     /// Its name, as `lagrt bench` reports it and `--kernel` takes it.

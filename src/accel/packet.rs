@@ -400,17 +400,15 @@ impl Bvh {
                     let child = node.child[slot];
                     let rays_in = if child & LEAF_BIT != 0 {
                         box_tests += active.count_ones() as u64;
-                        let (q, r) = (slot >> 2, slot & 3);
-                        let bn = [
-                            L::splat(node.b[near[0]][q][r]),
-                            L::splat(node.b[near[1]][q][r]),
-                            L::splat(node.b[near[2]][q][r]),
-                        ];
-                        let bf = [
-                            L::splat(node.b[far[0]][q][r]),
-                            L::splat(node.b[far[1]][q][r]),
-                            L::splat(node.b[far[2]][q][r]),
-                        ];
+                        // By `plane_f32`: `Vec4`'s own index is a match on the lane,
+                        // which compiled to a jump table.
+                        macro_rules! plane {
+                            ($p:expr) => {
+                                L::splat(node.plane_f32($p)[slot])
+                            };
+                        }
+                        let bn = [plane!(near[0]), plane!(near[1]), plane!(near[2])];
+                        let bf = [plane!(far[0]), plane!(far[1]), plane!(far[2])];
                         let mut inside = 0u16;
                         for g in 0..groups {
                             if (active >> (g * width)) & group_rays == 0 {
