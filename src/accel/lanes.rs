@@ -327,7 +327,14 @@ mod avx512 {
         #[inline(always)]
         fn neg(self) -> Lanes16 {
             // SAFETY: only inlined into code compiled for AVX-512 (the module doc).
-            unsafe { Lanes16(_mm512_xor_ps(self.0, _mm512_set1_ps(-0.0))) }
+            // By integer XOR: `_mm512_xor_ps` would need AVX-512 DQ, which the tests'
+            // AVX-512 width does not enable.
+            unsafe {
+                Lanes16(_mm512_castsi512_ps(_mm512_xor_si512(
+                    _mm512_castps_si512(self.0),
+                    _mm512_set1_epi32(i32::MIN),
+                )))
+            }
         }
     }
 

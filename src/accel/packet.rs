@@ -290,8 +290,10 @@ impl Bvh {
                         let first = g * width;
                         let mut m = (active >> first) & group_rays;
                         // One test a triangle for the group, against one a packet of
-                        // four for each of its rays (the rule from before a ray alone
-                        // tested two packets at once on the AVX kernels, not retuned).
+                        // four for each of its rays. Counting a ray alone's tests of two
+                        // packets at once on the AVX kernels (`N::LANES` triangles a
+                        // test) sent more groups to the lanes: with it the packet bench
+                        // ran 1.6 % more instructions (callgrind, AVX2).
                         if (m.count_ones() as usize) * count.div_ceil(PACKET) < count {
                             alone |= m << first;
                             continue;
@@ -483,18 +485,26 @@ fn interval<N: Lanes, const SPREAD: bool>(b: N, o: [N; 2], inv: [N; 2]) -> (N, N
 
 /// Each ray's closest hit so far in a packet traversal.
 struct Closest {
-    /// Its distance: the range the ray still searches; -inf in spare slots and, in an
-    /// any-hit traversal, for the rays found occluded, which no test then hits and no
-    /// bound counts.
+    /// Its distance: the range the ray still searches; -inf in spare slots, for a range
+    /// given as NaN and, in an any-hit traversal, for the rays found occluded: no test
+    /// then hits and no bound counts it.
     t: [f32; PACKET_RAYS],
     /// Its triangle, `u32::MAX` before any.
     tri: [u32; PACKET_RAYS],
 }
 
 impl Closest {
-    /// No hit yet for the first `n` rays, whose ranges end at `t_max`.
+    /// No hit yet for the first `n` rays, whose ranges end at `t_max`. A NaN range, which
+    /// a single ray's tests never hit in (its slab exit and `t <= t_max` are then false),
+    /// becomes -inf, which none hits in either: `maxps` in [`Closest::farthest`] would
+    /// return a NaN operand over the others' ranges.
     #[inline(always)]
     fn new(mut t_max: [f32; PACKET_RAYS], n: usize) -> Closest {
+        for t in &mut t_max[..n] {
+            if t.is_nan() {
+                *t = f32::NEG_INFINITY;
+            }
+        }
         t_max[n..].fill(f32::NEG_INFINITY);
         Closest {
             t: t_max,
@@ -747,7 +757,8 @@ mod tests {
     }
 
     /// Packets of shadow rays (from the hit points of a tile toward one light, each with
-    /// its own `t_max`) find each ray's single-ray any-hit answer, on every kernel.
+    /// its own `t_max`, some NaN) find each ray's single-ray any-hit answer, on every
+    /// kernel: a NaN range finds nothing and hides no other ray's range.
     #[test]
     fn shadow_packets_find_what_single_rays_find() {
         let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
@@ -779,7 +790,11 @@ mod tests {
                         o: o.into(),
                         d: (to / dist).into(),
                     });
-                    t_max.push(if i % 5 == 0 { dist * 0.3 } else { dist });
+                    t_max.push(match i % 7 {
+                        0 => dist * 0.3,
+                        3 => f32::NAN,
+                        _ => dist,
+                    });
                 }
                 spread += Frame::of(&rays).is_some() as usize;
                 // The whole packet, and a part of it (2 to 15 rays: spare lanes).

@@ -176,7 +176,8 @@ impl Permutation {
 #[inline(always)]
 fn axis<T>(v: &[T; 3], k: usize) -> &T {
     debug_assert!(k < 3);
-    // SAFETY: `Permutation::of` is the only maker of permutation indices, all less than 3.
+    // SAFETY: `Permutation::of_largest` is the only maker of permutation indices, all less
+    // than 3 (its callers pass the axis of a bit from `Permutation::largest_bit`'s table).
     unsafe { v.get_unchecked(k) }
 }
 
@@ -349,11 +350,12 @@ impl<L: Lanes> RayLanes<L> {
         }
     }
 
-    /// Up to `L::LANES` rays of permutation `k`, one a lane, from their origins `o`,
-    /// directions `d` and inverse directions `inv = 1 / d` by axis (unpermuted): each lane
-    /// its ray's [`RayPre`] bit for bit. The shear's `1 / d[kz]` is `inv`'s lane, the same
-    /// division; `-d[kx] / d[kz]` is computed as `d[kx] / -d[kz]`, which rounds to the
-    /// same value (a quotient's magnitude does not depend on its operands' signs).
+    /// Up to `L::LANES` rays, one a lane, from their origins `o`, directions `d` and
+    /// inverse directions `inv = 1 / d` by axis (unpermuted): each lane its ray's
+    /// [`RayPre`] bit for bit, where every lane's ray has permutation `k` (the caller's
+    /// [`Permutation::of_largest_bits`]). The shear's `1 / d[kz]` is `inv`'s lane, the
+    /// same division; `-d[kx] / d[kz]` is computed as `d[kx] / -d[kz]`: the same exact
+    /// quotient, rounded once, so the same bits.
     #[inline(always)]
     pub(super) fn new(o: &[L; 3], d: &[L; 3], inv: &[L; 3], k: Permutation) -> RayLanes<L> {
         let [kx, ky, kz] = k.0;
@@ -565,10 +567,11 @@ fn signs<L: Lanes>(e: &[L; 3]) -> u32 {
 }
 
 /// [`signs`] by the least and the greatest edge function, in fewer operations, for the
-/// early miss. It equals `signs` where no lane is NaN. A NaN drops out of `min` and `max`
-/// (they return their second operand), which can clear a lane that `signs` sets but never
-/// set one it clears: the least and the greatest are each one of the `e`. So the early
-/// miss is taken only where `signs` would take it.
+/// early miss. It equals `signs` where no lane is NaN. Where one is, `min` and `max`
+/// return their second operand, so the NaN drops out or comes through: either can clear a
+/// lane that `signs` sets, but neither sets one it clears, since a least or greatest that
+/// is not NaN is one of the `e` and NaN compares false. So the early miss is taken only
+/// where `signs` would take it.
 #[inline(always)]
 fn surely_both_signs<L: Lanes>(e: &[L; 3]) -> u32 {
     let zero = L::splat(0.0);
