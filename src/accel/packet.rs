@@ -281,6 +281,13 @@ impl Bvh {
             if cur & LEAF_BIT != 0 {
                 let (packets, count) = leaf_packets(cur);
                 tri_tests += (count as u32 * active.count_ones()) as u64;
+                // SAFETY: `flatten` made every leaf ref of packets it had pushed.
+                let (tris, ids) = unsafe {
+                    (
+                        self.tris.get_unchecked(packets.clone()),
+                        self.ids.get_unchecked(packets),
+                    )
+                };
                 // The rays tested one at a time: all where their permutations differ, and
                 // those of a group with too few rays in this leaf to fill the lanes.
                 let mut alone = active;
@@ -309,27 +316,26 @@ impl Bvh {
                         }
                         // SAFETY: `Some`, made just above or at an earlier leaf.
                         let pre = unsafe { pre.as_ref().unwrap_unchecked() };
-                        for j in 0..count {
-                            let (i, lane) = (packets.start + j / PACKET, j % PACKET);
-                            let t = L::from_slice(&closest.t[first..]);
-                            let Some(h) = triangle::intersect_lanes(pre, &self.tris[i], lane, t)
-                            else {
-                                continue;
-                            };
-                            let tri = self.ids[i][lane];
-                            let mut found = h.mask() & m as u32;
-                            while found != 0 {
-                                let k = found.trailing_zeros() as usize;
-                                found &= found - 1;
-                                let (t, b) = h.hit(k);
-                                if closest.offer(first + k, t, tri, b, hits) && ANY {
-                                    closest.retire(first + k);
-                                    live &= !(1 << (first + k));
-                                    m &= !(1 << k);
+                        'leaf: for (j, (p, ids)) in tris.iter().zip(ids).enumerate() {
+                            for (lane, &tri) in ids.iter().enumerate().take(count - j * PACKET) {
+                                let t = L::from_slice(&closest.t[first..]);
+                                let Some(h) = triangle::intersect_lanes(pre, p, lane, t) else {
+                                    continue;
+                                };
+                                let mut found = h.mask() & m as u32;
+                                while found != 0 {
+                                    let k = found.trailing_zeros() as usize;
+                                    found &= found - 1;
+                                    let (t, b) = h.hit(k);
+                                    if closest.offer(first + k, t, tri, b, hits) && ANY {
+                                        closest.retire(first + k);
+                                        live &= !(1 << (first + k));
+                                        m &= !(1 << k);
+                                    }
                                 }
-                            }
-                            if ANY && m == 0 {
-                                break;
+                                if ANY && m == 0 {
+                                    break 'leaf;
+                                }
                             }
                         }
                     }
@@ -344,13 +350,16 @@ impl Bvh {
                     }
                     // SAFETY: written just above or at an earlier leaf (`made`).
                     let pre = unsafe { pre[ray].assume_init_ref() };
-                    let mut i = packets.start;
-                    while i < packets.end {
-                        let left = &self.tris[i..packets.end];
+                    let mut i = 0;
+                    while i < tris.len() {
+                        // SAFETY: `i` is below the leaf's packet count.
+                        let left = unsafe { tris.get_unchecked(i..) };
                         let (took, found) =
                             triangle::intersect_leaf::<N>(pre, left, closest.t[ray]);
                         if let Some((lane, t, b)) = found {
-                            let tri = self.ids[i + lane / PACKET][lane % PACKET];
+                            // SAFETY: the lane is one of the `took` packets' from `i`.
+                            let tri =
+                                unsafe { ids.get_unchecked(i + lane / PACKET)[lane % PACKET] };
                             if closest.offer(ray, t, tri, b, hits) && ANY {
                                 closest.retire(ray);
                                 live &= !(1 << ray);
@@ -365,7 +374,8 @@ impl Bvh {
                 }
                 packet_t = closest.farthest();
             } else {
-                let node = &self.nodes[cur as usize];
+                // SAFETY: `flatten` made every node ref of a node it had pushed.
+                let node = unsafe { self.nodes.get_unchecked(cur as usize) };
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];
@@ -497,17 +507,18 @@ impl Closest {
     /// No hit yet for the first `n` rays, whose ranges end at `t_max`. A NaN range, which
     /// a single ray's tests never hit in (its slab exit and `t <= t_max` are then false),
     /// becomes -inf, which none hits in either: `maxps` in [`Closest::farthest`] would
-    /// return a NaN operand over the others' ranges.
+    /// return a NaN operand over the others' ranges. Four lanes at a time: a branch a ray
+    /// was 70 instructions a packet.
     #[inline(always)]
-    fn new(mut t_max: [f32; PACKET_RAYS], n: usize) -> Closest {
-        for t in &mut t_max[..n] {
-            if t.is_nan() {
-                *t = f32::NEG_INFINITY;
-            }
+    fn new(t_max: [f32; PACKET_RAYS], n: usize) -> Closest {
+        let mut t = [f32::NEG_INFINITY; PACKET_RAYS];
+        for (out, quad) in t.chunks_exact_mut(4).zip(t_max.chunks_exact(4)) {
+            let v = Vec4::from_slice(quad);
+            Vec4::select(v.is_nan_mask(), Vec4::NEG_INFINITY, v).write_to_slice(out);
         }
-        t_max[n..].fill(f32::NEG_INFINITY);
+        t[n..].fill(f32::NEG_INFINITY);
         Closest {
-            t: t_max,
+            t,
             tri: [u32::MAX; PACKET_RAYS],
         }
     }
