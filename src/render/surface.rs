@@ -11,7 +11,7 @@ use crate::accel::{Counters, Hit, Intersect, Ray};
 use crate::geometry::triangle_normal_a;
 use crate::smoothing::lagrange_surface::LagrangeSurfaceField;
 use crate::smoothing::phong::WideCorners;
-use crate::smoothing::{LaneHit, ShadingField, SurfacePoint, TriMesh};
+use crate::smoothing::{LaneHit, ShadingField, Sse41, SurfacePoint, TriMesh};
 
 /// A shading-ready hit.
 #[derive(Debug, Clone, Copy)]
@@ -164,19 +164,49 @@ pub struct MeshSurface<'a, A, F> {
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// The shading-ready form of the triangle hit `h` along `ray`, with its terminator
-    /// point if `terminator`. The corners are read as whole lanes under one set of index
-    /// checks ([`WideCorners`]), which the field's own per-vertex reads share, and the
-    /// hit point, its error bound and the normals stay in that layout until stored.
-    /// Inlined into [`Self::surface_hit_avx2`] and [`Self::surface_hit_baseline`], so
-    /// that it is compiled for each instruction set.
+    /// point if `terminator`; `sse41` where the caller is compiled for AVX2. The corners
+    /// are read as whole lanes under one set of index checks ([`WideCorners`]), which the
+    /// field's own per-vertex reads share, and the hit point, its error bound and the
+    /// normals stay in that layout until stored. A corner at the last vertex, whose entry
+    /// has no next one for a whole-lane load, takes [`Self::surface_hit_rest`], so that
+    /// the field's code inlined here knows the corners' checks passed and has no branch of
+    /// its own on them. Inlined into [`Self::surface_hit_avx2`] and
+    /// [`Self::surface_hit_baseline`], so that it is compiled for each instruction set.
     #[inline(always)]
-    fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+    fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool, sse41: Option<Sse41>) -> SurfaceHit {
         let mesh = self.mesh;
-        let wide = WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len());
-        let corners = match wide {
-            Some(w) => w.load(&mesh.positions),
-            None => corners_one_by_one(mesh, h.tri),
-        };
+        match WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len()) {
+            Some(w) => {
+                let corners = w.load(&mesh.positions);
+                self.hit_from(h, ray, terminator, corners, Some(w), sse41)
+            }
+            None => self.surface_hit_rest(h, ray, terminator),
+        }
+    }
+
+    /// [`Self::surface_hit`] where a corner is the last vertex: the corners read one by
+    /// one. Out of line and cold.
+    #[cold]
+    #[inline(never)]
+    fn surface_hit_rest(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+        let [a, b, c] = self.mesh.corners(h.tri);
+        let corners = [a.into(), b.into(), c.into()];
+        self.hit_from(h, ray, terminator, corners, None, None)
+    }
+
+    /// [`Self::surface_hit`] from the triangle's corners, read at the indices `wide`
+    /// where they could be read as whole lanes.
+    #[inline(always)]
+    fn hit_from(
+        &self,
+        h: Hit,
+        ray: &Ray,
+        terminator: bool,
+        corners: [Vec3A; 3],
+        wide: Option<WideCorners>,
+        sse41: Option<Sse41>,
+    ) -> SurfaceHit {
+        let mesh = self.mesh;
         let (p, p_error) = hit_point_a(&corners, h.b);
         let ng = triangle_normal_a(corners[0], corners[1], corners[2])
             .unwrap_or_else(|| mesh.face_normal(h.tri).into());
@@ -186,6 +216,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             p,
             corners,
             wide,
+            sse41,
         };
         let back_facing = sees_back(ng, ray);
         // Faced here, before the field's work, so that the dot product that decided it
@@ -254,24 +285,16 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     #[target_feature(enable = "avx2")]
     #[inline(never)]
     fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
-        self.surface_hit(h, ray, terminator)
+        // SAFETY: the CPU has AVX2 (this function's contract), so SSE4.1.
+        self.surface_hit(h, ray, terminator, Some(unsafe { Sse41::new_unchecked() }))
     }
 
     /// [`Self::surface_hit`] for the baseline instruction set, out of line as the AVX2
     /// one is.
     #[inline(never)]
     fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
-        self.surface_hit(h, ray, terminator)
+        self.surface_hit(h, ray, terminator, None)
     }
-}
-
-/// The corners of `tri` in SIMD registers' layout, read one by one: where one is the last
-/// vertex, whose entry has no next one for a whole-lane load. Out of line and cold.
-#[cold]
-#[inline(never)]
-fn corners_one_by_one(mesh: &TriMesh, tri: u32) -> [Vec3A; 3] {
-    let [a, b, c] = mesh.corners(tri);
-    [a.into(), b.into(), c.into()]
 }
 
 impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {

@@ -38,9 +38,10 @@ use glam::{Vec3, Vec3A};
 #[cfg(target_arch = "x86_64")]
 use super::phong::WideCorners;
 use super::phong::{
-    normalize_or_else, shadow_point_a, terminator_point_a, wide_corners, PhongField,
+    normalize_lanes_or_else, normalize_or_else, shadow_point_a, terminator_point_a, wide_corners,
+    PhongField,
 };
-use super::{normal_and_shadow_point, LaneHit, ShadingField, SurfacePoint, TriMesh};
+use super::{normal_and_shadow_point, LaneHit, ShadingField, Sse41, SurfacePoint, TriMesh};
 use crate::accel::bvh_pages::{whole_huge_pages, PageVec};
 use crate::mesh::topology::EdgeMap;
 use crate::mesh::PolyMesh;
@@ -111,11 +112,13 @@ fn raw(q: QNormal) -> Vec3A {
 /// lanes (8 bytes at components 0 and 3 of the 18-byte record, 4 bytes and one 16-bit
 /// insert at component 6, all inside the record), sign-extended and converted four lanes
 /// at a time: 13 instructions where nine element loads and conversions and their packing
-/// took 24. The fourth lane holds the next component (or zero), which the P2 sum and its
-/// normalisation never move into the first three, so the result is [`raw`]'s bit for bit
-/// (a test compares them).
+/// took 24. With `sse41` each load is sign-extended as it is made (`pmovsxwd`), the third
+/// at component 5 and its lanes moved down by one, so that it too stays inside the
+/// record: 7 instructions. The fourth lane holds the next component (or zero, or the
+/// last one again), which the P2 sum and its normalisation never move into the first
+/// three, so the result is [`raw`]'s bit for bit (a test compares them).
 #[inline(always)]
-fn raw3(q: &[QNormal; 3]) -> [Vec3A; 3] {
+fn raw3(q: &[QNormal; 3], sse41: Option<Sse41>) -> [Vec3A; 3] {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{
@@ -123,6 +126,12 @@ fn raw3(q: &[QNormal; 3]) -> [Vec3A; 3] {
             _mm_unpacklo_epi16,
         };
         let c = q.as_ptr().cast::<i16>();
+        if let Some(sse41) = sse41 {
+            // SAFETY: the token says the CPU has SSE4.1; the loads read components 0-3,
+            // 3-6 and 5-8 of the nine `i16`s that `q` borrows, through a pointer derived
+            // from all of `q`.
+            return unsafe { raw3_sse41(c, sse41) };
+        }
         // SAFETY: SSE2 is part of x86-64; the loads read components 0-3, 3-6 and 6-7 of
         // the nine `i16`s that `q` borrows, through a pointer derived from all of `q`.
         unsafe {
@@ -141,8 +150,44 @@ fn raw3(q: &[QNormal; 3]) -> [Vec3A; 3] {
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
+        let _ = sse41;
         q.map(raw)
     }
+}
+
+/// [`raw3`] of the nine components at `c` with SSE4.1.
+///
+/// # Safety
+///
+/// The CPU has SSE4.1 (which `_proof` says), and `c` reads nine `i16`s.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn raw3_sse41(c: *const i16, _proof: Sse41) -> [Vec3A; 3] {
+    use std::arch::x86_64::{_mm_cvtepi32_ps, _mm_shuffle_epi32};
+    // SAFETY: the caller's CPU has SSE4.1 and `c` reads components 0-8, so the four
+    // from 0, 3 and 5.
+    unsafe {
+        let m2 = _mm_shuffle_epi32::<0b11_11_10_01>(widen4(c.add(5)));
+        [
+            _mm_cvtepi32_ps(widen4(c)).into(),
+            _mm_cvtepi32_ps(widen4(c.add(3))).into(),
+            _mm_cvtepi32_ps(m2).into(),
+        ]
+    }
+}
+
+/// The four `i16`s at `c`, sign-extended into 32-bit lanes by SSE4.1's `pmovsxwd` (a
+/// function, not a closure, so that it is compiled with its caller's target features).
+///
+/// # Safety
+///
+/// The CPU has SSE4.1, and `c` reads four `i16`s.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn widen4(c: *const i16) -> std::arch::x86_64::__m128i {
+    use std::arch::x86_64::{_mm_cvtepi16_epi32, _mm_loadu_si64};
+    // SAFETY: as the caller says.
+    unsafe { _mm_cvtepi16_epi32(_mm_loadu_si64(c.cast())) }
 }
 
 /// Decode a [`QNormal`]: unit to within 3e-5 and within 0.002 degrees of the encoded
@@ -720,7 +765,10 @@ impl ShadingField for LagrangeQuadraticField {
         let n = self.corner_normals_a(mesh, hit.tri);
         // One mid-edge record a triangle: through a slice as long as the triangles, the
         // index's check is that of reading the triangle's corners.
-        let m = raw3(&self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize]);
+        let m = raw3(
+            &self.mid_edge_normals[..mesh.tris.len()][hit.tri as usize],
+            None,
+        );
         normalize_or_else(p2_scaled(hit.b.into(), n, m, 4.0 / Q_SCALE), || {
             mesh.face_normal(hit.tri)
         })
@@ -763,12 +811,12 @@ impl ShadingField for LagrangeQuadraticField {
             let n = wide.load(&self.phong.vertex_normals);
             let b = Vec3A::from(hit.b);
             let from = if terminator {
-                terminator_point_a(hit.corners, n, b, hit.p, back_facing)
+                terminator_point_a(hit.corners, n, b, hit.p, back_facing, hit.sse41)
             } else {
                 hit.p
             };
-            let m = raw3(&self.mid_edge_normals[hit.tri as usize]);
-            let ns = normalize_or_else(p2_scaled(b, n, m, 4.0 / Q_SCALE), || {
+            let m = raw3(&self.mid_edge_normals[hit.tri as usize], hit.sse41);
+            let ns = normalize_lanes_or_else(p2_scaled(b, n, m, 4.0 / Q_SCALE), hit.sse41, || {
                 mesh.face_normal(hit.tri)
             });
             return (ns, from);
@@ -833,6 +881,16 @@ mod tests {
         })
     }
 
+    /// The lanes' two forms: SSE2's, and SSE4.1's where the CPU has it.
+    pub(crate) fn isas() -> Vec<Option<Sse41>> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            // SAFETY: the CPU has SSE4.1.
+            return vec![None, Some(unsafe { Sse41::new_unchecked() })];
+        }
+        vec![None]
+    }
+
     /// `mesh` prepared as lagrange-quadratic by the `pn` rule.
     fn prepare_pn(mesh: &PolyMesh) -> crate::smoothing::Prepared {
         prepare(
@@ -856,11 +914,13 @@ mod tests {
                 })
             });
             let want = q.map(|q| raw(q).to_array().map(f32::to_bits));
-            assert_eq!(
-                raw3(&q).map(|m| m.to_array().map(f32::to_bits)),
-                want,
-                "{q:?}"
-            );
+            for isa in isas() {
+                assert_eq!(
+                    raw3(&q, isa).map(|m| m.to_array().map(f32::to_bits)),
+                    want,
+                    "{q:?} {isa:?}"
+                );
+            }
         }
     }
 
@@ -914,7 +974,7 @@ mod tests {
                     // The shading normal from whole lanes, against the one from phong's
                     // corner normals one by one.
                     let n = f.phong.corner_normals(tm, t).map(Vec3A::from);
-                    let m = raw3(&f.mid_edge_normals[t as usize]);
+                    let m = raw3(&f.mid_edge_normals[t as usize], None);
                     let want = normalize_or_else(p2_scaled(b.into(), n, m, 4.0 / Q_SCALE), || {
                         tm.face_normal(t)
                     });
@@ -927,15 +987,19 @@ mod tests {
                     );
                     // Both from the hit's lanes as the renderer makes them, against the
                     // two calls.
-                    let lane_hit = LaneHit {
-                        tri: t,
-                        b,
-                        p: hit.p.into(),
-                        corners: c.map(Vec3A::from),
-                        wide: WideCorners::new(tm.tris[t as usize], tm.positions.len()),
-                    };
                     let bits = |v: Vec3A| Vec3::from(v).to_array().map(f32::to_bits);
-                    for (terminator, back) in [(false, false), (true, false), (true, true)] {
+                    for (terminator, back, sse41) in [(false, false), (true, false), (true, true)]
+                        .into_iter()
+                        .flat_map(|(t, b)| isas().into_iter().map(move |i| (t, b, i)))
+                    {
+                        let lane_hit = LaneHit {
+                            tri: t,
+                            b,
+                            p: hit.p.into(),
+                            corners: c.map(Vec3A::from),
+                            wide: WideCorners::new(tm.tris[t as usize], tm.positions.len()),
+                            sse41,
+                        };
                         let (ns, from) = f.normal_and_shadow_from(tm, &lane_hit, terminator, back);
                         let want_from = if terminator {
                             f.shadow_point(tm, &hit, back)
@@ -965,24 +1029,95 @@ mod tests {
                 + (m[0] * (w.x * w.y) + m[1] * (w.y * w.z) + m[2] * (w.z * w.x)) * 4.0;
             assert_eq!(p2_interpolate(w, n, m).to_array(), want.to_array());
             let (c, p) = ([v(), v(), v()], v());
+            terminator_lanes_have_the_scalar_bits(c, n, w, p);
+        }
+        // Hit points at a corner and on a corner's tangent plane (distances of zero, of
+        // either sign), normals with zero components of either sign, zero barycentrics.
+        let (c, n) = (
+            [Vec3::ZERO, Vec3::X, Vec3::new(0.0, -0.0, 1.0)],
+            [
+                Vec3::new(0.0, -0.0, 1.0),
+                Vec3::new(-0.0, 1.0, 0.0),
+                Vec3::Z,
+            ],
+        );
+        for (p, w) in [
+            (Vec3::ZERO, Vec3::X),
+            (Vec3::new(-0.0, 0.0, -0.0), Vec3::new(1.0, 0.0, -0.0)),
+            (Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.5, 0.5, 0.0)),
+            (Vec3::new(0.25, -0.0, 0.5), Vec3::new(0.25, 0.25, 0.5)),
+            (Vec3::new(2.0, -3.0, 0.0), Vec3::new(0.0, 0.0, 1.0)),
+        ] {
+            terminator_lanes_have_the_scalar_bits(c, n, w, p);
+        }
+    }
+
+    /// The terminator point of corners `c`, normals `n`, barycentrics `w` and hit point
+    /// `p` by [`terminator_point_a`] in each lane form, on both sides, against the scalar
+    /// code written out (the normals negated on the back), bit for bit.
+    fn terminator_lanes_have_the_scalar_bits(c: [Vec3; 3], n: [Vec3; 3], w: Vec3, p: Vec3) {
+        let lanes = |v: [Vec3; 3]| v.map(Vec3A::from);
+        for back in [false, true] {
+            let n = if back { n.map(|n| -n) } else { n };
             let mut offset = Vec3::ZERO;
             for k in 0..3 {
                 let d = (p - c[k]).dot(n[k]).min(0.0);
                 offset -= w[k] * d * n[k];
             }
-            let want = p + offset;
-            assert_eq!(terminator_point(c, n, w, p).to_array(), want.to_array());
-            // Seen from the back: the normals negated, against the lanes' two sign flips.
-            let mut offset = Vec3::ZERO;
-            for k in 0..3 {
-                let d = (p - c[k]).dot(-n[k]).min(0.0);
-                offset -= w[k] * d * -n[k];
-            }
             let want = (p + offset).to_array().map(f32::to_bits);
-            let lanes = |v: [Vec3; 3]| v.map(Vec3A::from);
-            let got = terminator_point_a(lanes(c), lanes(n), w.into(), p.into(), true);
-            assert_eq!(Vec3::from(got).to_array().map(f32::to_bits), want);
+            if !back {
+                let got = terminator_point(c, n, w, p).to_array();
+                assert_eq!(got.map(f32::to_bits), want, "{c:?} {n:?} {w} {p}");
+            }
+            let n = if back { n.map(|n| -n) } else { n };
+            for isa in isas() {
+                let got = terminator_point_a(lanes(c), lanes(n), w.into(), p.into(), back, isa);
+                let got = Vec3::from(got).to_array().map(f32::to_bits);
+                assert_eq!(got, want, "{c:?} {n:?} {w} {p} {back} {isa:?}");
+            }
         }
+    }
+
+    #[test]
+    fn normalisation_lanes_have_the_scalar_bits() {
+        // Random vectors at scales whose squared lengths are normal, near the fallback's
+        // threshold, below it, denormal and overflowing, and the special vectors.
+        let mut next = uniform(0x3c6e_f372_fe94_f82b);
+        let mut cases: Vec<Vec3> = Vec::new();
+        for _ in 0..5_000 {
+            let v = Vec3::new(next(), next(), next());
+            for s in [1.0, 1e-6, 1.1e-6, 7e-7, 1e-20, 1e19, 3e19, 1e30] {
+                cases.push(v * s);
+            }
+        }
+        cases.extend([
+            Vec3::ZERO,
+            Vec3::new(-0.0, 0.0, -0.0),
+            Vec3::new(0.0, -0.0, 1.0),
+            Vec3::new(-1e-6, 0.0, 0.0),
+            Vec3::new(f32::NAN, 0.0, 1.0),
+            Vec3::new(f32::INFINITY, 0.0, 1.0),
+            Vec3::new(f32::MAX, 0.0, 0.0),
+        ]);
+        let fallback = Vec3::new(0.0, -0.0, -1.0);
+        let (mut fallbacks, mut units) = (0, 0);
+        for v in cases {
+            let want = Vec3::from(normalize_or_else(v.into(), || fallback));
+            if want.to_array().map(f32::to_bits) == fallback.to_array().map(f32::to_bits) {
+                fallbacks += 1;
+            } else {
+                units += 1;
+            }
+            for isa in isas() {
+                let got = Vec3::from(normalize_lanes_or_else(v.into(), isa, || fallback));
+                assert_eq!(
+                    got.to_array().map(f32::to_bits),
+                    want.to_array().map(f32::to_bits),
+                    "{v} {isa:?}"
+                );
+            }
+        }
+        assert!(fallbacks > 5_000 && units > 5_000, "{fallbacks} {units}");
     }
 
     #[test]

@@ -143,6 +143,32 @@ pub struct LaneHit {
     /// vertex: any per-vertex array as long as the positions reads at them without checks
     /// of its own.
     pub wide: Option<WideCorners>,
+    /// Where the hit is made by code compiled for AVX2: the proof that the field's code
+    /// inlined into it may use SSE4.1's instructions (see [`Sse41`]).
+    pub sse41: Option<Sse41>,
+}
+
+/// Proof that the CPU has SSE4.1, which every AVX2 CPU has. A hit made by the copy of the
+/// renderer's hit compiled for AVX2 carries one ([`LaneHit::sse41`]), so that the field's
+/// code inlined into that copy takes the instructions SSE2 lacks (a dot product in one
+/// `dpps`, 16-bit integers widened by one `pmovsxwd` from memory), while the baseline copy
+/// of the same code, whose hits carry none, takes SSE2's. The constant `Some` or `None`
+/// of each copy decides the branch at compile time. Each use gives the bits of the SSE2
+/// code it replaces (tests compare them). Only made on x86-64 (a hit made elsewhere
+/// carries none).
+#[derive(Debug, Clone, Copy)]
+pub struct Sse41(());
+
+impl Sse41 {
+    /// The proof, unchecked.
+    ///
+    /// # Safety
+    ///
+    /// The CPU has SSE4.1.
+    #[inline(always)]
+    pub unsafe fn new_unchecked() -> Sse41 {
+        Sse41(())
+    }
 }
 
 impl LaneHit {

@@ -4,7 +4,7 @@
 use glam::{Vec3, Vec3A};
 
 use super::normals::{vertex_normals, vertex_normals_from};
-use super::{ShadingField, SurfacePoint, TriMesh};
+use super::{ShadingField, Sse41, SurfacePoint, TriMesh};
 use crate::mesh::PolyMesh;
 use crate::method::NormalWeight;
 
@@ -71,6 +71,47 @@ pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3A {
     }
 }
 
+/// [`normalize_or_else`], with `sse41` by one `dpps` that leaves the squared length in
+/// every lane, whose square root and reciprocal are then made lane by lane: the same
+/// operations, so the same bits (the product sum is `x x + y y`, then `+ (z z + 0)`, and
+/// `z z + 0` is `z z`, never `-0`), 9 instructions where the SSE2 sum, the scalar root and
+/// the reciprocal's broadcast are 14.
+#[inline(always)]
+pub fn normalize_lanes_or_else(
+    n: Vec3A,
+    sse41: Option<Sse41>,
+    fallback: impl FnOnce() -> Vec3,
+) -> Vec3A {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(sse41) = sse41 {
+        // SAFETY: the token says the CPU has SSE4.1.
+        return unsafe { normalize_sse41(n, sse41, fallback) };
+    }
+    let _ = sse41;
+    normalize_or_else(n, fallback)
+}
+
+/// [`normalize_lanes_or_else`] with SSE4.1.
+///
+/// # Safety
+///
+/// The CPU has SSE4.1 (which `_proof` says).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn normalize_sse41(n: Vec3A, _proof: Sse41, fallback: impl FnOnce() -> Vec3) -> Vec3A {
+    use std::arch::x86_64::{_mm_cvtss_f32, _mm_div_ps, _mm_dp_ps, _mm_set1_ps, _mm_sqrt_ps};
+    // SAFETY: the caller's CPU has SSE4.1.
+    unsafe {
+        let len2 = _mm_dp_ps::<0x7f>(n.into(), n.into());
+        let l = _mm_cvtss_f32(len2);
+        if l > 1e-12 && l.is_finite() {
+            n * Vec3A::from(_mm_div_ps(_mm_set1_ps(1.0), _mm_sqrt_ps(len2)))
+        } else {
+            fallback().into()
+        }
+    }
+}
+
 /// Hanika's shadow-terminator point ("Hacking the shadow terminator", Ray Tracing Gems
 /// II, 2021): move the flat hit point onto the curved surface the vertex normals imply, by
 /// projecting it onto each vertex's tangent plane where it lies below it and blending the
@@ -78,20 +119,24 @@ pub fn normalize_or_else(n: Vec3A, fallback: impl FnOnce() -> Vec3) -> Vec3A {
 #[inline]
 pub fn terminator_point(corners: [Vec3; 3], normals: [Vec3; 3], b: Vec3, p: Vec3) -> Vec3 {
     let (c, n) = (corners.map(Vec3A::from), normals.map(Vec3A::from));
-    terminator_point_a(c, n, b.into(), p.into(), false).into()
+    terminator_point_a(c, n, b.into(), p.into(), false, None).into()
 }
 
 /// [`terminator_point`] in SIMD registers' layout, of the normals as wound or (`negated`)
 /// negated, with the bits of the scalar code. The three corners' tangent-plane distances
-/// are made side by side: the products `(c_k - p) n_k` transposed into one vector a
-/// component, so that one pair of additions sums the three dot products in the scalar
-/// order (x + y, then + z), one sign flip makes them the scalar code's `(p - c_k) . n_k`,
-/// one minimum clamps them and one product weights them by `b`. A negated operand
-/// negates each product and so each sum exactly (rounding is symmetric; where a sum is
-/// zero its sign may differ, which the clamp's minimum with +0 erases): so `c_k - p`,
-/// which spares a copy of `p` a corner, is one flip of the sums, and the negated normals
-/// are one flip less of the sums and one flip of the weighted offsets, not three negated
-/// normals. The fourth lanes are never read into the first three.
+/// are made side by side: `u_k = (c_k - p) . n_k`, the negated `(p - c_k) . n_k` of the
+/// scalar code (a negated operand negates each product and so each sum exactly, rounding
+/// being symmetric; where a sum is zero its sign may differ, which the clamp below
+/// erases), which spares a copy of `p` a corner. Under SSE2 the products are transposed
+/// into one vector a component, so that one pair of additions sums the three in the
+/// scalar order (x + y, then + z); with `sse41` each is one `dpps` (x + y, then + (z +
+/// 0), the same sum but for a zero's sign). The scalar code's clamp `d = min(-u, 0)` is
+/// made as `e = max(u, -0) = -d` (the same bits for every `u`, zeros and NaN included:
+/// both pick their second operand), so that no flip makes `-u`: the weighted offsets
+/// `b_k e_k = -(b_k d_k)` are then added where the scalar code subtracts `b_k d_k`, the
+/// same operation. The negated normals are one sign flip of `u` and one of the weighted
+/// offsets, not three negated normals. The fourth lanes are never read into the first
+/// three. (Where an input is NaN, the result's NaN may carry the other sign.)
 #[inline(always)]
 pub(super) fn terminator_point_a(
     corners: [Vec3A; 3],
@@ -99,48 +144,46 @@ pub(super) fn terminator_point_a(
     b: Vec3A,
     p: Vec3A,
     negated: bool,
+    sse41: Option<Sse41>,
 ) -> Vec3A {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{
-            __m128, _mm_add_ps, _mm_min_ps, _mm_movelh_ps, _mm_mul_ps, _mm_set1_ps, _mm_setzero_ps,
-            _mm_shuffle_ps, _mm_sub_ps, _mm_unpackhi_ps, _mm_unpacklo_ps, _mm_xor_ps,
+            __m128, _mm_add_ps, _mm_max_ps, _mm_mul_ps, _mm_set1_ps, _mm_setzero_ps,
+            _mm_shuffle_ps, _mm_xor_ps,
         };
-        let [v0, v1, v2]: [__m128; 3] = [
-            ((corners[0] - p) * normals[0]).into(),
-            ((corners[1] - p) * normals[1]).into(),
-            ((corners[2] - p) * normals[2]).into(),
+        let v: [__m128; 3] = [
+            (corners[0] - p).into(),
+            (corners[1] - p).into(),
+            (corners[2] - p).into(),
         ];
+        let n: [__m128; 3] = [normals[0].into(), normals[1].into(), normals[2].into()];
+        let u = match sse41 {
+            // SAFETY: the token says the CPU has SSE4.1.
+            Some(_) => unsafe { tangent_distances_sse41(v, n) },
+            None => tangent_distances(v, n),
+        };
         // SAFETY: SSE2 is part of x86-64.
         unsafe {
-            // x0 x1 y0 y1 and z0 z1 w0 w1, then each component of the three products.
-            let (xy, zw) = (_mm_unpacklo_ps(v0, v1), _mm_unpackhi_ps(v0, v1));
-            let x = _mm_movelh_ps(xy, v2);
-            let y = _mm_shuffle_ps::<0b11_01_11_10>(xy, v2);
-            let z = _mm_shuffle_ps::<0b11_10_01_00>(zw, v2);
             let sign = _mm_set1_ps(if negated { -0.0 } else { 0.0 });
-            let flip = _mm_xor_ps(sign, _mm_set1_ps(-0.0));
-            let dot = _mm_xor_ps(_mm_add_ps(_mm_add_ps(x, y), z), flip);
-            let d = _mm_min_ps(dot, _mm_setzero_ps());
-            let s = _mm_xor_ps(_mm_mul_ps(b.into(), d), sign);
+            let e = _mm_max_ps(_mm_xor_ps(u, sign), _mm_set1_ps(-0.0));
+            let s = _mm_xor_ps(_mm_mul_ps(b.into(), e), sign);
             let mut offset = _mm_setzero_ps();
-            offset = _mm_sub_ps(
+            offset = _mm_add_ps(offset, _mm_mul_ps(_mm_shuffle_ps::<0>(s, s), n[0]));
+            offset = _mm_add_ps(
                 offset,
-                _mm_mul_ps(_mm_shuffle_ps::<0>(s, s), normals[0].into()),
+                _mm_mul_ps(_mm_shuffle_ps::<0b01_01_01_01>(s, s), n[1]),
             );
-            offset = _mm_sub_ps(
+            offset = _mm_add_ps(
                 offset,
-                _mm_mul_ps(_mm_shuffle_ps::<0b01_01_01_01>(s, s), normals[1].into()),
-            );
-            offset = _mm_sub_ps(
-                offset,
-                _mm_mul_ps(_mm_shuffle_ps::<0b10_10_10_10>(s, s), normals[2].into()),
+                _mm_mul_ps(_mm_shuffle_ps::<0b10_10_10_10>(s, s), n[2]),
             );
             p + Vec3A::from(offset)
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
+        let _ = sse41;
         let mut offset = Vec3A::ZERO;
         for k in 0..3 {
             let n = if negated { -normals[k] } else { normals[k] };
@@ -148,6 +191,55 @@ pub(super) fn terminator_point_a(
             offset -= b[k] * d * n;
         }
         p + offset
+    }
+}
+
+/// `v_k . n_k` for the three corners `k`, as lane `k`: the products transposed into one
+/// vector a component (x0 x1 y0 y1 and z0 z1 w0 w1, then each component of the three),
+/// summed x + y, then + z.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn tangent_distances(
+    v: [std::arch::x86_64::__m128; 3],
+    n: [std::arch::x86_64::__m128; 3],
+) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::{
+        _mm_add_ps, _mm_movelh_ps, _mm_mul_ps, _mm_shuffle_ps, _mm_unpackhi_ps, _mm_unpacklo_ps,
+    };
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        let [v0, v1, v2] = [
+            _mm_mul_ps(v[0], n[0]),
+            _mm_mul_ps(v[1], n[1]),
+            _mm_mul_ps(v[2], n[2]),
+        ];
+        let (xy, zw) = (_mm_unpacklo_ps(v0, v1), _mm_unpackhi_ps(v0, v1));
+        let x = _mm_movelh_ps(xy, v2);
+        let y = _mm_shuffle_ps::<0b11_01_11_10>(xy, v2);
+        let z = _mm_shuffle_ps::<0b11_10_01_00>(zw, v2);
+        _mm_add_ps(_mm_add_ps(x, y), z)
+    }
+}
+
+/// [`tangent_distances`] by one `dpps` a corner, each writing its lane only (the others
+/// `+0`, so their bitwise or is the three; the fourth lane is `+0`).
+///
+/// # Safety
+///
+/// The CPU has SSE4.1.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn tangent_distances_sse41(
+    v: [std::arch::x86_64::__m128; 3],
+    n: [std::arch::x86_64::__m128; 3],
+) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::{_mm_dp_ps, _mm_or_ps};
+    // SAFETY: the caller's CPU has SSE4.1.
+    unsafe {
+        _mm_or_ps(
+            _mm_or_ps(_mm_dp_ps::<0x71>(v[0], n[0]), _mm_dp_ps::<0x72>(v[1], n[1])),
+            _mm_dp_ps::<0x74>(v[2], n[2]),
+        )
     }
 }
 
@@ -183,7 +275,15 @@ pub fn shadow_point_a(
     normals: [Vec3A; 3],
     back_facing: bool,
 ) -> Vec3 {
-    terminator_point_a(corners, normals, hit.b.into(), hit.p.into(), back_facing).into()
+    terminator_point_a(
+        corners,
+        normals,
+        hit.b.into(),
+        hit.p.into(),
+        back_facing,
+        None,
+    )
+    .into()
 }
 
 /// Corner indices checked once against a vertex count `len`: each is below `len - 1`, so
