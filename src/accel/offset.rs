@@ -10,7 +10,7 @@ use crate::geometry::gamma;
 /// Interpolating the vertices is more accurate than `o + t d` far from the origin.
 #[inline]
 pub fn hit_point(p: &[Vec3; 3], b: Vec3) -> (Vec3, Vec3) {
-    let (point, error) = hit_point_a(&[p[0].into(), p[1].into(), p[2].into()], b);
+    let (point, error) = hit_point_a(&[p[0].into(), p[1].into(), p[2].into()], b.into());
     (point.into(), error.into())
 }
 
@@ -18,7 +18,7 @@ pub fn hit_point(p: &[Vec3; 3], b: Vec3) -> (Vec3, Vec3) {
 /// finite, never read into the first three): the same operations lane by lane, so the
 /// same bits, with the corners as a hit reads them (one 16-byte load each).
 #[inline(always)]
-pub fn hit_point_a(p: &[Vec3A; 3], b: Vec3) -> (Vec3A, Vec3A) {
+pub fn hit_point_a(p: &[Vec3A; 3], b: Vec3A) -> (Vec3A, Vec3A) {
     let (a, c, d) = (p[0] * b.x, p[1] * b.y, p[2] * b.z);
     let point = a + c + d;
     let error = (a.abs() + c.abs() + d.abs()) * gamma(7);
@@ -68,7 +68,7 @@ mod tests {
                 p[1].into(),
                 Vec3A::from_vec4(p[2].extend(-5.0)),
             ];
-            let (x, y) = hit_point_a(&lanes, b);
+            let (x, y) = hit_point_a(&lanes, b.into());
             assert_eq!(bits((x.into(), y.into())), bits(want));
         }
     }

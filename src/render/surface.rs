@@ -207,12 +207,13 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         sse41: Option<Sse41>,
     ) -> SurfaceHit {
         let mesh = self.mesh;
-        let (p, p_error) = hit_point_a(&corners, h.b);
+        let b = barycentrics_a(&h);
+        let (p, p_error) = hit_point_a(&corners, b);
         let ng = triangle_normal_a(corners[0], corners[1], corners[2])
             .unwrap_or_else(|| mesh.face_normal(h.tri).into());
         let hit = LaneHit {
             tri: h.tri,
-            b: h.b,
+            b,
             p,
             corners,
             wide,
@@ -234,7 +235,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             ng: ng.into(),
             ns: Vec3::ZERO,
             tri: h.tri,
-            b: h.b,
+            b: b.into(),
             face: mesh.tri_face[h.tri as usize],
             material: mesh.material(h.tri),
             shadow_from: Vec3::ZERO,
@@ -295,6 +296,35 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
         self.surface_hit(h, ray, terminator, None)
     }
+}
+
+/// The barycentrics of `h` in SIMD registers' layout (the fourth lane `b.z`): where the
+/// field before them is 4 bytes wide (as `Hit` is laid out now; the test is a constant),
+/// one 16-byte load of that field and them, inside `h`, and one shuffle, from which the
+/// hit point's three broadcasts and the field's lanes are shuffles; else packed from the
+/// components. Read one by one, they were two loads and two shuffles for the broadcasts
+/// and two more to pack the lanes for a smooth field (three for `lagrange-quadratic`,
+/// whose second use took a copy of its own).
+#[inline(always)]
+fn barycentrics_a(h: &Hit) -> Vec3A {
+    #[cfg(target_arch = "x86_64")]
+    if std::mem::offset_of!(Hit, tri) + 4 == std::mem::offset_of!(Hit, b) {
+        use std::arch::x86_64::{_mm_loadu_ps, _mm_shuffle_ps};
+        use std::mem::offset_of;
+        // SAFETY: SSE2 is part of x86-64; the 16 bytes from `tri` are `tri` and `b`, all
+        // inside `h` and initialised (any 32 bits are an `f32`), read through a pointer
+        // derived from all of `h`.
+        unsafe {
+            let v = _mm_loadu_ps(
+                std::ptr::from_ref(h)
+                    .cast::<u8>()
+                    .add(offset_of!(Hit, tri))
+                    .cast(),
+            );
+            return Vec3A::from(_mm_shuffle_ps::<0b11_11_10_01>(v, v));
+        }
+    }
+    Vec3A::from(h.b)
 }
 
 impl<A: Intersect, F: ShadingField> Surface for MeshSurface<'_, A, F> {
@@ -445,12 +475,30 @@ mod tests {
     use super::*;
     use crate::geometry::tests::uniform;
 
-    /// Every hit of `rays` on `mesh` made by the AVX2 copy of the hit and by the baseline
-    /// one, with and without terminator points: the same bits in every field (the debug
-    /// form writes each float's shortest round-trip, so it tells any two finite floats
-    /// and the zeros' signs apart; a NaN's sign or payload it does not). How many rays hit.
+    /// Every field of `h` as bits: floats by `to_bits`, so that any two floats that
+    /// differ (zeros' signs, NaNs' signs and payloads) differ here.
     #[cfg(target_arch = "x86_64")]
-    fn avx2_and_baseline_hits<F: ShadingField>(mesh: &TriMesh, field: &F, rays: &[Ray]) -> usize {
+    fn bits(h: &SurfaceHit) -> Vec<u32> {
+        let mut out = vec![h.t.to_bits(), h.tri, h.face, h.material];
+        for v in [h.p, h.p_error, h.ng, h.ns, h.b, h.shadow_from] {
+            out.extend(v.to_array().map(f32::to_bits));
+        }
+        out
+    }
+
+    /// What [`avx2_and_baseline_hits`] met: hits, and those on a triangle with a corner at
+    /// the last vertex (the cold copy of the hit).
+    #[cfg(target_arch = "x86_64")]
+    #[derive(Debug, Default, PartialEq)]
+    struct Met {
+        hits: usize,
+        last_vertex: usize,
+    }
+
+    /// Every hit of `rays` on `mesh` made by the AVX2 copy of the hit and by the baseline
+    /// one, with and without terminator points: the same bits in every field.
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_and_baseline_hits<F: ShadingField>(mesh: &TriMesh, field: &F, rays: &[Ray]) -> Met {
         let tris: Vec<_> = (0..mesh.tris.len() as u32)
             .map(|t| mesh.corners(t))
             .collect();
@@ -460,25 +508,22 @@ mod tests {
             accel: &bvh,
             field,
         };
-        let mut hits = 0;
+        let last = mesh.positions.len() as u32 - 1;
+        let mut met = Met::default();
         for ray in rays {
             let Some(h) = bvh.intersect(ray, f32::INFINITY, &mut Counters::default()) else {
                 continue;
             };
-            hits += 1;
+            met.hits += 1;
+            met.last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last));
             for terminator in [false, true] {
                 let baseline = surface.surface_hit_baseline(h, ray, terminator);
                 // SAFETY: the caller checked that the CPU has AVX2.
                 let avx2 = unsafe { surface.surface_hit_avx2(h, ray, terminator) };
-                assert_eq!(
-                    format!("{avx2:?}"),
-                    format!("{baseline:?}"),
-                    "{} {ray:?}",
-                    mesh.tris.len()
-                );
+                assert_eq!(bits(&avx2), bits(&baseline), "{} {ray:?}", mesh.tris.len());
             }
         }
-        hits
+        met
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -516,6 +561,7 @@ mod tests {
             vec![-Vec3::ONE, Vec3::X, Vec3::Z, Vec3::ONE],
             &[vec![0, 1, 2], vec![0, 2, 1], vec![1, 3, 2], vec![1, 2, 3]],
         );
+        let mut total = Met::default();
         for poly in [
             primitives::uv_sphere(12, 8, Vec3::ONE),
             primitives::torus(9, 7),
@@ -524,17 +570,21 @@ mod tests {
             let mesh = TriMesh::from_poly(&poly);
             let phong = PhongField::of(&poly, &mesh, NormalWeight::Mean);
             let lq = LagrangeQuadraticField::new(&poly, &mesh, MidEdgeRule::Pn);
-            let hits = [
+            let met = [
                 avx2_and_baseline_hits(&mesh, &FlatField, &rays),
                 avx2_and_baseline_hits(&mesh, &phong, &rays),
                 avx2_and_baseline_hits(&mesh, &lq, &rays),
             ];
             assert!(
-                hits.iter().all(|&h| h == hits[0] && h > 100),
-                "{} {hits:?}",
+                met.iter().all(|m| *m == met[0] && m.hits > 100),
+                "{} {met:?}",
                 poly.name
             );
+            total.hits += met[0].hits;
+            total.last_vertex += met[0].last_vertex;
         }
+        // The cold copy of the hit was taken.
+        assert!(total.last_vertex > 100, "{total:?}");
     }
 
     #[test]

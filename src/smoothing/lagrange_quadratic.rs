@@ -50,8 +50,9 @@ use crate::method::{MidEdgeRule, NormalWeight};
 /// Vertex normals, one mid-edge normal per edge and each triangle's three edges.
 #[derive(Debug, Clone)]
 pub struct LagrangeQuadraticField {
-    /// The vertex normals (and the phong corner-normal fallback).
-    pub phong: PhongField,
+    /// The vertex normals (and the phong corner-normal fallback). Private, so that
+    /// `lanes_len` stays true of them.
+    phong: PhongField,
     /// Per triangle, the unit mid-edge normals of its edges from corner 0 to 1, 1 to 2 and
     /// 2 to 0, [`encode_normal`]d: the same value in every triangle on an edge, except where
     /// the face normals across it cancel and each triangle keeps its own. In memory offered
@@ -63,6 +64,14 @@ pub struct LagrangeQuadraticField {
     /// check its corners for the face-normal fallback; where none did (every closed smooth
     /// mesh), a hit reads its three vertex normals as they are.
     cancelled: bool,
+    /// The count of vertex normals where none cancelled, else 0: a mesh whose vertex count
+    /// is at most this has a vertex normal a vertex, as they are, so one comparison of a
+    /// hit's checked corners ([`WideCorners::vertex_count`]) against it stands for the
+    /// check of `cancelled` and for [`WideCorners::load`]'s of the normals' length.
+    ///
+    /// [`WideCorners::vertex_count`]: super::phong::WideCorners::vertex_count
+    /// [`WideCorners::load`]: super::phong::WideCorners::load
+    lanes_len: usize,
 }
 
 /// A unit normal quantised to three 16-bit snorm components (`i16::MAX` is 1).
@@ -163,15 +172,15 @@ fn raw3(q: &[QNormal; 3], sse41: Option<Sse41>) -> [Vec3A; 3] {
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn raw3_sse41(c: *const i16, _proof: Sse41) -> [Vec3A; 3] {
-    use std::arch::x86_64::{_mm_cvtepi32_ps, _mm_shuffle_epi32};
+    use std::arch::x86_64::{_mm_cvtepi32_ps, _mm_shuffle_ps};
     // SAFETY: the caller's CPU has SSE4.1 and `c` reads components 0-8, so the four
     // from 0, 3 and 5.
     unsafe {
-        let m2 = _mm_shuffle_epi32::<0b11_11_10_01>(widen4(c.add(5)));
+        let m2 = _mm_cvtepi32_ps(widen4(c.add(5)));
         [
             _mm_cvtepi32_ps(widen4(c)).into(),
             _mm_cvtepi32_ps(widen4(c.add(3))).into(),
-            _mm_cvtepi32_ps(m2).into(),
+            _mm_shuffle_ps::<0b11_11_10_01>(m2, m2).into(),
         ]
     }
 }
@@ -238,10 +247,20 @@ impl LagrangeQuadraticField {
             }
         }
         LagrangeQuadraticField {
+            lanes_len: if cancelled {
+                0
+            } else {
+                phong.vertex_normals.len()
+            },
             phong,
             mid_edge_normals,
             cancelled,
         }
+    }
+
+    /// The vertex normals and phong's field over them.
+    pub fn phong(&self) -> &PhongField {
+        &self.phong
     }
 
     /// [`PhongField::corner_normals`] of `tri`: the vertex normals as they are where none
@@ -807,18 +826,23 @@ impl ShadingField for LagrangeQuadraticField {
         terminator: bool,
         back_facing: bool,
     ) -> (Vec3A, Vec3A) {
-        if let (false, Some(wide)) = (self.cancelled, hit.wide) {
-            let n = wide.load(&self.phong.vertex_normals);
-            let b = Vec3A::from(hit.b);
+        if let Some(wide) = hit.wide.filter(|w| w.vertex_count() <= self.lanes_len) {
+            // SAFETY: `lanes_len` is at most the count of vertex normals.
+            let n = unsafe { wide.load_unchecked(&self.phong.vertex_normals) };
+            let b = hit.b;
             let from = if terminator {
                 terminator_point_a(hit.corners, n, b, hit.p, back_facing, hit.sse41)
             } else {
                 hit.p
             };
             let m = raw3(&self.mid_edge_normals[hit.tri as usize], hit.sse41);
-            let ns = normalize_lanes_or_else(p2_scaled(b, n, m, 4.0 / Q_SCALE), hit.sse41, || {
-                mesh.face_normal(hit.tri)
-            });
+            // The fallback takes the triangle's index by value: out of line, a closure
+            // borrowing the hit would have it stored to memory for the call.
+            let tri = hit.tri;
+            let ns =
+                normalize_lanes_or_else(p2_scaled(b, n, m, 4.0 / Q_SCALE), hit.sse41, move || {
+                    mesh.face_normal(tri)
+                });
             return (ns, from);
         }
         self.normal_and_shadow_from_rest(mesh, hit.point(), terminator, back_facing)
@@ -994,7 +1018,7 @@ mod tests {
                     {
                         let lane_hit = LaneHit {
                             tri: t,
-                            b,
+                            b: b.into(),
                             p: hit.p.into(),
                             corners: c.map(Vec3A::from),
                             wide: WideCorners::new(tm.tris[t as usize], tm.positions.len()),
@@ -1268,9 +1292,14 @@ mod tests {
             let n = if special { 12 } else { vertices };
             ((next() + 1.0) * 0.5 * n as f32) as usize % n
         };
-        let tris: Vec<[u32; 3]> = (0..16_384)
+        let mut tris: Vec<[u32; 3]> = (0..16_384)
             .map(|t| std::array::from_fn(|_| vertex(t < 128) as u32))
             .collect();
+        // A batch with a corner at the last vertex, and zero-length edges (vertices 0 and
+        // 1) in both orders, whose PN reflection is not finite.
+        tris[301][1] = vertices as u32 - 1;
+        tris[9] = [0, 1, 4];
+        tris[14] = [6, 1, 0];
         let tri = TriMesh {
             positions,
             tri_face: (0..tris.len() as u32).collect(),
@@ -1278,12 +1307,18 @@ mod tests {
             face_materials: Vec::new(),
             tris,
         };
-        let mut fast_lanes = 0;
+        let (mut fast_lanes, mut whole_batches, mut means) = (0, 0, 0);
         for rule in [MidEdgeRule::Average, MidEdgeRule::Pn] {
             for t0 in (0..tri.tris.len()).step_by(BATCH_TRIS) {
                 let mut out = [[[0; 3]; 3]; BATCH_TRIS];
                 // A batch at the last vertex is the scalar code's whole.
                 let Some(lanes) = EdgeLanes::gather(&tri, &tri.positions, &vn, t0) else {
+                    let last = vertices as u32 - 1;
+                    assert!(tri.tris[t0..t0 + BATCH_TRIS]
+                        .iter()
+                        .flatten()
+                        .any(|&v| v == last));
+                    whole_batches += 1;
                     continue;
                 };
                 let kept = lanes.encode(rule, &mut out);
@@ -1296,10 +1331,30 @@ mod tests {
                             assert!(needs_faces.is_empty(), "triangle {} corner {k}", t0 + t);
                             assert_eq!(out[k], want, "triangle {} corner {k} {rule:?}", t0 + t);
                         }
+                        // A PN lane on a zero-length edge (the reflection not finite) is
+                        // the scalar code's, which takes the mean.
+                        let c = tri.tris[t0 + t];
+                        let (a, b) = (c[k] as usize, c[(k + 1) % 3] as usize);
+                        let sum = vn[a] + vn[b];
+                        if rule == MidEdgeRule::Pn
+                            && tri.positions[a] == tri.positions[b]
+                            && vn[a] != Vec3::ZERO
+                            && vn[b] != Vec3::ZERO
+                            && sum.length() > 2e-4
+                        {
+                            means += 1;
+                            assert_eq!(kept & (1 << t), 0, "triangle {} corner {k}", t0 + t);
+                            assert!(needs_faces.is_empty(), "triangle {} corner {k}", t0 + t);
+                            let mean = encode_normal(sum / sum.length());
+                            assert_eq!(want, mean, "triangle {} corner {k}", t0 + t);
+                        }
                     }
                 }
             }
         }
+        // The batch at the last vertex, both rules; the zero-length edges.
+        assert!(whole_batches >= 2, "{whole_batches}");
+        assert!(means >= 2, "{means}");
         // Most lanes take the SIMD path; the special vertices send some to the scalar one.
         let lanes = 2 * 3 * tri.tris.len();
         assert!(

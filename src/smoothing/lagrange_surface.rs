@@ -86,7 +86,7 @@ impl LagrangeSurfaceField {
         };
         let phong;
         let normals = match &quadratic {
-            Some(q) => &q.phong.vertex_normals,
+            Some(q) => &q.phong().vertex_normals,
             None => {
                 phong = PhongField::new(poly, NormalWeight::Mean);
                 &phong.vertex_normals

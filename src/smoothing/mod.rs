@@ -133,8 +133,9 @@ pub struct SurfacePoint {
 pub struct LaneHit {
     /// Triangle index in the [`TriMesh`].
     pub tri: u32,
-    /// Barycentric coordinates, as in [`SurfacePoint::b`].
-    pub b: Vec3,
+    /// Barycentric coordinates, as in [`SurfacePoint::b`] (the fourth lane anything
+    /// finite).
+    pub b: Vec3A,
     /// The hit point on the flat triangle (the fourth lane anything finite).
     pub p: Vec3A,
     /// The triangle's corner positions (the fourth lanes anything finite).
@@ -177,7 +178,7 @@ impl LaneHit {
     pub fn point(&self) -> SurfacePoint {
         SurfacePoint {
             tri: self.tri,
-            b: self.b,
+            b: self.b.into(),
             p: self.p.into(),
         }
     }

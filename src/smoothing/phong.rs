@@ -107,9 +107,17 @@ unsafe fn normalize_sse41(n: Vec3A, _proof: Sse41, fallback: impl FnOnce() -> Ve
         if l > 1e-12 && l.is_finite() {
             n * Vec3A::from(_mm_div_ps(_mm_set1_ps(1.0), _mm_sqrt_ps(len2)))
         } else {
-            fallback().into()
+            cold_fallback(fallback)
         }
     }
+}
+
+/// `fallback()` out of line and cold, so that the common path falls through past it
+/// (what `fallback` borrows must be in memory for the call: it should capture values).
+#[cold]
+#[inline(never)]
+fn cold_fallback(fallback: impl FnOnce() -> Vec3) -> Vec3A {
+    fallback().into()
 }
 
 /// Hanika's shadow-terminator point ("Hacking the shadow terminator", Ray Tracing Gems
@@ -313,17 +321,36 @@ impl WideCorners {
         })
     }
 
+    /// The count the corners were checked against.
+    #[inline(always)]
+    pub fn vertex_count(self) -> usize {
+        self.len
+    }
+
     /// The entries of `v` at the corners in SIMD registers' layout. Panics where `v` is
     /// shorter than the count the corners were checked against.
     #[inline(always)]
     pub fn load(self, v: &[Vec3]) -> [Vec3A; 3] {
         assert!(v.len() >= self.len, "fewer entries than vertices");
+        // SAFETY: as just checked.
+        unsafe { self.load_unchecked(v) }
+    }
+
+    /// [`Self::load`] without its check, for a caller that knows `v`'s length.
+    ///
+    /// # Safety
+    ///
+    /// `v` is at least as long as the count the corners were checked against
+    /// ([`Self::vertex_count`]).
+    #[inline(always)]
+    pub unsafe fn load_unchecked(self, v: &[Vec3]) -> [Vec3A; 3] {
         let [a, b, c] = self.offsets;
         #[cfg(target_arch = "x86_64")]
         {
             let f = v.as_ptr().cast::<f32>();
-            // SAFETY: the offset of an index below `self.len - 1 <= v.len() - 1` has the
-            // 16 bytes from its entry inside `v` (its own 12 and the first 4 of the next).
+            // SAFETY: the offset of an index below `self.len - 1 <= v.len() - 1` (the
+            // caller's promise) has the 16 bytes from its entry inside `v` (its own 12 and
+            // the first 4 of the next).
             let load = |o: usize| unsafe { std::arch::x86_64::_mm_loadu_ps(f.add(o)) };
             [load(a).into(), load(b).into(), load(c).into()]
         }
