@@ -299,7 +299,8 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
 }
 
 /// The barycentrics of `h` in SIMD registers' layout (the fourth lane `b.z`): where the
-/// field before them is 4 bytes wide (as `Hit` is laid out now; the test is a constant),
+/// field before them is 4 bytes wide with no padding between (as `Hit` is laid out now;
+/// the test is a constant),
 /// one 16-byte load of that field and them, inside `h`, and one shuffle, from which the
 /// hit point's three broadcasts and the field's lanes are shuffles; else packed from the
 /// components. Read one by one, they were two loads and two shuffles for the broadcasts
@@ -308,7 +309,9 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
 #[inline(always)]
 fn barycentrics_a(h: &Hit) -> Vec3A {
     #[cfg(target_arch = "x86_64")]
-    if std::mem::offset_of!(Hit, tri) + 4 == std::mem::offset_of!(Hit, b) {
+    if std::mem::size_of_val(&h.tri) == 4
+        && std::mem::offset_of!(Hit, tri) + 4 == std::mem::offset_of!(Hit, b)
+    {
         use std::arch::x86_64::{_mm_loadu_ps, _mm_shuffle_ps};
         use std::mem::offset_of;
         // SAFETY: SSE2 is part of x86-64; the 16 bytes from `tri` are `tri` and `b`, all

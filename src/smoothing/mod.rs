@@ -155,8 +155,10 @@ pub struct LaneHit {
 /// `dpps`, 16-bit integers widened by one `pmovsxwd` from memory), while the baseline copy
 /// of the same code, whose hits carry none, takes SSE2's. The constant `Some` or `None`
 /// of each copy decides the branch at compile time. Each use gives the bits of the SSE2
-/// code it replaces (tests compare them). Only made on x86-64 (a hit made elsewhere
-/// carries none).
+/// code it replaces (tests compare them), but for the terminator point's tangent-plane
+/// distances, whose zeros may differ in sign: the clamp after them makes every zero -0 in
+/// both forms, so the terminator point has the same bits. Only made on x86-64 (a hit made
+/// elsewhere carries none).
 #[derive(Debug, Clone, Copy)]
 pub struct Sse41(());
 
