@@ -60,20 +60,50 @@ PY
 { RAYS_DIR=$W/rays python3 "$W/sbs.py" "$L" --meshes "" --objs "$W/ico6.obj,$W/bunny.obj" \
   --rounds 3 --core 1 || true; } 2>&1 | tail -5
 E=${EMBREE_NATIVE:-$HOME/.cache/embree-bench/embree_native}
-# The harness's packet mode declares rtcIntersect16's valid mask without the 64-byte
-# alignment Embree requires, and often crashes in rtcReleaseScene after printing its
-# figures, which a pipe then never receives: a copy with the alignment added and stdout
-# flushed before the release, built as the harness builds its own. It still crashes in
-# some runs (then the row says so).
-sed -e 's/int valid\[16\];/int valid[16] __attribute__((aligned(64)));/' \
-  -e 's/^  rtcReleaseScene(scene);$/  fflush(stdout);\n  rtcReleaseScene(scene);/' \
-  "$SHARED/bench/native/embree_native.c" > "$W/embree16.c"
-grep -q 'valid\[16\] __attribute__((aligned(64)))' "$W/embree16.c"
-grep -q 'fflush(stdout);' "$W/embree16.c"
+# Embree's packets, from copies of the harness's native program built as it builds its own:
+# - embree16: rtcIntersect16 on 4x4 tiles, the harness's packet mode, with three changes.
+#   The valid mask gets the 64-byte alignment Embree requires. stdout is flushed before
+#   rtcReleaseScene, which often crashed after the figures were printed (a pipe then never
+#   got them). And it runs where Embree has no native 16-wide packets (a CPU without
+#   AVX-512), which the harness refuses: Embree then traces a 16-ray packet as smaller
+#   ones, and the section's last line says so (NATIVE_RAY16_SUPPORTED, on stderr).
+# - embree8: rtcIntersect8 on 4x2 tiles, Embree's native packet on AVX2.
+# Some runs still crash: a round is then retried, up to three times, and the row counts it.
+python3 - "$SHARED/bench/native/embree_native.c" "$W" <<'PY'
+import sys
+src, w = open(sys.argv[1]).read(), sys.argv[2]
+def patch(s, pairs):
+    for old, new in pairs:
+        assert s.count(old) == 1, old
+        s = s.replace(old, new)
+    return s
+p16 = patch(src, [
+    ('int valid[16];', 'int valid[16] __attribute__((aligned(64)));'),
+    ('  rtcReleaseScene(scene);\n  rtcReleaseDevice',
+     '  fflush(stdout);\n  rtcReleaseScene(scene);\n  rtcReleaseDevice'),
+    ('if (pw > 0 && !ray16) { fprintf(stderr, "ray packets (16) not supported by this Embree build\\n"); return 3; }',
+     'fprintf(stderr, "native_ray16 %ld\\n", ray16);'),
+])
+p8 = patch(p16, [
+    ('struct RTCRayHit16 rh', 'struct RTCRayHit8 rh'),
+    ('int valid[16] __attribute__((aligned(64)));', 'int valid[8] __attribute__((aligned(32)));'),
+    ('for (int j = 0; j < 16; j++) valid[j] = -1;', 'for (int j = 0; j < 8; j++) valid[j] = -1;'),
+    ('tiles = tiles_x * (H / 4);', 'tiles = tiles_x * (H / 2);'),
+    ('for (int j = 0; j < 16; j++) {\n            long i = (ty * 4 + j / 4)',
+     'for (int j = 0; j < 8; j++) {\n            long i = (ty * 2 + j / 4)'),
+    ('rtcIntersect16(valid, scene, &rh, &args);', 'rtcIntersect8(valid, scene, &rh, &args);'),
+    ('for (int j = 0; j < 16; j++) prim[(ty * 4 + j / 4)', 'for (int j = 0; j < 8; j++) prim[(ty * 2 + j / 4)'),
+    ('"rtcIntersect16 (4x4 tiles, coherent flag)"', '"rtcIntersect8 (4x2 tiles, coherent flag)"'),
+])
+open(f'{w}/embree16.c', 'w').write(p16)
+open(f'{w}/embree8.c', 'w').write(p8)
+PY
 LIBDIR=$(python3 -c "import embreex, os; print(os.path.realpath(os.path.join(os.path.dirname(embreex.__file__), '..', 'embreex.libs')))")
 LIB=$(basename "$(ls "$LIBDIR"/libembree4*.so* | head -1)")
-gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree16.c" -o "$W/embree16" \
-  -L"$LIBDIR" -l:"$LIB" -Wl,-rpath,"$LIBDIR"
+for k in 16 8; do
+  gcc -O2 -fopenmp -I"$SHARED/bench/native/include" "$W/embree$k.c" -o "$W/embree$k" \
+    -L"$LIBDIR" -l:"$LIB" -Wl,-rpath,"$LIBDIR"
+done
 
 if [ -n "${INSTRUCTIONS:-}" ]; then
   echo "## Instructions a ray, single rays (callgrind; both on their AVX2 kernels, valgrind hides AVX-512)"
@@ -99,19 +129,29 @@ print(f'$m $k: Embree {e:.0f}, lagrt start {s:.0f}, end {l:.0f} instructions a r
   rm -f "$W/twice.bin"
 fi
 
-echo "## Packets of 4x4 tiles: Embree's rtcIntersect16 against lagrt (Mrays/s, hits)"
-for m in ico6 bunny; do for i in 1 2 3; do
-  echo "$m embree16 $({ pin "$W/embree16" "$W/$m.obj" "$W/rays/${m}_coherent.bin" 1 3 1 1024 2>/dev/null || true; } | python3 -c "
+echo "## Packets: Embree's rtcIntersect16 (4x4 tiles) and rtcIntersect8 (4x2) against lagrt's 4x4 (Mrays/s, hits)"
+# One round of Embree's packets of width $1 on mesh $2: its rate and hits, retried up to
+# three times where it crashes.
+embree_packets() {
+  local try out
+  for try in 1 2 3; do
+    if out=$(pin "$W/embree$1" "$W/$2.obj" "$W/rays/${2}_coherent.bin" 1 3 1 1024 2>"$W/e$1.err"); then
+      echo "$out" | python3 -c "
 import json, sys
-try:
-    d = json.loads(sys.stdin.read())
-    print(d['mrays_per_s']['median'], round(d['hit_fraction'] * d['rays']))
-except ValueError:
-    print('crashed before printing')")"
+d = json.load(sys.stdin)
+print(d['mrays_per_s']['median'], round(d['hit_fraction'] * d['rays']), 'after $((try - 1)) crashes')"
+      return
+    fi
+  done
+  echo "crashed 3 times"
+}
+for m in ico6 bunny; do for i in 1 2 3; do
+  for k in 16 8; do echo "$m embree$k $(embree_packets $k $m)"; done
   for bin in "$S" "$L"; do
     echo "$m $(label "$bin") $(pin "$bin" bench "$W/$m.obj" --rays packet --threads 1 --stats json 2>/dev/null | j mrays_per_s hits)"
   done
 done; done
+echo "Embree's $(grep -h native_ray16 "$W/e16.err" | head -1) (0: rtcIntersect16 split into smaller packets on this CPU)"
 
 echo "## BVH build on one thread: Embree's build + commit against lagrt's (ms, min / median of 7 rounds)"
 for m in ico6 bunny; do
@@ -177,8 +217,8 @@ paired "$W/ls.txt"
 
 echo "## Whole frame, start (a) against end (b) binary, 512x512 (render_ms)"
 for mesh in "$W/ico6.obj" "$B"; do for m in flat phong; do for i in $(seq 5); do
-  for bin in "$S" "$L"; do
-    side=a; [ "$bin" = "$S" ] || side=b
+  for side in a b; do
+    bin=$S; [ $side = a ] || bin=$L
     echo "$(basename "$mesh")-$m $side $(pin "$bin" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/r.png" --stats json 2>/dev/null | j render_ms)"
   done
 done; done; done > "$W/frame.txt"
