@@ -150,7 +150,12 @@ impl Session {
                 (smoothing::Field::LagrangeSurface(f), AccelKind::BruteForce) => {
                     Box::new(PatchBvh::brute_force(&f.patches))
                 }
-                (_, AccelKind::Bvh) => Box::new(Bvh::build(&corners)),
+                (_, AccelKind::Bvh) => {
+                    Bvh::check_size(corners.len()).map_err(|e| {
+                        Error::new(format!("{e}; --accel brute-force traces any number"))
+                    })?;
+                    Box::new(Bvh::build(&corners))
+                }
                 (_, AccelKind::BruteForce) => Box::new(BruteForce::new(&corners)),
             };
             drop(corners);

@@ -31,6 +31,10 @@ use crate::geometry::gamma;
 
 /// Triangles per leaf packet.
 pub(super) const PACKET: usize = 4;
+/// Most triangles a leaf holds: two packets, which the AVX2 kernel tests in one
+/// eight-lane operation, so a single ray's leaf visit is one test with no loop (the
+/// builder makes no larger leaf; [`leaf_ref`] checks it).
+pub(super) const MAX_LEAF: usize = 2 * PACKET;
 /// Traversal stack entries: at most `WIDTH - 1` per level, and no path is deeper than
 /// `SAH_DEPTH + 28` levels.
 pub(super) const STACK: usize = (WIDTH - 1) * (SAH_DEPTH + 28) + WIDTH;
@@ -82,22 +86,41 @@ pub(super) fn slab<L: Lanes>(
     (enter, L::bitmask(enter.cmple(leave)))
 }
 
-/// A child reference: an interior node's index, or (top bit set) a leaf's first packet
-/// (bits 4..31) and triangle count (bits 0..4). Count zero is an empty slot.
+/// A child reference. An interior node: its byte offset in [`Bvh::nodes`]. A leaf (top
+/// bit set): its first packet's byte offset in [`Bvh::tris`] (bits 4..31; a packet is a
+/// multiple of 16 bytes) and its triangle count (bits 0..4); count zero is an empty slot.
+/// Byte offsets, so a visit adds the reference to the array's address: no multiply on the
+/// chain of dependent loads from one node to the next, nor in the prefetch of the next.
 pub(super) type ChildRef = u32;
 pub(super) const LEAF_BIT: u32 = 1 << 31;
 pub(super) const EMPTY: ChildRef = LEAF_BIT;
+/// The bits of a leaf ref that hold its first packet's byte offset.
+const LEAF_OFFSET: u32 = !LEAF_BIT & !15;
+const _: () = assert!(std::mem::size_of::<Tri4>().is_multiple_of(16));
 
+/// Most triangles a BVH is built over: as many leaves, packets and nodes as that can take
+/// have byte offsets below [`LEAF_BIT`] (a leaf may hold one triangle, and a node two
+/// children; nodes are the larger, 224 bytes).
+pub const MAX_TRIANGLES: usize = LEAF_BIT as usize / std::mem::size_of::<Node>();
+
+/// The reference of node `index`.
+#[inline]
+pub(super) fn node_ref(index: usize) -> ChildRef {
+    debug_assert!(index < MAX_TRIANGLES);
+    (index * std::mem::size_of::<Node>()) as ChildRef
+}
+
+/// The reference of a leaf of `count` triangles from packet `first` on.
 #[inline]
 pub(super) fn leaf_ref(first: usize, count: usize) -> ChildRef {
-    debug_assert!(count <= 15 && first < (1 << 27));
-    LEAF_BIT | ((first as u32) << 4) | count as u32
+    debug_assert!(count <= MAX_LEAF && first < MAX_TRIANGLES);
+    LEAF_BIT | (first * std::mem::size_of::<Tri4>()) as u32 | count as u32
 }
 
 /// A leaf ref's packet indices and triangle count.
 #[inline(always)]
 pub(super) fn leaf_packets(leaf: ChildRef) -> (std::ops::Range<usize>, usize) {
-    let start = ((leaf & !LEAF_BIT) >> 4) as usize;
+    let start = (leaf & LEAF_OFFSET) as usize / std::mem::size_of::<Tri4>();
     let count = (leaf & 15) as usize;
     (start..start + count.div_ceil(PACKET), count)
 }
@@ -530,6 +553,42 @@ impl Bvh {
         self.nodes.len()
     }
 
+    /// The node `c` names.
+    ///
+    /// # Safety
+    /// `c` is a node ref of this BVH (one `flatten` made).
+    #[inline(always)]
+    pub(super) unsafe fn node(&self, c: ChildRef) -> &Node {
+        debug_assert!(c & LEAF_BIT == 0 && (c as usize) < self.nodes.len() * size_of::<Node>());
+        unsafe { &*self.nodes.as_ptr().byte_add(c as usize) }
+    }
+
+    /// The packets of leaf `c` and its triangle count.
+    ///
+    /// # Safety
+    /// `c` is a leaf ref of this BVH (one `flatten` made).
+    #[inline(always)]
+    pub(super) unsafe fn leaf(&self, c: ChildRef) -> (&[Tri4], usize) {
+        let count = (c & 15) as usize;
+        debug_assert!(leaf_packets(c).0.end <= self.tris.len());
+        // SAFETY: the leaf's packets lie in `tris` (the caller's promise).
+        let packets = unsafe {
+            let first = self.tris.as_ptr().byte_add((c & LEAF_OFFSET) as usize);
+            std::slice::from_raw_parts(first, count.div_ceil(PACKET))
+        };
+        (packets, count)
+    }
+
+    /// The triangle indices of leaf `c`'s packets (a division: read once a hit is found).
+    ///
+    /// # Safety
+    /// `c` is a leaf ref of this BVH (one `flatten` made).
+    #[inline(always)]
+    pub(super) unsafe fn leaf_ids(&self, c: ChildRef) -> &[[u32; PACKET]] {
+        // SAFETY: the leaf's packets lie in `ids` as in `tris` (the caller's promise).
+        unsafe { self.ids.get_unchecked(leaf_packets(c).0) }
+    }
+
     /// Ask the CPU to bring subtree `c` (a node, or a leaf's first packet) into its caches:
     /// a hint only, which changes no result.
     #[inline(always)]
@@ -538,10 +597,12 @@ impl Bvh {
         {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
             let p = if c & LEAF_BIT != 0 {
-                let (packets, _) = leaf_packets(c);
-                self.tris.as_ptr().wrapping_add(packets.start).cast::<i8>()
+                self.tris
+                    .as_ptr()
+                    .cast::<i8>()
+                    .wrapping_add((c & LEAF_OFFSET) as usize)
             } else {
-                self.nodes.as_ptr().wrapping_add(c as usize).cast::<i8>()
+                self.nodes.as_ptr().cast::<i8>().wrapping_add(c as usize)
             };
             // Four cache lines: a node's 224 bytes, a leaf's first packet and a half.
             // SAFETY: a prefetch never faults, whatever the address.
@@ -618,41 +679,26 @@ impl Bvh {
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
-                let (packets, count) = leaf_packets(cur);
+                // SAFETY: `flatten` made every leaf ref this traversal meets.
+                let (tris, count) = unsafe { self.leaf(cur) };
                 tri_tests += count as u64;
-                // SAFETY: `flatten` made every leaf ref of packets it had pushed.
-                let (tris, ids) = unsafe {
-                    (
-                        self.tris.get_unchecked(packets.clone()),
-                        self.ids.get_unchecked(packets),
-                    )
-                };
                 let pre = &*pre.get_or_insert_with(|| RayLanes::splat(&RayPre::new(ray)));
-                let mut j = 0;
-                while j < tris.len() {
-                    // SAFETY: `j` is below the leaf's packet count.
-                    let left = unsafe { tris.get_unchecked(j..) };
-                    let (took, found) = triangle::intersect_leaf::<H>(pre, left, t_max);
-                    if let Some((lane, t, b)) = found {
-                        // SAFETY: the lane is one of the `took` packets' from `j`.
-                        let tri = unsafe { ids.get_unchecked(j + lane / PACKET)[lane % PACKET] };
-                        if replaces(t, tri, t_max, best_tri) {
-                            t_max = t;
-                            best_tri = tri;
-                            best_b = b;
-                            if ANY {
-                                break;
-                            }
+                if let Some((lane, t, b)) = triangle::intersect_leaf::<H>(pre, tris, t_max) {
+                    // SAFETY: as above; the lane is one of the leaf's packets'.
+                    let tri =
+                        unsafe { self.leaf_ids(cur).get_unchecked(lane / PACKET)[lane % PACKET] };
+                    if replaces(t, tri, t_max, best_tri) {
+                        t_max = t;
+                        best_tri = tri;
+                        best_b = b;
+                        if ANY {
+                            break;
                         }
                     }
-                    j += took;
-                }
-                if ANY && best_tri != u32::MAX {
-                    break;
                 }
             } else {
-                // SAFETY: `flatten` made every node ref of a node it had pushed.
-                let n = unsafe { self.nodes.get_unchecked(cur as usize) };
+                // SAFETY: `flatten` made every node ref this traversal meets.
+                let n = unsafe { self.node(cur) };
                 box_tests += WIDTH as u64;
                 let sp = stack.sp;
                 if let Some(next) = slabs.visit(n, t_max, &mut stack) {

@@ -12,12 +12,14 @@
 use glam::{Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
-use super::bvh::{leaf_ref, Bvh, ChildRef, Node, EMPTY, LEAF_BIT, PACKET, WIDTH};
+use super::bvh::{
+    leaf_ref, node_ref, Bvh, ChildRef, Node, EMPTY, LEAF_BIT, MAX_LEAF, MAX_TRIANGLES, PACKET,
+    WIDTH,
+};
 use super::bvh_pages::PageVec;
 use super::triangle::{self, Tri4};
+use crate::error::{Error, Result};
 
-/// Most triangles a leaf may hold (at most 15: the count is packed in four bits).
-const MAX_LEAF: usize = 8;
 /// Subsets this small always become a leaf (one packet).
 const MIN_LEAF: usize = 4;
 /// Most SAH bins per axis; small subsets use fewer ([`bins_for`]).
@@ -228,9 +230,26 @@ fn split(refs: &mut [PrimRef], s: &Subset, parallel: bool) -> (Subset, Subset) {
 }
 
 impl Bvh {
+    /// Whether a BVH can be built over `triangles` triangles: an error naming the limit
+    /// where not.
+    pub fn check_size(triangles: usize) -> Result<()> {
+        if triangles > MAX_TRIANGLES {
+            return Err(Error::new(format!(
+                "{triangles} triangles: more than a BVH holds ({MAX_TRIANGLES} at most: its \
+                 child references are 31-bit byte offsets)"
+            )));
+        }
+        Ok(())
+    }
+
     /// Build over `tris` (corner positions); hit indices refer to positions in `tris`.
     /// Uses the current rayon pool for large subtrees.
+    ///
+    /// # Panics
+    /// Over more than [`MAX_TRIANGLES`] triangles, which callers refuse first
+    /// ([`Bvh::check_size`]).
     pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
+        assert!(tris.len() <= MAX_TRIANGLES, "{} triangles", tris.len());
         // Degenerate triangles can never be hit: leave them out.
         let mut refs = PageVec::new();
         refs.reserve(tris.len());
@@ -315,16 +334,18 @@ impl Bvh {
             }
         }
         self.nodes[index].child = node.child;
-        index as ChildRef
+        node_ref(index)
     }
 
     /// Append the nodes and packets of `sub`, whose root is `root`; returns the root's ref
     /// here.
     fn append(&mut self, sub: Bvh, root: ChildRef) -> ChildRef {
-        let (nodes, packets) = (self.nodes.len() as u32, self.tris.len() as u32);
+        // The byte offsets of `sub`'s first node and packet here.
+        let nodes = node_ref(self.nodes.len());
+        let packets = leaf_ref(self.tris.len(), 0) & !LEAF_BIT;
         let moved = |c: ChildRef| match c {
             EMPTY => EMPTY,
-            c if c & LEAF_BIT != 0 => c + (packets << 4),
+            c if c & LEAF_BIT != 0 => c + packets,
             c => c + nodes,
         };
         self.nodes.reserve(sub.nodes.len());
@@ -398,7 +419,8 @@ impl Bvh {
                 }
             }
         }
-        cost / node_area(&self.nodes[self.root as usize]).max(f64::MIN_POSITIVE)
+        // SAFETY: the root is a node (a leaf root returned above).
+        cost / node_area(unsafe { self.node(self.root) }).max(f64::MIN_POSITIVE)
     }
 }
 

@@ -21,8 +21,7 @@ use std::mem::MaybeUninit;
 use glam::{Mat4, Vec3, Vec3A, Vec4};
 
 use super::bvh::{
-    leaf_packets, simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN,
-    WIDTH,
+    simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN, WIDTH,
 };
 use super::lanes::{splat3, Lanes, Quads};
 #[cfg(target_arch = "x86_64")]
@@ -279,15 +278,9 @@ impl Bvh {
         let (mut cur, mut active) = (self.root, all);
         loop {
             if cur & LEAF_BIT != 0 {
-                let (packets, count) = leaf_packets(cur);
+                // SAFETY: `flatten` made every leaf ref this traversal meets.
+                let ((tris, count), ids) = unsafe { (self.leaf(cur), self.leaf_ids(cur)) };
                 tri_tests += (count as u32 * active.count_ones()) as u64;
-                // SAFETY: `flatten` made every leaf ref of packets it had pushed.
-                let (tris, ids) = unsafe {
-                    (
-                        self.tris.get_unchecked(packets.clone()),
-                        self.ids.get_unchecked(packets),
-                    )
-                };
                 // The rays tested one at a time: all where their permutations differ, and
                 // those of a group with too few rays in this leaf to fill the lanes.
                 let mut alone = active;
@@ -350,23 +343,15 @@ impl Bvh {
                     }
                     // SAFETY: written just above or at an earlier leaf (`made`).
                     let pre = unsafe { pre[ray].assume_init_ref() };
-                    let mut i = 0;
-                    while i < tris.len() {
-                        // SAFETY: `i` is below the leaf's packet count.
-                        let left = unsafe { tris.get_unchecked(i..) };
-                        let (took, found) =
-                            triangle::intersect_leaf::<N>(pre, left, closest.t[ray]);
-                        if let Some((lane, t, b)) = found {
-                            // SAFETY: the lane is one of the `took` packets' from `i`.
-                            let tri =
-                                unsafe { ids.get_unchecked(i + lane / PACKET)[lane % PACKET] };
-                            if closest.offer(ray, t, tri, b, hits) && ANY {
-                                closest.retire(ray);
-                                live &= !(1 << ray);
-                                break;
-                            }
+                    if let Some((lane, t, b)) =
+                        triangle::intersect_leaf::<N>(pre, tris, closest.t[ray])
+                    {
+                        // SAFETY: the lane is one of the leaf's packets'.
+                        let tri = unsafe { ids.get_unchecked(lane / PACKET)[lane % PACKET] };
+                        if closest.offer(ray, t, tri, b, hits) && ANY {
+                            closest.retire(ray);
+                            live &= !(1 << ray);
                         }
-                        i += took;
                     }
                 }
                 if ANY && live == 0 {
@@ -374,8 +359,8 @@ impl Bvh {
                 }
                 packet_t = closest.farthest();
             } else {
-                // SAFETY: `flatten` made every node ref of a node it had pushed.
-                let node = unsafe { self.nodes.get_unchecked(cur as usize) };
+                // SAFETY: `flatten` made every node ref this traversal meets.
+                let node = unsafe { self.node(cur) };
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;
                 let mut t_near = [0.0; WIDTH];

@@ -34,7 +34,7 @@ const SAH_DEPTH: usize = 40;
 const _: () = assert!(SAH_DEPTH + 32 <= super::bvh_build::SAH_DEPTH + 28);
 /// Patches an any-hit query puts off at most (see [`PatchBvh::traverse`]).
 const DEFERRED: usize = 8;
-/// The most patches a child reference can name ([`bvh::leaf_ref`] keeps 27 bits).
+/// The most patches a child reference can name ([`patch_ref`] keeps 27 bits).
 const MAX_PATCHES: usize = 1 << 27;
 
 /// The test a traversal runs on each patch it reaches: the ray's frame, the patch's index
@@ -70,16 +70,19 @@ impl Default for PatchBvh {
     }
 }
 
-/// The child reference of patch `id`.
+/// The child reference of patch `id`: [`LEAF_BIT`], the id in bits 4..31 and a count of
+/// one (an interior node's reference is its index in [`PatchBvh::nodes`], unlike the
+/// triangle BVH's byte offsets: a patch visit is far from the cost of the node's address).
 #[inline]
 fn patch_ref(id: u32) -> u32 {
-    bvh::leaf_ref(id as usize, 1)
+    debug_assert!((id as usize) < MAX_PATCHES);
+    LEAF_BIT | id << 4 | 1
 }
 
 /// The patch a child reference names.
 #[inline(always)]
 fn patch_id(r: u32) -> u32 {
-    bvh::leaf_packets(r).0.start as u32
+    (r & !LEAF_BIT) >> 4
 }
 
 /// A node of the binary build: two children, or one patch.

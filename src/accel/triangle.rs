@@ -368,24 +368,34 @@ impl<L: Lanes> RayLanes<L> {
     }
 }
 
-/// The packets of a leaf from its first to test next (`p`, at least one) against one ray
-/// (`r`, [`RayLanes::splat`]): two at once where the kernel has eight lanes (`H`: the AVX2
-/// and AVX-512 kernels; the builder's leaves hold at most two packets, so sixteen lanes
-/// would hold copies), else one. Returns how many packets it tested and
-/// [`intersect_packets`]' answer for them. Only where `H`'s instructions run.
+/// A leaf's packets (`p`, one or two: [`super::bvh::MAX_LEAF`]) against one ray (`r`,
+/// [`RayLanes::splat`]): two in one test where the kernel has eight lanes (`H`: the AVX2
+/// and AVX-512 kernels; sixteen lanes would hold copies), else one after the other, the
+/// second with the range cut to the first's hit. Returns the lane of the leaf's nearest hit
+/// (packet `lane / 4`), the lowest on a tie, which is the lowest triangle index (a leaf's
+/// packets hold its triangles in index order), with its `t` and barycentrics. Only where
+/// `H`'s instructions run.
 #[inline(always)]
 pub(super) fn intersect_leaf<H: Quads>(
     r: &RayLanes<Vec4>,
     p: &[Tri4],
     t_max: f32,
-) -> (usize, Option<(usize, f32, Vec3)>) {
-    if H::LANES >= 8 && p.len() >= 2 {
-        (
-            2,
-            intersect_packets(&RayLanes::<H>::widen(r), &p[..2], t_max),
-        )
-    } else {
-        (1, intersect_packets(r, &p[..1], t_max))
+) -> Option<(usize, f32, Vec3)> {
+    debug_assert!(p.len() <= super::bvh::MAX_LEAF / 4);
+    if H::LANES >= 8 && p.len() == 2 {
+        return intersect_packets(&RayLanes::<H>::widen(r), p, t_max);
+    }
+    let first = intersect_packets(r, p.get(..1)?, t_max);
+    let Some(second) = p.get(1..2) else {
+        return first;
+    };
+    let cut = first.map_or(t_max, |(_, t, _)| t);
+    match intersect_packets(r, second, cut) {
+        // A tie keeps the first packet's hit, of the lower index.
+        Some((lane, t, b)) if first.is_none_or(|(_, t_first, _)| t < t_first) => {
+            Some((4 + lane, t, b))
+        }
+        _ => first,
     }
 }
 
@@ -497,7 +507,8 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
         x[0] * y[1] - y[0] * x[1],
     ];
     let zero = L::bitmask(e[0].cmpeq(zero4) | e[1].cmpeq(zero4) | e[2].cmpeq(zero4));
-    if zero == 0 && surely_both_signs(&e) == all {
+    let mut miss = surely_both_signs(&e);
+    if zero == 0 && miss == all {
         // Every lane has edges of both signs and no zero to reconsider: the common miss.
         return None;
     }
@@ -517,8 +528,8 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
         }
         let [e0, e1, e2] = ea;
         e = [L::from_array(e0), L::from_array(e1), L::from_array(e2)];
+        miss = surely_both_signs(&e);
     }
-    let mut miss = signs(&e);
     let det = e[0] + e[1] + e[2];
     miss |= L::bitmask(det.cmpeq(zero4));
     let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
@@ -557,21 +568,14 @@ fn watertight<L: Lanes>(o: &[L; 3], s: &[L; 3], p: &[[L; 3]; 3], t_max: L) -> Op
     })
 }
 
-/// The lanes where edge functions `e` have both signs (a miss).
-#[inline(always)]
-fn signs<L: Lanes>(e: &[L; 3]) -> u32 {
-    let zero = L::splat(0.0);
-    let neg = e[0].cmplt(zero) | e[1].cmplt(zero) | e[2].cmplt(zero);
-    let pos = e[0].cmpgt(zero) | e[1].cmpgt(zero) | e[2].cmpgt(zero);
-    L::bitmask(neg & pos)
-}
-
-/// [`signs`] by the least and the greatest edge function, in fewer operations, for the
-/// early miss. It equals `signs` where no lane is NaN. Where one is, `min` and `max`
-/// return their second operand, so the NaN drops out or comes through: either can clear a
-/// lane that `signs` sets, but neither sets one it clears, since a least or greatest that
-/// is not NaN is one of the `e` and NaN compares false. So the early miss is taken only
-/// where `signs` would take it.
+/// The lanes where edge functions `e` surely have both signs (a miss), by the least and
+/// the greatest of them. Where no lane is NaN, these are the lanes with an edge function
+/// below zero and one above. Where one is, `min` and `max` return their second operand, so
+/// the NaN drops out or comes through: either can clear the lane, but neither sets it,
+/// since a least or greatest that is not NaN is one of the `e` and NaN compares false. A
+/// lane with a NaN edge function misses anyway: its determinant (their sum) is NaN, and so
+/// is its `t`, which the range test refuses. So the early miss is taken only where the
+/// lanes miss, and the miss mask of the whole test is that of pbrt's sign test.
 #[inline(always)]
 fn surely_both_signs<L: Lanes>(e: &[L; 3]) -> u32 {
     let zero = L::splat(0.0);
@@ -773,9 +777,9 @@ mod tests {
     }
 
     /// A leaf's packets tested as a single ray's traversal tests them ([`intersect_leaf`],
-    /// one or two at a time, on every kernel's lanes this CPU runs), with the traversal's
-    /// tie rule, answer exactly as the one-triangle test of each triangle: the nearest and
-    /// on a tie the lowest. Leaves of one to eight triangles (partial last packets), rays
+    /// on every kernel's lanes this CPU runs: both packets in one test or one after the
+    /// other) answer exactly as the one-triangle test of each triangle: the nearest and on
+    /// a tie the lowest. Leaves of one to eight triangles (partial last packets), rays
     /// through the fan's shared vertex and edges (exact zeros), finite ranges, a range
     /// ending exactly at the nearest hit, and ties across the two packets (a triangle
     /// repeated in both).
@@ -842,20 +846,10 @@ mod tests {
                 };
                 let at = nearest(f32::INFINITY).map_or(1.0, |h| h.1);
                 for t_max in [f32::INFINITY, 1.0, 0.5, at] {
-                    // The traversal's loop over the leaf (`Bvh::traverse_body`).
-                    let (mut t, mut got) = (t_max, None::<(u32, f32, Vec3)>);
-                    let mut j = 0;
-                    while j < leaf.len() {
-                        let (took, found) = intersect_leaf::<H>(&lanes, &leaf[j..], t);
-                        if let Some((lane, ht, b)) = found {
-                            let tri = (4 * j + lane).min(n - 1) as u32;
-                            let best = got.map_or(u32::MAX, |g| g.0);
-                            if crate::accel::bvh::replaces(ht, tri, t, best) {
-                                (t, got) = (ht, Some((tri, ht, b)));
-                            }
-                        }
-                        j += took;
-                    }
+                    // The traversal's leaf test (`Bvh::traverse_body`); spare lanes repeat
+                    // the last triangle.
+                    let got = intersect_leaf::<H>(&lanes, &leaf, t_max)
+                        .map(|(lane, t, b)| (lane.min(n - 1) as u32, t, b));
                     let want = nearest(t_max);
                     assert_eq!(bits(got), bits(want), "{ray:?} {tris:?} t_max {t_max}");
                     counts[0] += want.is_some() as usize;
