@@ -976,6 +976,34 @@ mod tests {
         }
     }
 
+    /// Child references name what they were made of: a leaf's first packet and count, a
+    /// node's index, as byte offsets below the leaf bit up to [`MAX_TRIANGLES`] (the most
+    /// nodes and packets a build makes of that many). One triangle more is refused before a
+    /// build, by an error naming both counts.
+    #[test]
+    fn child_references_round_trip_up_to_the_limit() {
+        for first in [0, 1, 7, 12345, MAX_TRIANGLES - 1] {
+            for count in 1..=MAX_LEAF {
+                let leaf = leaf_ref(first, count);
+                assert_ne!(leaf, EMPTY);
+                assert_eq!(
+                    leaf_packets(leaf),
+                    (first..first + count.div_ceil(PACKET), count)
+                );
+            }
+            let node = node_ref(first);
+            assert_eq!(node & LEAF_BIT, 0);
+            assert_eq!(node as usize, first * std::mem::size_of::<Node>());
+        }
+        assert!(Bvh::check_size(MAX_TRIANGLES).is_ok());
+        let e = Bvh::check_size(MAX_TRIANGLES + 1).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{} triangles", MAX_TRIANGLES + 1)),
+            "{e}"
+        );
+        assert!(e.contains(&format!("{MAX_TRIANGLES} at most")), "{e}");
+    }
+
     /// Every kernel this CPU runs gives the same hits, bit for bit, closest and any hit.
     #[test]
     fn every_kernel_answers_the_same() {

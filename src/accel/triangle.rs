@@ -103,13 +103,13 @@ impl RayPre {
     pub fn new(ray: &Ray) -> RayPre {
         let k = Permutation::of(ray.d);
         let [kx, ky, kz] = k.0;
-        let (d, o) = (ray.d.to_array(), ray.o.to_array());
+        let (d, o) = (&ray.d.to_array(), &ray.o.to_array());
         // pbrt's three divisions as one vector division (each lane rounds as the scalar
         // division would).
-        let s = Vec3A::new(-d[kx], -d[ky], 1.0) / Vec3A::splat(d[kz]);
+        let s = Vec3A::new(-axis(d, kx), -axis(d, ky), 1.0) / Vec3A::splat(*axis(d, kz));
         RayPre {
             k,
-            o: [o[kx], o[ky], o[kz]].map(Vec3A::splat),
+            o: [*axis(o, kx), *axis(o, ky), *axis(o, kz)].map(Vec3A::splat),
             s: [s.x, s.y, s.z].map(Vec3A::splat),
         }
     }
