@@ -659,6 +659,217 @@ mod tests {
         assert!(!Frame::of(&apart).unwrap().shares_origin);
     }
 
+    /// A hit as bits: its triangle, `t` and barycentrics by `to_bits`, so that hits whose
+    /// floats differ only in a zero's sign (which `Hit`'s `==` does not tell apart) differ.
+    fn hit_bits(h: &Option<Hit>) -> Option<(u32, u32, [u32; 3])> {
+        h.map(|h| (h.tri, h.t.to_bits(), h.b.to_array().map(f32::to_bits)))
+    }
+
+    /// Packets of rays whose origins differ only in the sign of a zero find each ray's own
+    /// single-ray hit, bit for bit, on every kernel: the guard of `Frame::of`'s origin sign
+    /// check (`one_origin_means_the_same_bits` above checks only the flag), since a packet
+    /// taken as sharing an origin sets up every ray's triangle test from one ray's origin.
+    ///
+    /// The triangles are a fan around an edge in the plane x = -0 (both corners' x is
+    /// `-0.0`), and the rays start at x = 0 or -0 and run along it, their x component so
+    /// small against z that the shear `-d.x / d.z` underflows to -0: the sheared x of the
+    /// edge's corners is then `-0 - o.x` plus -0, which is -0 from x = 0 and +0 from x =
+    /// -0, and the edge function over them is an exact zero of either sign (recomputed in
+    /// f64 with the same sign), so the barycentric of the apex is +0 from one origin and
+    /// -0 from the other. The test checks that the two origins' answers do differ so.
+    #[test]
+    fn origins_apart_by_a_zeros_sign_find_their_own_hits() {
+        let edge = [Vec3::new(-0.0, -1.0, 1.0), Vec3::new(-0.0, 1.0, 1.0)];
+        let tris: Vec<[Vec3; 3]> = [1.0f32, -1.0, 0.5, -0.5, 2.0, -2.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                [
+                    edge[0],
+                    edge[1],
+                    Vec3::new(x, 0.1 * i as f32, 2.0 + i as f32),
+                ]
+            })
+            .collect();
+        let mut bvh = Bvh::build(&tris);
+        let ray = |i: usize, zero: f32| Ray {
+            o: Vec3::new(zero, 0.0, 0.0),
+            // x / z below half the least subnormal; y / z from 0.05 to 0.8.
+            d: Vec3::new([1e-38, 2e-38, 4e-38][i % 3], 5e6 * (i + 1) as f32, 1e8),
+        };
+        let plus: Vec<Ray> = (0..PACKET_RAYS).map(|i| ray(i, 0.0)).collect();
+        let minus: Vec<Ray> = (0..PACKET_RAYS).map(|i| ray(i, -0.0)).collect();
+        let mixed: Vec<Ray> = (0..PACKET_RAYS)
+            .map(|i| ray(i, if i % 2 == 0 { 0.0 } else { -0.0 }))
+            .collect();
+        let mut c = Counters::default();
+        let (mut differ, mut hits) = (0, 0);
+        for kernel in Kernel::ALL {
+            if !kernel.is_supported() {
+                continue;
+            }
+            bvh.set_kernel(kernel).unwrap();
+            for (a, b) in plus.iter().zip(&minus) {
+                let (ha, hb) = (
+                    bvh.intersect(a, f32::INFINITY, &mut c),
+                    bvh.intersect(b, f32::INFINITY, &mut c),
+                );
+                differ += (hit_bits(&ha) != hit_bits(&hb)) as usize;
+                hits += (ha.is_some() && hb.is_some()) as usize;
+            }
+            for rays in [&plus, &minus, &mixed] {
+                assert!(Frame::of(rays).is_some(), "{rays:?}");
+                // The whole packet, a part of it (spare lanes), and a pair of each sign.
+                for rays in [&rays[..], &rays[..5], &rays[6..8]] {
+                    let mut got = vec![None; rays.len()];
+                    bvh.intersect_packet(rays, f32::INFINITY, &mut got, &mut c);
+                    for (ray, got) in rays.iter().zip(&got) {
+                        let single = bvh.intersect(ray, f32::INFINITY, &mut c);
+                        assert_eq!(hit_bits(got), hit_bits(&single), "{kernel:?} {ray:?}");
+                    }
+                    let t_max: Vec<f32> = (0..rays.len())
+                        .map(|i| [f32::INFINITY, 1e-8, 5e-9][i % 3])
+                        .collect();
+                    let mut occluded = vec![false; rays.len()];
+                    bvh.occluded_packet(rays, &t_max, &mut occluded, &mut c);
+                    for ((ray, &t), &got) in rays.iter().zip(&t_max).zip(&occluded) {
+                        assert_eq!(got, bvh.occluded(ray, t, &mut c), "{kernel:?} {ray:?} {t}");
+                    }
+                }
+            }
+        }
+        assert!(hits > 0, "no ray hit the fan");
+        assert!(
+            differ > 0,
+            "no pair of origins apart by a zero's sign hit differently"
+        );
+    }
+
+    /// Directions with an infinite component pass `Frame::of` (their inverse is 0, which
+    /// is finite) and reach the packet's node and leaf tests, where the shear of the
+    /// triangle test can be NaN (`d[kx] / -d[kz]` is inf / inf for (-inf, inf, 1)): packets
+    /// holding such rays, alone or among ordinary rays of the same signs and permutation,
+    /// must not panic and must give every ray its single-ray answer (closest hit, bit for
+    /// bit, and any hit), on every kernel. No such ray can hit: its `1 / d[kz]` is 0.
+    #[test]
+    fn infinite_directions_in_packets_find_what_single_rays_find() {
+        let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
+        let tris = bench::corners(&mesh);
+        let mut bvh = Bvh::build(&tris);
+        let inf = f32::INFINITY;
+        // Each packet's rays share their direction signs, and those of the first three the
+        // axis of the largest component (the packet tests them in lanes): x, with a shear
+        // of zeros; y and z, with NaN shears where a second component is infinite. The
+        // last two's differ (each ray tests alone), and they start inside the sphere. The
+        // ordinary rays hit the sphere.
+        let packets: [(Vec3, bool, Vec<Vec3>); 5] = [
+            (
+                Vec3::new(-3.0, 0.05, 0.1),
+                true,
+                vec![
+                    Vec3::new(inf, 0.1, 0.2),
+                    Vec3::new(1.0, 0.01, 0.02),
+                    Vec3::new(1.0, 0.1, 0.05),
+                    Vec3::new(inf, 1e-3, 1e-3),
+                    Vec3::new(1.0, 0.2, 0.1),
+                ],
+            ),
+            (
+                Vec3::new(0.2, -3.0, 0.1),
+                true,
+                vec![
+                    Vec3::new(-0.05, 1.0, 0.1),
+                    Vec3::new(-inf, inf, 1.0),
+                    Vec3::new(-0.1, 1.0, 0.05),
+                    Vec3::new(-0.1, inf, 0.5),
+                    Vec3::new(-0.02, 1.0, 0.2),
+                ],
+            ),
+            (
+                Vec3::new(0.1, 0.2, -3.0),
+                true,
+                vec![
+                    Vec3::new(inf, -0.1, inf),
+                    Vec3::new(0.05, -0.1, 1.0),
+                    Vec3::new(0.1, -inf, inf),
+                    Vec3::new(inf, -inf, inf),
+                    Vec3::new(0.1, -0.05, 1.0),
+                    Vec3::new(0.2, -0.1, inf),
+                ],
+            ),
+            (
+                Vec3::new(0.1, 0.2, -0.3),
+                false,
+                vec![
+                    Vec3::new(inf, inf, inf),
+                    Vec3::new(1.0, 0.5, 0.5),
+                    Vec3::new(inf, 0.5, 0.5),
+                    Vec3::new(0.5, inf, 0.5),
+                    Vec3::new(0.5, 0.5, inf),
+                ],
+            ),
+            (
+                Vec3::new(0.1, 0.2, -0.3),
+                false,
+                vec![
+                    Vec3::new(-inf, inf, inf),
+                    Vec3::new(-0.5, 1.0, 0.5),
+                    Vec3::new(-inf, 0.5, 0.5),
+                ],
+            ),
+        ];
+        let mut c = Counters::default();
+        let mut hits = 0;
+        for kernel in Kernel::ALL {
+            if !kernel.is_supported() {
+                continue;
+            }
+            bvh.set_kernel(kernel).unwrap();
+            for (o, lanes, dirs) in &packets {
+                // From one origin (a closest-hit packet), and from origins apart (shadow
+                // rays), each sixteen rays long (the directions repeated) and shorter.
+                let one: Vec<Ray> = (0..PACKET_RAYS)
+                    .map(|i| Ray {
+                        o: *o,
+                        d: dirs[i % dirs.len()],
+                    })
+                    .collect();
+                let apart: Vec<Ray> = one
+                    .iter()
+                    .enumerate()
+                    .map(|(i, r)| Ray {
+                        o: r.o + Vec3::splat(0.01 * i as f32),
+                        d: r.d,
+                    })
+                    .collect();
+                let frame = Frame::of(&one);
+                assert!(frame.as_ref().is_some_and(|f| f.shares_origin), "{one:?}");
+                assert_eq!(frame.is_some_and(|f| f.k.is_some()), *lanes, "{one:?}");
+                assert!(Frame::of(&apart).is_some(), "{apart:?}");
+                for n in [PACKET_RAYS, dirs.len(), 2] {
+                    let rays = &one[..n];
+                    let mut got = vec![None; n];
+                    bvh.intersect_packet(rays, inf, &mut got, &mut c);
+                    for (ray, got) in rays.iter().zip(&got) {
+                        let single = bvh.intersect(ray, inf, &mut c);
+                        assert_eq!(hit_bits(got), hit_bits(&single), "{kernel:?} {ray:?}");
+                        hits += single.is_some() as usize;
+                    }
+                    for rays in [&one[..n], &apart[..n]] {
+                        let t_max: Vec<f32> =
+                            (0..n).map(|i| [inf, 3.0, f32::NAN, 0.5][i % 4]).collect();
+                        let mut occluded = vec![false; n];
+                        bvh.occluded_packet(rays, &t_max, &mut occluded, &mut c);
+                        for ((ray, &t), &got) in rays.iter().zip(&t_max).zip(&occluded) {
+                            assert_eq!(got, bvh.occluded(ray, t, &mut c), "{kernel:?} {ray:?} {t}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(hits > 0, "no ordinary ray hit the sphere");
+    }
+
     /// Packets find each ray's single-ray closest hit, the same triangle at the same `t`
     /// with the same barycentrics; on every kernel; packets of two permutations test
     /// their rays one by one, and packets of mixed signs fall back to single rays.
