@@ -1102,6 +1102,149 @@ mod tests {
         }
     }
 
+    /// A tangent-plane distance that overflows to NaN stays out of the terminator point: the
+    /// reviewer's case, where `c0 - p` overflows to -inf and its product with `n0`'s zero
+    /// is NaN. The lanes' clamp `max(u, -0)` returns its second operand, -0, for a NaN `u`,
+    /// so that corner adds no offset, as the scalar `min(d, 0)` (which drops a NaN) adds
+    /// none; the clamp the other way round, `max(-0, u)`, would pass the NaN into the
+    /// point. The point is finite, the same on both sides and in both lane forms (SSE2's
+    /// sums and SSE4.1's `dpps`), and the scalar code's bit for bit: with the other corners
+    /// on `p` it is `p` itself, and with one of them below `p` that corner's offset alone.
+    #[test]
+    fn an_overflowing_tangent_distance_leaves_the_terminator_point_finite() {
+        let p = Vec3::new(3.4e38, 0.0, 0.0);
+        let (n, w) = ([Vec3::Z, Vec3::Z, Vec3::X], Vec3::new(0.2, 0.3, 0.5));
+        let lanes = |v: [Vec3; 3]| v.map(Vec3A::from);
+        for (c1, want) in [(p, p), (p + Vec3::Z, p + 0.3 * Vec3::Z)] {
+            let c = [Vec3::new(-3.4e38, 0.0, 0.0), c1, p];
+            assert!((c[0] - p).dot(n[0]).is_nan());
+            terminator_lanes_have_the_scalar_bits(c, n, w, p);
+            for back in [false, true] {
+                // On the back (the negated normals) no corner is below `p`.
+                let want = if back { p } else { want };
+                for isa in isas() {
+                    let got = terminator_point_a(lanes(c), lanes(n), w.into(), p.into(), back, isa);
+                    let got = Vec3::from(got);
+                    assert!(got.is_finite(), "{c1} {back} {isa:?}: {got}");
+                    assert_eq!(
+                        got.to_array().map(f32::to_bits),
+                        want.to_array().map(f32::to_bits),
+                        "{c1} {back} {isa:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Where SSE2's sum of a tangent distance's products, `(x + y) + z`, is -0 and
+    /// `dpps`'s, `(x + y) + (z + 0)`, is +0 (every product -0: a corner on the hit point,
+    /// whose normal's components are all negative or -0), the terminator point has the same
+    /// bits in both lane forms, on both sides, and the scalar code's: the guard of
+    /// [`Sse41`]'s claim that such zeros never reach the point. The hit point's zeros are
+    /// -0, so an offset of -0 would show (`-0 + -0` is -0, `-0 + +0` is +0). The test
+    /// checks that the two sums do differ in sign for these inputs.
+    #[test]
+    fn dpps_zeros_of_the_other_sign_give_the_same_terminator_point() {
+        let p = Vec3::splat(-0.0);
+        let c = [Vec3::ZERO; 3];
+        let n = [
+            Vec3::new(-0.48, -0.6, -0.64),
+            Vec3::new(-0.6, -0.0, -0.8),
+            Vec3::new(-0.0, -1.0, -0.0),
+        ];
+        let w = Vec3::new(0.2, 0.3, 0.5);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            /// `a . b` as [`terminator_point_a`]'s `dpps` makes it.
+            #[target_feature(enable = "sse4.1")]
+            fn dpps(a: Vec3A, b: Vec3A) -> f32 {
+                use std::arch::x86_64::{_mm_cvtss_f32, _mm_dp_ps};
+                _mm_cvtss_f32(_mm_dp_ps::<0x71>(a.into(), b.into()))
+            }
+            for (c, n) in c.iter().zip(n) {
+                let (v, n) = (Vec3A::from(*c - p), Vec3A::from(n));
+                let xyz = v * n;
+                let sse2 = (xyz.x + xyz.y) + xyz.z;
+                // SAFETY: the CPU has SSE4.1.
+                let dpps = unsafe { dpps(v, n) };
+                assert_eq!((sse2.to_bits(), dpps.to_bits()), ((-0.0f32).to_bits(), 0));
+            }
+        }
+        terminator_lanes_have_the_scalar_bits(c, n, w, p);
+        let lanes = |v: [Vec3; 3]| v.map(Vec3A::from);
+        for back in [false, true] {
+            let got: Vec<[u32; 3]> = isas()
+                .into_iter()
+                .map(|isa| {
+                    let q = terminator_point_a(lanes(c), lanes(n), w.into(), p.into(), back, isa);
+                    Vec3::from(q).to_array().map(f32::to_bits)
+                })
+                .collect();
+            assert!(got.iter().all(|g| *g == [0; 3]), "{back} {got:?}");
+        }
+    }
+
+    /// The hit's lanes path of [`ShadingField::normal_and_shadow_from`] is taken wherever
+    /// the hit's checked vertex count is at most `lanes_len` (on a closed mesh, every hit
+    /// off the last vertex, whose count is `lanes_len` exactly), and the scalar rest
+    /// otherwise. The two give the same bits on a real hit, so the hit here carries corners
+    /// moved off the mesh's, half a unit against their normals (so the hit point is above
+    /// their tangent planes where it is below the real ones', and the other way round on
+    /// the back): the lanes path makes the terminator point from the hit's corners, the
+    /// rest from the mesh's, and the point tells which path ran.
+    #[test]
+    fn the_lanes_path_is_taken_up_to_lanes_len() {
+        let mesh = primitives::uv_sphere(12, 8, Vec3::ONE);
+        let p = prepare_pn(&mesh);
+        let Field::LagrangeQuadratic(f) = &p.field else {
+            panic!("wrong field")
+        };
+        let tm = &p.mesh;
+        let len = tm.positions.len();
+        assert_eq!(f.lanes_len, len);
+        let bits = |v: Vec3A| Vec3::from(v).to_array().map(f32::to_bits);
+        let mut tested = 0;
+        for t in 0..tm.tris.len() as u32 {
+            if tm.tris[t as usize].contains(&(len as u32 - 1)) {
+                continue;
+            }
+            let b = Vec3::new(0.2, 0.3, 0.5);
+            let c = tm.corners(t);
+            let hit_p = c[0] * b.x + c[1] * b.y + c[2] * b.z;
+            let n = f.phong.corner_normals(tm, t).map(Vec3A::from);
+            let moved = [0, 1, 2].map(|k| Vec3A::from(c[k]) - 0.5 * n[k]);
+            for (back, sse41) in [false, true]
+                .into_iter()
+                .flat_map(|b| isas().into_iter().map(move |i| (b, i)))
+            {
+                let lanes_want = terminator_point_a(moved, n, b.into(), hit_p.into(), back, sse41);
+                let hit = SurfacePoint {
+                    tri: t,
+                    b,
+                    p: hit_p,
+                };
+                let rest_want = f.shadow_point(tm, &hit, back);
+                assert_ne!(bits(lanes_want), bits(rest_want.into()), "{t} {back}");
+                // Checked against the vertex count (the lanes), and against one more (the
+                // rest: the count is then above `lanes_len`).
+                for (count, want) in [(len, lanes_want), (len + 1, rest_want.into())] {
+                    let lane_hit = LaneHit {
+                        tri: t,
+                        b: b.into(),
+                        p: hit_p.into(),
+                        corners: moved,
+                        wide: WideCorners::new(tm.tris[t as usize], count),
+                        sse41,
+                    };
+                    let (_, from) = f.normal_and_shadow_from(tm, &lane_hit, true, back);
+                    assert_eq!(bits(from), bits(want), "{t} {back} {count}");
+                }
+                tested += 1;
+            }
+        }
+        assert!(tested > 100, "{tested}");
+    }
+
     #[test]
     fn normalisation_lanes_have_the_scalar_bits() {
         // Random vectors at scales whose squared lengths are normal, near the fallback's
