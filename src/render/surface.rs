@@ -590,6 +590,71 @@ mod tests {
         assert!(total.last_vertex > 100, "{total:?}");
     }
 
+    /// [`barycentrics_a`] (one 16-byte load from `h.tri` and a shuffle, where `Hit`'s
+    /// layout allows) gives `h.b`'s bits in its three lanes: for the hits of rays at every
+    /// triangle of a sphere, the last triangle and those at the last vertex among them,
+    /// and for hits whose barycentrics are zeros of either sign, a NaN with a payload, a
+    /// subnormal and an infinity, whose bits a float conversion or a wrong lane would
+    /// change.
+    #[test]
+    fn barycentrics_lanes_are_the_hits_barycentrics() {
+        let mesh = TriMesh::from_poly(&crate::mesh::primitives::uv_sphere(12, 8, Vec3::ONE));
+        let tris: Vec<_> = (0..mesh.tris.len() as u32)
+            .map(|t| mesh.corners(t))
+            .collect();
+        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let (last_tri, last_vertex) = (mesh.tris.len() as u32 - 1, mesh.positions.len() as u32 - 1);
+        let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+        let mut hits: Vec<Hit> = Vec::new();
+        // A ray at each triangle's centre along its normal, from outside, and one through
+        // a point near a corner.
+        for (t, c) in tris.iter().enumerate() {
+            let n = mesh.face_normal(t as u32);
+            for at in [
+                (c[0] + c[1] + c[2]) / 3.0,
+                c[0] * 0.9 + c[1] * 0.05 + c[2] * 0.05,
+            ] {
+                let ray = Ray {
+                    o: at + n * 2.0,
+                    d: -n,
+                };
+                hits.extend(bvh.intersect(&ray, f32::INFINITY, &mut Counters::default()));
+            }
+        }
+        let (mut at_last_tri, mut at_last_vertex) = (0, 0);
+        for h in &hits {
+            assert_eq!(bits(barycentrics_a(h).into()), bits(h.b), "{h:?}");
+            at_last_tri += usize::from(h.tri == last_tri);
+            at_last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last_vertex));
+        }
+        assert!(hits.len() >= tris.len(), "{} hits", hits.len());
+        assert!(
+            at_last_tri > 0 && at_last_vertex > 0,
+            "{at_last_tri} {at_last_vertex}"
+        );
+        let odd = [
+            Vec3::new(-0.0, 0.0, -0.0),
+            Vec3::new(
+                f32::from_bits(0x7fc1_2345),
+                f32::from_bits(0xffc0_0001),
+                1.0,
+            ),
+            Vec3::new(
+                f32::from_bits(1),
+                f32::INFINITY,
+                -f32::from_bits(0x007f_ffff),
+            ),
+        ];
+        for (i, b) in odd.into_iter().enumerate() {
+            let h = Hit {
+                t: f32::from_bits(0x3f80_0001 + i as u32),
+                tri: [0, last_tri, u32::MAX][i],
+                b,
+            };
+            assert_eq!(bits(barycentrics_a(&h).into()), bits(b), "{h:?}");
+        }
+    }
+
     #[test]
     fn sees_back_is_the_negated_dot_products_decision() {
         // Random normals and directions, and ones whose dot product is exactly zero.
