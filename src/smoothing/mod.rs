@@ -149,28 +149,35 @@ pub struct LaneHit {
     pub sse41: Option<Sse41>,
 }
 
-/// Proof that the CPU has SSE4.1, which every AVX2 CPU has. A hit made by the copy of the
-/// renderer's hit compiled for AVX2 carries one ([`LaneHit::sse41`]), so that the field's
-/// code inlined into that copy takes the instructions SSE2 lacks (a dot product in one
-/// `dpps`, 16-bit integers widened by one `pmovsxwd` from memory), while the baseline copy
-/// of the same code, whose hits carry none, takes SSE2's. The constant `Some` or `None`
-/// of each copy decides the branch at compile time. Each use gives the bits of the SSE2
-/// code it replaces (tests compare them), but for the terminator point's tangent-plane
-/// distances, whose zeros may differ in sign: the clamp after them makes every zero -0 in
-/// both forms, so the terminator point has the same bits. Only made on x86-64 (a hit made
-/// elsewhere carries none).
-#[derive(Debug, Clone, Copy)]
-pub struct Sse41(());
+pub use proof::Sse41;
 
-impl Sse41 {
-    /// The proof, unchecked.
-    ///
-    /// # Safety
-    ///
-    /// The CPU has SSE4.1.
-    #[inline(always)]
-    pub unsafe fn new_unchecked() -> Sse41 {
-        Sse41(())
+/// [`Sse41`]'s own module, so that its field is private to the module alone: nothing else,
+/// not even the rest of `smoothing`, can write `Sse41(())`, and the only way to one is the
+/// `unsafe` [`Sse41::new_unchecked`].
+mod proof {
+    /// Proof that the CPU has SSE4.1, which every AVX2 CPU has. A hit made by the copy of the
+    /// renderer's hit compiled for AVX2 carries one ([`LaneHit::sse41`](super::LaneHit::sse41)), so
+    /// that the field's code inlined into that copy takes the instructions SSE2 lacks (a dot
+    /// product in one `dpps`, 16-bit integers widened by one `pmovsxwd` from memory), while the
+    /// baseline copy of the same code, whose hits carry none, takes SSE2's. The constant `Some` or
+    /// `None` of each copy decides the branch at compile time. Each use gives the bits of the SSE2
+    /// code it replaces (tests compare them), but for the terminator point's tangent-plane
+    /// distances, whose zeros may differ in sign: the clamp after them makes every zero -0 in both
+    /// forms, so the terminator point has the same bits. Only made on x86-64 (a hit made elsewhere
+    /// carries none).
+    #[derive(Debug, Clone, Copy)]
+    pub struct Sse41(());
+
+    impl Sse41 {
+        /// The proof, unchecked.
+        ///
+        /// # Safety
+        ///
+        /// The CPU has SSE4.1.
+        #[inline(always)]
+        pub unsafe fn new_unchecked() -> Sse41 {
+            Sse41(())
+        }
     }
 }
 
