@@ -750,7 +750,9 @@ mod tests {
     /// triangle test can be NaN (`d[kx] / -d[kz]` is inf / inf for (-inf, inf, 1)): packets
     /// holding such rays, alone or among ordinary rays of the same signs and permutation,
     /// must not panic and must give every ray its single-ray answer (closest hit, bit for
-    /// bit, and any hit), on every kernel. No such ray can hit: its `1 / d[kz]` is 0.
+    /// bit, and any hit), on every kernel; and none of them hits anything: its `1 / d[kz]`
+    /// is 0, so every triangle's scaled distance is 0 or NaN, which the test refuses (a NaN
+    /// `t` let through would be a hit on both paths, so the comparison alone would miss it).
     #[test]
     fn infinite_directions_in_packets_find_what_single_rays_find() {
         let mesh = crate::mesh::load("builtin:icosphere:3").unwrap();
@@ -852,6 +854,9 @@ mod tests {
                     bvh.intersect_packet(rays, inf, &mut got, &mut c);
                     for (ray, got) in rays.iter().zip(&got) {
                         let single = bvh.intersect(ray, inf, &mut c);
+                        if !ray.d.is_finite() {
+                            assert!(got.is_none() && single.is_none(), "{kernel:?} {ray:?}");
+                        }
                         assert_eq!(hit_bits(got), hit_bits(&single), "{kernel:?} {ray:?}");
                         hits += single.is_some() as usize;
                     }
@@ -861,6 +866,7 @@ mod tests {
                         let mut occluded = vec![false; n];
                         bvh.occluded_packet(rays, &t_max, &mut occluded, &mut c);
                         for ((ray, &t), &got) in rays.iter().zip(&t_max).zip(&occluded) {
+                            assert!(ray.d.is_finite() || !got, "{kernel:?} {ray:?} {t}");
                             assert_eq!(got, bvh.occluded(ray, t, &mut c), "{kernel:?} {ray:?} {t}");
                         }
                     }
