@@ -113,7 +113,7 @@ pub(super) fn node_ref(index: usize) -> ChildRef {
 /// The reference of a leaf of `count` triangles from packet `first` on.
 #[inline]
 pub(super) fn leaf_ref(first: usize, count: usize) -> ChildRef {
-    debug_assert!(count <= MAX_LEAF && first < MAX_TRIANGLES);
+    assert!(count <= MAX_LEAF && first < MAX_TRIANGLES);
     LEAF_BIT | (first * std::mem::size_of::<Tri4>()) as u32 | count as u32
 }
 
@@ -368,7 +368,7 @@ impl Slabs for Slabs8 {
     fn visit(&self, n: &Node, t_max: f32, stack: &mut Stack) -> Option<ChildRef> {
         use std::arch::x86_64::*;
         // SAFETY: only called from the AVX2 and AVX-512 traversals, which run where the CPU has AVX2;
-        // `flatten` fills all eight child slots of every node.
+        // the builder fills all eight child slots of every node.
         unsafe {
             let (near, hit) = self.slab(n, t_max);
             let mask = _mm256_movemask_ps(hit) as u32;
@@ -556,21 +556,23 @@ impl Bvh {
     /// The node `c` names.
     ///
     /// # Safety
-    /// `c` is a node ref of this BVH (one `flatten` made).
+    /// `c` is a node ref of this BVH (as the builder makes them).
     #[inline(always)]
     pub(super) unsafe fn node(&self, c: ChildRef) -> &Node {
         debug_assert!(c & LEAF_BIT == 0 && (c as usize) < self.nodes.len() * size_of::<Node>());
+        debug_assert!((c as usize).is_multiple_of(size_of::<Node>()));
         unsafe { &*self.nodes.as_ptr().byte_add(c as usize) }
     }
 
     /// The packets of leaf `c` and its triangle count.
     ///
     /// # Safety
-    /// `c` is a leaf ref of this BVH (one `flatten` made).
+    /// `c` is a leaf ref of this BVH (as the builder makes them).
     #[inline(always)]
     pub(super) unsafe fn leaf(&self, c: ChildRef) -> (&[Tri4], usize) {
         let count = (c & 15) as usize;
-        debug_assert!(leaf_packets(c).0.end <= self.tris.len());
+        debug_assert!(leaf_packets(c).0.end <= self.tris.len() && count <= MAX_LEAF);
+        debug_assert!(((c & LEAF_OFFSET) as usize).is_multiple_of(size_of::<Tri4>()));
         // SAFETY: the leaf's packets lie in `tris` (the caller's promise).
         let packets = unsafe {
             let first = self.tris.as_ptr().byte_add((c & LEAF_OFFSET) as usize);
@@ -582,7 +584,7 @@ impl Bvh {
     /// The triangle indices of leaf `c`'s packets (a division: read once a hit is found).
     ///
     /// # Safety
-    /// `c` is a leaf ref of this BVH (one `flatten` made).
+    /// `c` is a leaf ref of this BVH (as the builder makes them).
     #[inline(always)]
     pub(super) unsafe fn leaf_ids(&self, c: ChildRef) -> &[[u32; PACKET]] {
         // SAFETY: the leaf's packets lie in `ids` as in `tris` (the caller's promise).
@@ -679,7 +681,7 @@ impl Bvh {
         let mut cur = self.root;
         loop {
             if cur & LEAF_BIT != 0 {
-                // SAFETY: `flatten` made every leaf ref this traversal meets.
+                // SAFETY: the builder made every leaf ref this traversal meets.
                 let (tris, count) = unsafe { self.leaf(cur) };
                 tri_tests += count as u64;
                 let pre = &*pre.get_or_insert_with(|| RayLanes::splat(&RayPre::new(ray)));
@@ -697,7 +699,7 @@ impl Bvh {
                     }
                 }
             } else {
-                // SAFETY: `flatten` made every node ref this traversal meets.
+                // SAFETY: the builder made every node ref this traversal meets.
                 let n = unsafe { self.node(cur) };
                 box_tests += WIDTH as u64;
                 let sp = stack.sp;

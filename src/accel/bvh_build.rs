@@ -249,7 +249,11 @@ impl Bvh {
     /// Over more than [`MAX_TRIANGLES`] triangles, which callers refuse first
     /// ([`Bvh::check_size`]).
     pub fn build(tris: &[[Vec3; 3]]) -> Bvh {
-        assert!(tris.len() <= MAX_TRIANGLES, "{} triangles", tris.len());
+        assert!(
+            tris.len() <= MAX_TRIANGLES,
+            "{} triangles: more than a BVH holds ({MAX_TRIANGLES})",
+            tris.len()
+        );
         // Degenerate triangles can never be hit: leave them out.
         let mut refs = PageVec::new();
         refs.reserve(tris.len());

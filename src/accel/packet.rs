@@ -278,7 +278,7 @@ impl Bvh {
         let (mut cur, mut active) = (self.root, all);
         loop {
             if cur & LEAF_BIT != 0 {
-                // SAFETY: `flatten` made every leaf ref this traversal meets.
+                // SAFETY: the builder made every leaf ref this traversal meets.
                 let ((tris, count), ids) = unsafe { (self.leaf(cur), self.leaf_ids(cur)) };
                 tri_tests += (count as u32 * active.count_ones()) as u64;
                 // The rays tested one at a time: all where their permutations differ, and
@@ -359,7 +359,7 @@ impl Bvh {
                 }
                 packet_t = closest.farthest();
             } else {
-                // SAFETY: `flatten` made every node ref this traversal meets.
+                // SAFETY: the builder made every node ref this traversal meets.
                 let node = unsafe { self.node(cur) };
                 box_tests += WIDTH as u64;
                 let mut mask = 0u32;

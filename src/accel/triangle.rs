@@ -22,8 +22,11 @@ use crate::geometry::gamma;
 /// the one met second could be refused though it is nearer. The returned `t` is `t_scaled
 /// (1 / det)` rounded twice, so `t <= t_max` implies `t_scaled / det <= t_max / (1 -
 /// u)^2`; the widened product is at least `t_max (1 + 6 u) det (1 - u)^2`, which is more.
-/// (For normal numbers; where `t`, `1 / det` or the product is subnormal, `delta_t`
-/// below refuses the hit anyway.)
+/// That holds for normal numbers only: where `t` is subnormal (a hit within about 1e-38
+/// of the origin), `delta_t` can underflow to 0 and the widened product round back to
+/// `t_max`, so such a hit at exactly `t_max` may be refused (a reviewer's random search:
+/// 21,137 of 49,988 hits at subnormal distances). Only ties between such hits could then
+/// depend on the order the triangles are met in.
 const RANGE_WIDEN: f32 = 1.0 + 2.0 * gamma(3);
 
 /// A triangle's corners transposed for SIMD: `x` holds the three corners' x coordinates
@@ -284,7 +287,7 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
 /// That is the answer of the packets tested one after another, each with the range cut to
 /// the nearest hit before it (a tie there keeps the earlier): a lane's t-independent tests
 /// do not depend on `t_max`, and [`RANGE_WIDEN`] makes the range test refuse no hit whose
-/// `t` is within range (for normal numbers; below them `delta_t` refuses the hit).
+/// `t` is within range (for normal numbers: see there).
 #[inline(always)]
 pub(super) fn intersect_packets<L: Quads>(
     r: &RayLanes<L>,
@@ -381,7 +384,7 @@ pub(super) fn intersect_leaf<H: Quads>(
     p: &[Tri4],
     t_max: f32,
 ) -> Option<(usize, f32, Vec3)> {
-    debug_assert!(p.len() <= super::bvh::MAX_LEAF / 4);
+    debug_assert!(p.len() <= super::bvh::MAX_LEAF / super::bvh::PACKET);
     if H::LANES >= 8 && p.len() == 2 {
         return intersect_packets(&RayLanes::<H>::widen(r), p, t_max);
     }

@@ -220,6 +220,10 @@ fn main() {
             }
         };
         let tris = corners(&mesh);
+        if let Err(e) = lagrt::accel::Bvh::check_size(tris.len()) {
+            eprintln!("bvh-crates: {source}: {e}");
+            std::process::exit(1);
+        }
         let sets: Vec<Vec<Ray>> = RAY_SETS
             .iter()
             .map(|&k| rays(k, &mesh.view_bounds(), args.width, args.height))
