@@ -196,14 +196,24 @@ for i in $(seq 11); do for bin in "$S" "$L"; do for t in 2 1; do
 done; done; done >> "$W/two.txt"
 # How much the two cores slow each other down with no sharing in lagrt at all: the
 # one-thread frame alone on core 1 (a) against the same frame on core 1 while a second
-# process renders it on core 0 (b). Near 1 when the cores are independent; what the
-# machine gives two threads of this frame at best is about 2 / (b/a).
+# process renders frames on core 0 without a pause (b), started before and stopped after
+# it (one long frame there was over before the measured one began on a fast machine).
+# Near 1 when the cores are independent; what the machine gives two threads of this
+# frame at best is about 2 / (b/a).
 for i in $(seq 7); do
   echo "frame-bunny-512-core1 a $(pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json 2>/dev/null | j render_ms)"
-  taskset -c 0 "$L" render "$B" -m flat --size 2048x2048 --threads 1 -o "$W/e0.png" >/dev/null 2>&1 &
+  (
+    trap 'kill "$frame" 2>/dev/null; exit 0' TERM
+    while :; do
+      taskset -c 0 "$L" render "$B" -m flat --size 1024x1024 --threads 1 -o "$W/e0.png" >/dev/null 2>&1 &
+      frame=$!
+      wait "$frame"
+    done
+  ) &
+  busy=$!
   sleep 0.3
   echo "frame-bunny-512-core1 b $(pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json 2>/dev/null | j render_ms)"
-  wait
+  kill "$busy"; wait "$busy" 2>/dev/null || true
 done >> "$W/two.txt"
 paired "$W/two.txt"
 
