@@ -152,7 +152,10 @@ impl Session {
                 }
                 (_, AccelKind::Bvh) => {
                     Bvh::check_size(corners.len()).map_err(|e| {
-                        Error::new(format!("{e}; --accel brute-force traces any number"))
+                        Error::new(format!(
+                            "{}: {e}; --accel brute-force traces any number",
+                            mesh.name
+                        ))
                     })?;
                     Box::new(Bvh::build(&corners))
                 }

@@ -367,7 +367,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let mut builds = Vec::with_capacity(RUNS);
     let mut bvh = Bvh::default();
     let mut build_cpu = Vec::with_capacity(RUNS);
-    Bvh::check_size(tris.len())?;
+    Bvh::check_size(tris.len()).map_err(|e| Error::new(format!("{}: {e}", mesh.name)))?;
     for _ in 0..RUNS {
         // As the Embree harness times its builds: the previous tree released first, and the
         // wall clock read where the build runs (on the pool's thread), so handing the job

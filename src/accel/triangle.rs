@@ -375,7 +375,7 @@ impl<L: Lanes> RayLanes<L> {
 /// [`RayLanes::splat`]): two in one test where the kernel has eight lanes (`H`: the AVX2
 /// and AVX-512 kernels; sixteen lanes would hold copies), else one after the other, the
 /// second with the range cut to the first's hit. Returns the lane of the leaf's nearest hit
-/// (packet `lane / 4`), the lowest on a tie, which is the lowest triangle index (a leaf's
+/// (packet `lane / PACKET`), the lowest on a tie, which is the lowest triangle index (a leaf's
 /// packets hold its triangles in index order), with its `t` and barycentrics. Only where
 /// `H`'s instructions run.
 #[inline(always)]
@@ -396,7 +396,7 @@ pub(super) fn intersect_leaf<H: Quads>(
     match intersect_packets(r, second, cut) {
         // A tie keeps the first packet's hit, of the lower index.
         Some((lane, t, b)) if first.is_none_or(|(_, t_first, _)| t < t_first) => {
-            Some((4 + lane, t, b))
+            Some((super::bvh::PACKET + lane, t, b))
         }
         _ => first,
     }
