@@ -190,9 +190,12 @@ for i in $(seq 5); do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
   echo "bench-bunny-coherent $side $("$L" bench "$B" --rays coherent --threads $t --stats json | python3 -c "import json,sys; print(1 / json.load(sys.stdin)['mrays_per_s'])")"
 done; done > "$W/two.txt"
+: > "$W/use.txt"
 for i in $(seq 11); do for bin in "$S" "$L"; do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
-  echo "frame-bunny-512-$(label "$bin") $side $("$bin" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json 2>/dev/null | j render_ms)"
+  echo "frame-bunny-512-$(label "$bin") $side $("$bin" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json 2>"$W/e.err" | j render_ms)"
+  # The summary line's thread use (binaries that print it): "on bands B % ..., on a CPU C %".
+  sed -n "s/.*($t threads\{0,1\} on bands \([0-9]*\) % of the render, on a CPU \([0-9]*\) % of that).*/$(label "$bin") $t \1 \2/p" "$W/e.err" >> "$W/use.txt"
 done; done; done >> "$W/two.txt"
 # How much the two cores slow each other down with no sharing in lagrt at all: the
 # one-thread frame alone on core 1 (a) against the same frame on core 1 while a second
@@ -216,6 +219,20 @@ for i in $(seq 7); do
   kill "$busy"; wait "$busy" 2>/dev/null || true
 done >> "$W/two.txt"
 paired "$W/two.txt"
+# Where two threads' time went (see `ThreadUse`): on bands near 100 % and on a CPU well
+# below it is a machine that kept runnable threads off its CPUs; both near 100 % with a
+# speed-up short of 2 is each thread running slower beside the other.
+python3 - "$W/use.txt" <<'PY'
+import sys, statistics as st
+rows = [l.split() for l in open(sys.argv[1])]
+for who in dict.fromkeys(r[0] for r in rows):
+    for t in ("1", "2"):
+        r = [x for x in rows if x[0] == who and x[1] == t]
+        if r:
+            print(f"thread use, frame-bunny-512-{who}, {t} thread(s), {len(r)} frames: on bands "
+                  f"{st.median(float(x[2]) for x in r):.0f} %, on a CPU {st.median(float(x[3]) for x in r):.0f} % "
+                  f"of that (least {min(float(x[3]) for x in r):.0f} %)")
+PY
 
 echo "## lagrange-surface over flat, bunny, the paper's scene, 512x512 (total_ms; a: flat, b: lagrange-surface)"
 printf 'max_depth = 3\n\n[material]\nreflectivity = 0.2\n\n[ground]\nreflectivity = 0.3\n' > "$W/scene.toml"

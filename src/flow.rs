@@ -19,7 +19,7 @@ use crate::measure::record::{self, utc_now, Provenance};
 use crate::mesh::{MeshMaterial, PolyMesh};
 use crate::method::Method;
 use crate::render::{
-    self, Frame, GBuffer, Pass, Progress, RenderOptions, RenderStats, SceneFile, Spp,
+    self, Frame, GBuffer, Pass, Progress, RenderOptions, RenderStats, SceneFile, Spp, ThreadUse,
 };
 use crate::smoothing::{self, FieldVisitor, Prepared, ShadingField, SmoothAngle};
 
@@ -80,6 +80,8 @@ pub use crate::measure::record::RunRecord;
 pub struct RunOutput {
     pub frame: Frame,
     pub record: RunRecord,
+    /// How the render's threads spent it (not a column of the record: see [`ThreadUse`]).
+    pub thread_use: ThreadUse,
     pub session: Session,
 }
 
@@ -251,14 +253,14 @@ impl Session {
     /// Render one pass of `scene` and its record: the session's costs with the render's,
     /// the heap peak of the build or of the render on top of what the session holds
     /// (whichever is higher), the process's peak resident set and the load average
-    /// before and after the render.
+    /// before and after the render; and how its threads spent it.
     pub fn measured(
         &self,
         scene: &render::Scene,
         pass: Pass,
         progress: Option<&(dyn Fn(Progress) + Sync)>,
         cancel: Option<&AtomicBool>,
-    ) -> Result<(Frame, RunRecord)> {
+    ) -> Result<(Frame, RunRecord, ThreadUse)> {
         let load_start = record::load_average();
         let heap_before = alloc::current();
         alloc::reset_peak();
@@ -270,7 +272,7 @@ impl Session {
         record.peak_rss_bytes = alloc::peak_rss();
         record.load_start = load_start;
         record.load_end = record::load_average();
-        Ok((frame, record))
+        Ok((frame, record, stats.thread_use))
     }
 
     /// Render every pass of `scene` at once (see [`render::GBuffer`]).
@@ -342,12 +344,13 @@ pub fn run(
     )?;
     session.set_spp(cfg.spp);
     let scene = session.scene(&cfg.scene, cfg.size)?;
-    let (frame, mut record) = session.measured(&scene, cfg.pass, progress, cancel)?;
+    let (frame, mut record, thread_use) = session.measured(&scene, cfg.pass, progress, cancel)?;
     // The whole run's load: from before the preparation.
     record.load_start = load_start;
     Ok(RunOutput {
         frame,
         record,
+        thread_use,
         session,
     })
 }

@@ -12,7 +12,7 @@ use lagrt::flow::{self, AccelKind, RunConfig};
 use lagrt::measure::alloc::CountingAlloc;
 use lagrt::mesh::topology::EdgeMap;
 use lagrt::method::Method;
-use lagrt::render::{image_io, Pass, SceneFile, Spp};
+use lagrt::render::{image_io, Pass, SceneFile, Spp, ThreadUse};
 use lagrt::smoothing::crease::Creases;
 use lagrt::smoothing::{subdivision, SmoothAngle};
 use lagrt::{mesh, Error, Result};
@@ -228,6 +228,23 @@ fn one_line(e: &clap::Error) -> String {
     line
 }
 
+/// How the render's threads spent it, for the summary line: ` (2 threads on bands 99 % of
+/// the render, on a CPU 71 % of that)`.
+fn thread_use_note(u: &ThreadUse, threads: usize, render_ms: f64) -> String {
+    let Some(busy) = u.busy(threads, render_ms) else {
+        return String::new();
+    };
+    let plural = if threads == 1 { "" } else { "s" };
+    let running = u
+        .running()
+        .map(|r| format!(", on a CPU {:.0} % of that", 100.0 * r))
+        .unwrap_or_default();
+    format!(
+        " ({threads} thread{plural} on bands {:.0} % of the render{running})",
+        100.0 * busy
+    )
+}
+
 fn run(command: Command) -> Result<()> {
     match command {
         Command::Render {
@@ -270,7 +287,7 @@ fn run(command: Command) -> Result<()> {
                 println!("{json}");
             }
             eprintln!(
-                "wrote {}: {}x{} {} {}, {} faces, {} triangles; prepare {:.1} ms, bvh {:.1} ms, render {:.1} ms",
+                "wrote {}: {}x{} {} {}, {} faces, {} triangles; prepare {:.1} ms, bvh {:.1} ms, render {:.1} ms{}",
                 out.display(),
                 r.width,
                 r.height,
@@ -280,7 +297,8 @@ fn run(command: Command) -> Result<()> {
                 r.triangles,
                 r.prepare_ms,
                 r.bvh_ms,
-                r.render_ms
+                r.render_ms,
+                thread_use_note(&output.thread_use, r.threads, r.render_ms)
             );
             Ok(())
         }

@@ -62,3 +62,30 @@ fn frames_and_ray_counts_do_not_depend_on_the_thread_count() {
         }
     }
 }
+
+/// How the threads spent a render is measured inside it: their time on bands is at most
+/// the workers' time (`threads * render_ms`), and the CPU time they ran there at most that
+/// wall time (up to the two clocks' readings).
+#[test]
+fn thread_use_stays_within_the_render() {
+    let m = mesh::load("builtin:icosphere:3").unwrap();
+    for threads in [1, 2] {
+        let o = run(&m, "phong", threads);
+        let (u, r) = (&o.thread_use, &o.record);
+        let busy = u.busy(r.threads, r.render_ms).unwrap();
+        assert!(
+            u.band_ms > 0.0 && busy <= 1.0,
+            "{threads}: {u:?} in {} ms",
+            r.render_ms
+        );
+        #[cfg(unix)]
+        {
+            let cpu = u.band_cpu_ms.unwrap();
+            assert!(
+                cpu > 0.0 && cpu <= u.band_ms + 0.05,
+                "{threads}: {u:?} in {} ms",
+                r.render_ms
+            );
+        }
+    }
+}

@@ -1,7 +1,9 @@
-//! Measuring: heap bytes (a counting global allocator), wall-clock phases, image metrics
-//! against a reference, and the one median every table and benchmark reports.
+//! Measuring: heap bytes (a counting global allocator), wall-clock phases, a thread's CPU
+//! time, image metrics against a reference, and the one median every table and benchmark
+//! reports.
 
 pub mod alloc;
+pub mod cpu_time;
 pub mod metrics;
 pub mod record;
 

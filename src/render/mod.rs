@@ -25,6 +25,7 @@ pub use surface::{MeshSurface, Surface, SurfaceHit};
 use crate::accel::packet::PACKET_RAYS;
 use crate::accel::Ray;
 use crate::error::{Error, Result};
+use crate::measure::cpu_time;
 
 /// Tile edge in pixels: small enough to balance two to many threads, large enough that
 /// the per-tile overhead (cancellation check, progress) vanishes.
@@ -114,6 +115,38 @@ pub struct RenderStats {
     pub spp: u32,
     /// True when the render stopped early on request.
     pub cancelled: bool,
+    pub thread_use: ThreadUse,
+}
+
+/// How a render's worker threads spent it: the wall time they were inside bands (the rest
+/// of `threads * render_ms` they had no band to work on) and the CPU time they ran there.
+/// A frame that two threads do not render in about half the time of one is short either
+/// of work to share ([`Self::busy`] well below 1) or of CPUs ([`Self::running`] below 1:
+/// the OS, or a virtual machine's host, kept runnable threads off every CPU); where both
+/// are near 1, each thread ran slower than one alone (shared caches, memory, clocks).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ThreadUse {
+    /// Wall time on the bands, summed over bands.
+    pub band_ms: f64,
+    /// CPU time the workers ran on the bands, summed over bands; `None` where the OS does
+    /// not tell a thread's CPU time.
+    pub band_cpu_ms: Option<f64>,
+}
+
+impl ThreadUse {
+    /// The share of the workers' time (`threads * render_ms`) they spent on bands; `None`
+    /// for an empty render.
+    pub fn busy(&self, threads: usize, render_ms: f64) -> Option<f64> {
+        let span = threads as f64 * render_ms;
+        (span > 0.0).then(|| self.band_ms / span)
+    }
+
+    /// The share of the time on bands that the workers ran on a CPU.
+    pub fn running(&self) -> Option<f64> {
+        self.band_cpu_ms
+            .filter(|_| self.band_ms > 0.0)
+            .map(|c| c / self.band_ms)
+    }
 }
 
 /// Progress of a render, reported after each tile.
@@ -495,6 +528,7 @@ where
             .enumerate()
             .with_max_len(1)
             .map(|(ty, mut band)| {
+                let (wall0, cpu0) = (Instant::now(), cpu_time::thread_ns());
                 let mut n = RayCounts::default();
                 let mut nonfinite = 0u64;
                 let y0 = ty as u32 * TILE;
@@ -566,7 +600,13 @@ where
                         });
                     }
                 }
-                (n, nonfinite)
+                let band_use = ThreadUse {
+                    band_ms: wall0.elapsed().as_secs_f64() * 1e3,
+                    band_cpu_ms: cpu0
+                        .zip(cpu_time::thread_ns())
+                        .map(|(a, b)| b.saturating_sub(a) as f64 * 1e-6),
+                };
+                (n, nonfinite, band_use)
             })
             .collect::<Vec<_>>()
     };
@@ -589,7 +629,15 @@ where
         spp: spp.get(),
         ..Default::default()
     };
-    for (n, nonfinite) in results {
+    // The CPU time is known only if every band's is.
+    stats.thread_use.band_cpu_ms = Some(0.0);
+    for (n, nonfinite, band_use) in results {
+        stats.thread_use.band_ms += band_use.band_ms;
+        stats.thread_use.band_cpu_ms = stats
+            .thread_use
+            .band_cpu_ms
+            .zip(band_use.band_cpu_ms)
+            .map(|(a, b)| a + b);
         stats.rays_primary += n.primary;
         stats.rays_shadow += n.shadow;
         stats.rays_reflection += n.reflection;

@@ -439,7 +439,9 @@ fn render(
         };
         progress(stage, p.tiles_done, p.tiles_total, rate)
     };
-    session.measured(scene, Pass::Shaded, Some(&tile), Some(cancel))
+    session
+        .measured(scene, Pass::Shaded, Some(&tile), Some(cancel))
+        .map(|(frame, record, _)| (frame, record))
 }
 
 /// The mean angle, in degrees, between the shading normal at each pixel's hit and the
