@@ -109,6 +109,8 @@ pub struct RenderStats {
     pub box_tests: u64,
     /// Pixels whose value was NaN or infinite, written as black instead.
     pub nonfinite_samples: u64,
+    /// Wall time of the frame's work, from when every worker thread is awake (see
+    /// [`run_tiles`]).
     pub render_ms: f64,
     pub threads: usize,
     /// Samples per pixel traced (one for every pass but the shaded one).
@@ -516,15 +518,21 @@ where
     let done = AtomicUsize::new(0);
     let rays_so_far = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
-    let start = Instant::now();
     let (closest, shade) = (&closest, &shade);
     let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
+        // Every worker is woken before the clock starts. A worker asleep when the frame
+        // began was woken inside it, and on a virtual machine that took a scheduler tick
+        // (4 ms at 250 Hz) in 2 of 8 two-thread 512x512 frames, a quarter of that worker's
+        // frame; a one-thread frame never waited, its one worker being the thread that
+        // runs this. So the frame's time is its work's, whatever the number of threads.
+        rayon::broadcast(|_| ());
+        let start = Instant::now();
         // One band per task. Rayon otherwise halves the range only log2(threads) + 1 times
         // unless a piece is stolen, so with two threads a piece not stolen held a quarter of
         // the bands (8 of a 512-pixel frame's 32); bands differ in cost (sky, ground, the
         // mesh), and the other thread waited idle while the last such piece finished.
-        bands
+        let results = bands
             .enumerate()
             .with_max_len(1)
             .map(|(ty, mut band)| {
@@ -608,14 +616,15 @@ where
                 };
                 (n, nonfinite, band_use)
             })
-            .collect::<Vec<_>>()
+            .collect::<Vec<_>>();
+        (results, start.elapsed())
     };
     let threads = if opts.threads == 0 {
         rayon::current_num_threads()
     } else {
         opts.threads
     };
-    let results = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
+    let (results, elapsed) = if opts.threads == 0 || opts.threads == rayon::current_num_threads() {
         work()
     } else {
         rayon::ThreadPoolBuilder::new()
@@ -645,7 +654,7 @@ where
         stats.box_tests += n.accel.box_tests;
         stats.nonfinite_samples += nonfinite;
     }
-    stats.render_ms = start.elapsed().as_secs_f64() * 1e3;
+    stats.render_ms = elapsed.as_secs_f64() * 1e3;
     stats.cancelled = cancelled.load(Ordering::Relaxed);
     Ok(stats)
 }
