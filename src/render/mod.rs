@@ -522,10 +522,10 @@ where
     let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
         // Every worker is woken before the clock starts. A worker asleep when the frame
-        // began was woken inside it, and on a virtual machine that took a scheduler tick
-        // (4 ms at 250 Hz) in 2 of 8 two-thread 512x512 frames, a quarter of that worker's
-        // frame; a one-thread frame never waited, its one worker being the thread that
-        // runs this. So the frame's time is its work's, whatever the number of threads.
+        // began was woken inside it, which on a virtual machine could take a scheduler
+        // tick (4 ms at 250 Hz, a quarter of a two-thread 512x512 frame); a one-thread
+        // frame never waited, its one worker being the thread that runs this. So the
+        // frame's time is its work's, whatever the number of threads (README, "Speed").
         rayon::broadcast(|_| ());
         let start = Instant::now();
         // One band per task. Rayon otherwise halves the range only log2(threads) + 1 times
