@@ -19,6 +19,10 @@ B=assets/meshes/bunny.obj
 pin() { taskset -c 1 "$@"; }
 label() { if [ "$1" = "$S" ]; then echo start; else echo end; fi; }
 j() { python3 -c "import json,sys; d=json.load(sys.stdin); print(' '.join(str(round(d[k],3)) for k in sys.argv[1:]))" "$@"; }
+# Run a command with its JSON to a file, then read KEYS from it. A reader in a pipe starts
+# with the command and takes a CPU while it runs (python's start-up is about as long as a
+# 512x512 frame), which a two-thread frame then shares with it.
+jrun() { local keys=$1; shift; : > "$W/run.json"; "$@" > "$W/run.json" 2> "$W/run.err"; j $keys < "$W/run.json"; }
 # Paired statistics of a file of "KEY SIDE VALUE" lines, SIDE a or b in alternation:
 # medians of each side and the median, least and greatest of b / a.
 paired() {
@@ -148,7 +152,7 @@ print(d['mrays_per_s']['median'], round(d['hit_fraction'] * d['rays']), 'after $
 for m in ico6 bunny; do for i in 1 2 3; do
   for k in 16 8; do echo "$m embree$k $(embree_packets $k $m)"; done
   for bin in "$S" "$L"; do
-    echo "$m $(label "$bin") $(pin "$bin" bench "$W/$m.obj" --rays packet --threads 1 --stats json 2>/dev/null | j mrays_per_s hits)"
+    echo "$m $(label "$bin") $(jrun "mrays_per_s hits" pin "$bin" bench "$W/$m.obj" --rays packet --threads 1 --stats json)"
   done
 done; done
 echo "Embree's $(grep -h native_ray16 "$W/e16.err" | head -1) (0: rtcIntersect16 split into smaller packets on this CPU)"
@@ -157,9 +161,9 @@ echo "## BVH build on one thread: Embree's build + commit against lagrt's (ms, m
 for m in ico6 bunny; do
   head -c 24000 "$W/rays/${m}_coherent.bin" > "$W/$m-few.bin"
   for i in $(seq 7); do
-    echo "$m embree $(pin "$E" "$W/$m.obj" "$W/$m-few.bin" 1 3 1 | python3 -c "import json,sys; print(json.load(sys.stdin)['build_commit_s']['median'] * 1e3)")"
+    echo "$m embree $(pin "$E" "$W/$m.obj" "$W/$m-few.bin" 1 3 1 > "$W/run.json"; python3 -c "import json,sys; print(json.load(sys.stdin)['build_commit_s']['median'] * 1e3)" < "$W/run.json")"
     for bin in "$S" "$L"; do
-      echo "$m $(label "$bin") $(pin "$bin" bench "$W/$m.obj" --rays-file "$W/$m-few.bin" --threads 1 --stats json 2>/dev/null | j bvh_build_ms)"
+      echo "$m $(label "$bin") $(jrun "bvh_build_ms" pin "$bin" bench "$W/$m.obj" --rays-file "$W/$m-few.bin" --threads 1 --stats json)"
     done
   done
 done > "$W/build.txt"
@@ -174,28 +178,28 @@ PY
 echo "## Prepare at 327,680 triangles: lagrange-quadratic over flat (a: flat, b: lagrange-quadratic)"
 for i in $(seq 9); do for bin in "$S" "$L"; do for m in flat lagrange-quadratic; do
   side=a; [ "$m" = flat ] || side=b
-  echo "$(label "$bin") $side $(pin "$bin" render builtin:icosphere:7 -m $m --size 8x8 --threads 1 -o "$W/p.png" --stats json 2>/dev/null | j prepare_ms)"
+  echo "$(label "$bin") $side $(jrun "prepare_ms" pin "$bin" render builtin:icosphere:7 -m $m --size 8x8 --threads 1 -o "$W/p.png" --stats json)"
 done; done; done > "$W/prep.txt"
 paired "$W/prep.txt"
 
 echo "## Frame: lagrange-quadratic over flat, 512x512 (render_ms; a: flat, b: lagrange-quadratic)"
 for mesh in "$B" builtin:uv-sphere:48x24; do for i in $(seq 9); do for m in flat lagrange-quadratic; do
   side=a; [ "$m" = flat ] || side=b
-  echo "$(basename "$mesh") $side $(pin "$L" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/b.png" --stats json 2>/dev/null | j render_ms)"
+  echo "$(basename "$mesh") $side $(jrun "render_ms" pin "$L" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/b.png" --stats json)"
 done; done; done > "$W/lq.txt"
 paired "$W/lq.txt"
 
 echo "## Two threads against one (a: 2 threads, b: 1 thread; b/a is the speed-up)"
 for i in $(seq 5); do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
-  echo "bench-bunny-coherent $side $("$L" bench "$B" --rays coherent --threads $t --stats json | python3 -c "import json,sys; print(1 / json.load(sys.stdin)['mrays_per_s'])")"
+  echo "bench-bunny-coherent $side $("$L" bench "$B" --rays coherent --threads $t --stats json > "$W/run.json"; python3 -c "import json,sys; print(1 / json.load(sys.stdin)['mrays_per_s'])" < "$W/run.json")"
 done; done > "$W/two.txt"
 : > "$W/use.txt"
 for i in $(seq 11); do for bin in "$S" "$L"; do for t in 2 1; do
   side=a; [ $t = 2 ] || side=b
-  echo "frame-bunny-512-$(label "$bin") $side $("$bin" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json 2>"$W/e.err" | j render_ms)"
+  echo "frame-bunny-512-$(label "$bin") $side $(jrun "render_ms" "$bin" render "$B" -m flat --size 512x512 --threads $t -o "$W/e.png" --stats json)"
   # The summary line's thread use (binaries that print it): "on bands B % ..., on a CPU C %".
-  sed -n "s/.*($t threads\{0,1\} on bands \([0-9]*\) % of the render, on a CPU \([0-9]*\) % of that).*/$(label "$bin") $t \1 \2/p" "$W/e.err" >> "$W/use.txt"
+  sed -n "s/.*($t threads\{0,1\} on bands \([0-9]*\) % of the render, on a CPU \([0-9]*\) % of that).*/$(label "$bin") $t \1 \2/p" "$W/run.err" >> "$W/use.txt"
 done; done; done >> "$W/two.txt"
 # How much the two cores slow each other down with no sharing in lagrt at all: the
 # one-thread frame alone on core 1 (a) against the same frame on core 1 while a second
@@ -204,7 +208,7 @@ done; done; done >> "$W/two.txt"
 # Near 1 when the cores are independent; what the machine gives two threads of this
 # frame at best is about 2 / (b/a).
 for i in $(seq 7); do
-  echo "frame-bunny-512-core1 a $(pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json 2>/dev/null | j render_ms)"
+  echo "frame-bunny-512-core1 a $(jrun "render_ms" pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json)"
   (
     trap 'kill "$frame" 2>/dev/null; exit 0' TERM
     while :; do
@@ -215,7 +219,7 @@ for i in $(seq 7); do
   ) &
   busy=$!
   sleep 0.3
-  echo "frame-bunny-512-core1 b $(pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json 2>/dev/null | j render_ms)"
+  echo "frame-bunny-512-core1 b $(jrun "render_ms" pin "$L" render "$B" -m flat --size 512x512 --threads 1 -o "$W/e1.png" --stats json)"
   kill "$busy"; wait "$busy" 2>/dev/null || true
 done >> "$W/two.txt"
 paired "$W/two.txt"
@@ -238,7 +242,7 @@ echo "## lagrange-surface over flat, bunny, the paper's scene, 512x512 (total_ms
 printf 'max_depth = 3\n\n[material]\nreflectivity = 0.2\n\n[ground]\nreflectivity = 0.3\n' > "$W/scene.toml"
 for i in $(seq 7); do for m in flat lagrange-surface; do
   side=a; [ "$m" = flat ] || side=b
-  echo "bunny $side $(pin "$L" render "$B" -m $m --scene "$W/scene.toml" --size 512x512 --threads 1 -o "$W/f.png" --stats json 2>/dev/null | j total_ms)"
+  echo "bunny $side $(jrun "total_ms" pin "$L" render "$B" -m $m --scene "$W/scene.toml" --size 512x512 --threads 1 -o "$W/f.png" --stats json)"
 done; done > "$W/ls.txt"
 paired "$W/ls.txt"
 
@@ -246,7 +250,7 @@ echo "## Whole frame, start (a) against end (b) binary, 512x512 (render_ms)"
 for mesh in "$W/ico6.obj" "$B"; do for m in flat phong; do for i in $(seq 5); do
   for side in a b; do
     bin=$S; [ $side = a ] || bin=$L
-    echo "$(basename "$mesh")-$m $side $(pin "$bin" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/r.png" --stats json 2>/dev/null | j render_ms)"
+    echo "$(basename "$mesh")-$m $side $(jrun "render_ms" pin "$bin" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/r.png" --stats json)"
   done
 done; done; done > "$W/frame.txt"
 paired "$W/frame.txt"

@@ -80,7 +80,7 @@ pub use crate::measure::record::RunRecord;
 pub struct RunOutput {
     pub frame: Frame,
     pub record: RunRecord,
-    /// How the render's threads spent it (not a column of the record: see [`ThreadUse`]).
+    /// How the render's threads spent it (not a column of the record, see [`ThreadUse`]).
     pub thread_use: ThreadUse,
     pub session: Session,
 }

@@ -231,17 +231,17 @@ fn one_line(e: &clap::Error) -> String {
 /// How the render's threads spent it, for the summary line: ` (2 threads on bands 99 % of
 /// the render, on a CPU 71 % of that)`.
 fn thread_use_note(u: &ThreadUse, threads: usize, render_ms: f64) -> String {
-    let Some(busy) = u.busy(threads, render_ms) else {
+    let Some(on_bands) = u.on_bands(threads, render_ms) else {
         return String::new();
     };
     let plural = if threads == 1 { "" } else { "s" };
     let running = u
-        .running()
+        .on_cpu()
         .map(|r| format!(", on a CPU {:.0} % of that", 100.0 * r))
         .unwrap_or_default();
     format!(
         " ({threads} thread{plural} on bands {:.0} % of the render{running})",
-        100.0 * busy
+        100.0 * on_bands
     )
 }
 

@@ -64,17 +64,17 @@ fn frames_and_ray_counts_do_not_depend_on_the_thread_count() {
 }
 
 /// How the threads spent a render is measured inside it: their time on bands is at most
-/// the workers' time (`threads * render_ms`), and the CPU time they ran there at most that
-/// wall time (up to the two clocks' readings).
+/// the workers' time (`threads * render_ms`), most of it for one thread (which runs every
+/// band back to back), and the CPU time they ran there at most that wall time.
 #[test]
 fn thread_use_stays_within_the_render() {
     let m = mesh::load("builtin:icosphere:3").unwrap();
     for threads in [1, 2] {
         let o = run(&m, "phong", threads);
         let (u, r) = (&o.thread_use, &o.record);
-        let busy = u.busy(r.threads, r.render_ms).unwrap();
+        let on_bands = u.on_bands(r.threads, r.render_ms).unwrap();
         assert!(
-            u.band_ms > 0.0 && busy <= 1.0,
+            u.band_ms > 0.0 && on_bands <= 1.0 && (threads > 1 || on_bands > 0.5),
             "{threads}: {u:?} in {} ms",
             r.render_ms
         );
@@ -82,7 +82,7 @@ fn thread_use_stays_within_the_render() {
         {
             let cpu = u.band_cpu_ms.unwrap();
             assert!(
-                cpu > 0.0 && cpu <= u.band_ms + 0.05,
+                cpu > 0.0 && u.on_cpu().unwrap() <= 1.0 + 1e-3,
                 "{threads}: {u:?} in {} ms",
                 r.render_ms
             );

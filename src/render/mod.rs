@@ -117,15 +117,18 @@ pub struct RenderStats {
     pub spp: u32,
     /// True when the render stopped early on request.
     pub cancelled: bool,
+    /// How the worker threads spent `render_ms`.
     pub thread_use: ThreadUse,
 }
 
 /// How a render's worker threads spent it: the wall time they were inside bands (the rest
 /// of `threads * render_ms` they had no band to work on) and the CPU time they ran there.
 /// A frame that two threads do not render in about half the time of one is short either
-/// of work to share ([`Self::busy`] well below 1) or of CPUs ([`Self::running`] below 1:
-/// the OS, or a virtual machine's host, kept runnable threads off every CPU); where both
-/// are near 1, each thread ran slower than one alone (shared caches, memory, clocks).
+/// of work to share ([`Self::on_bands`] well below 1) or of CPUs ([`Self::on_cpu`] below
+/// 1: the OS, or a virtual machine's host where the guest accounts its steal time, kept
+/// the workers off every CPU, or they blocked); where both are near 1, each thread ran
+/// slower than one alone (shared caches, memory, clocks). Not a column of the run record:
+/// the `runs.csv` files already written fix its columns.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ThreadUse {
     /// Wall time on the bands, summed over bands.
@@ -138,13 +141,13 @@ pub struct ThreadUse {
 impl ThreadUse {
     /// The share of the workers' time (`threads * render_ms`) they spent on bands; `None`
     /// for an empty render.
-    pub fn busy(&self, threads: usize, render_ms: f64) -> Option<f64> {
+    pub fn on_bands(&self, threads: usize, render_ms: f64) -> Option<f64> {
         let span = threads as f64 * render_ms;
         (span > 0.0).then(|| self.band_ms / span)
     }
 
     /// The share of the time on bands that the workers ran on a CPU.
-    pub fn running(&self) -> Option<f64> {
+    pub fn on_cpu(&self) -> Option<f64> {
         self.band_cpu_ms
             .filter(|_| self.band_ms > 0.0)
             .map(|c| c / self.band_ms)
@@ -521,12 +524,21 @@ where
     let (closest, shade) = (&closest, &shade);
     let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
-        // Every worker is woken before the clock starts. A worker asleep when the frame
-        // began was woken inside it, which on a virtual machine could take a scheduler
-        // tick (4 ms at 250 Hz, a quarter of a two-thread 512x512 frame); a one-thread
-        // frame never waited, its one worker being the thread that runs this. So the
-        // frame's time is its work's, whatever the number of threads (README, "Speed").
-        rayon::broadcast(|_| ());
+        // Every worker is woken before the clock starts, and all are running together
+        // when it does (each waits in the broadcast for the others). A worker asleep when
+        // the frame began was woken inside it, which a one-thread frame run on its pool's
+        // worker (as a session's is) never waits for: on this session's virtual machine
+        // the workers of two-thread 512x512 frames were idle up to 18 % of the frame
+        // before (README, "Speed"). So the frame's time is its work's, whatever the number
+        // of threads. No band waits on another job, so the spin cannot deadlock.
+        let arrived = AtomicUsize::new(0);
+        rayon::broadcast(|ctx| {
+            arrived.fetch_add(1, Ordering::SeqCst);
+            while arrived.load(Ordering::SeqCst) < ctx.num_threads() {
+                // More threads than CPUs: let the others arrive.
+                std::thread::yield_now();
+            }
+        });
         let start = Instant::now();
         // One band per task. Rayon otherwise halves the range only log2(threads) + 1 times
         // unless a piece is stolen, so with two threads a piece not stolen held a quarter of
@@ -608,10 +620,13 @@ where
                         });
                     }
                 }
+                // The CPU time read first, so that its interval lies inside the wall
+                // time's.
+                let cpu1 = cpu_time::thread_ns();
                 let band_use = ThreadUse {
                     band_ms: wall0.elapsed().as_secs_f64() * 1e3,
                     band_cpu_ms: cpu0
-                        .zip(cpu_time::thread_ns())
+                        .zip(cpu1)
                         .map(|(a, b)| b.saturating_sub(a) as f64 * 1e-6),
                 };
                 (n, nonfinite, band_use)
