@@ -8,7 +8,7 @@
 #   INSTRUCTIONS=1 adds callgrind's instructions a ray for single rays (valgrind; about 10 more
 #   minutes).
 # Needs: ../shared/bench and what its README installs (numpy + embreex, povray).
-# Run it on an otherwise idle machine; it takes about 12 minutes.
+# Run it on an otherwise idle machine; it took 2-3 minutes on 2026-12-18 (AMD EPYC, two cores).
 set -euo pipefail
 S=$(realpath "$1"); L=$(realpath "$2")
 cd "$(dirname "$0")/.."

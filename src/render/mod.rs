@@ -524,21 +524,16 @@ where
     let (closest, shade) = (&closest, &shade);
     let (done, rays_so_far, cancelled_ref) = (&done, &rays_so_far, &cancelled);
     let work = move || {
-        // Every worker is woken before the clock starts, and all are running together
-        // when it does (each waits in the broadcast for the others). A worker asleep when
-        // the frame began was woken inside it, which a one-thread frame run on its pool's
-        // worker (as a session's is) never waits for: on this session's virtual machine
-        // the workers of two-thread 512x512 frames were idle up to 18 % of the frame
-        // before (README, "Speed"). So the frame's time is its work's, whatever the number
-        // of threads. No band waits on another job, so the spin cannot deadlock.
-        let arrived = AtomicUsize::new(0);
-        rayon::broadcast(|ctx| {
-            arrived.fetch_add(1, Ordering::SeqCst);
-            while arrived.load(Ordering::SeqCst) < ctx.num_threads() {
-                // More threads than CPUs: let the others arrive.
-                std::thread::yield_now();
-            }
-        });
+        // Every worker is woken before the clock starts. A worker asleep when the frame
+        // began was woken inside it, which a one-thread frame run on its pool's worker (as
+        // a session's is) never waits for: on this session's virtual machine the workers
+        // of two-thread 512x512 frames were idle up to 18 % of the frame before (README,
+        // "Speed"). So the frame's time is its work's, whatever the number of threads. (A
+        // worker whose wake-up took long enough for it to fall asleep again before the
+        // first band reaches it is still woken inside the clock; the workers do not wait
+        // for each other here, since frames broadcasting into one pool at once would then
+        // each hold workers the other waits for.)
+        rayon::broadcast(|_| ());
         let start = Instant::now();
         // One band per task. Rayon otherwise halves the range only log2(threads) + 1 times
         // unless a piece is stolen, so with two threads a piece not stolen held a quarter of
@@ -753,5 +748,37 @@ mod tests {
             let (b, _) = render_gbuffer(&single, &scene, &opts).unwrap();
             assert_eq!(a, b, "{name}");
         }
+    }
+
+    /// Frames rendered at once on one pool (the global one, as tests and library callers
+    /// use it), each broadcasting to its workers first, all finish, and alike.
+    #[test]
+    fn frames_rendered_at_once_on_one_pool_finish() {
+        let m = crate::mesh::load("builtin:icosphere:2").unwrap();
+        let tm = TriMesh::from_poly(&m);
+        let field = PhongField::new(&m, Default::default());
+        let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
+        let bvh = Bvh::build(&tris);
+        let surface = MeshSurface {
+            mesh: &tm,
+            accel: &bvh,
+            field: &field,
+        };
+        let scene = SceneFile::parse("width = 48\nheight = 48\n")
+            .unwrap()
+            .resolve(&m.view_bounds(), DVec3::ZERO, &[])
+            .unwrap();
+        let opts = RenderOptions::default();
+        let (first, _) = render(&surface, &scene, &opts).unwrap();
+        std::thread::scope(|s| {
+            for _ in 0..3 {
+                s.spawn(|| {
+                    for _ in 0..20 {
+                        let (f, _) = render(&surface, &scene, &opts).unwrap();
+                        assert_eq!(f, first);
+                    }
+                });
+            }
+        });
     }
 }
