@@ -689,6 +689,16 @@ mod tests {
         }
     }
 
+    /// What a [`MeshSurface`] of `m` with the phong field holds: its triangles, the field
+    /// and the BVH.
+    fn phong_parts(m: &crate::mesh::PolyMesh) -> (TriMesh, PhongField, Bvh) {
+        let tm = TriMesh::from_poly(m);
+        let field = PhongField::new(m, Default::default());
+        let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
+        let bvh = Bvh::build(&tris);
+        (tm, field, bvh)
+    }
+
     /// Primary rays traced as 4x4 packets, and their shadow rays as packets toward each
     /// light, give the frame of single rays bit for bit: every pass, the G-buffer, one and
     /// several samples a pixel, sizes that leave partial blocks.
@@ -696,10 +706,7 @@ mod tests {
     fn packets_render_the_frame_of_single_rays() {
         for name in ["builtin:icosphere:3", "assets/meshes/bunny.obj"] {
             let m = crate::mesh::load(name).unwrap();
-            let tm = TriMesh::from_poly(&m);
-            let field = PhongField::new(&m, Default::default());
-            let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
-            let bvh = Bvh::build(&tris);
+            let (tm, field, bvh) = phong_parts(&m);
             let packets = MeshSurface {
                 mesh: &tm,
                 accel: &bvh,
@@ -755,10 +762,7 @@ mod tests {
     #[test]
     fn frames_rendered_at_once_on_one_pool_finish() {
         let m = crate::mesh::load("builtin:icosphere:2").unwrap();
-        let tm = TriMesh::from_poly(&m);
-        let field = PhongField::new(&m, Default::default());
-        let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
-        let bvh = Bvh::build(&tris);
+        let (tm, field, bvh) = phong_parts(&m);
         let surface = MeshSurface {
             mesh: &tm,
             accel: &bvh,
