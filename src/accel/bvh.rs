@@ -5,10 +5,11 @@
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
 //! subtrees that start beyond the closest hit so far.
 //!
-//! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), tested
-//! together by the vectorised watertight test; the SAH counts leaf cost in packets. A
-//! single ray tests a leaf's two packets at once in eight lanes on the AVX2 and AVX-512
-//! kernels ([`triangle::intersect_leaf`]). The
+//! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), a leaf
+//! of two with their rows interleaved ([`Leaf`]), tested together by the vectorised
+//! watertight test; the SAH counts leaf cost in packets. A single ray tests a leaf's two
+//! packets at once in eight lanes on the AVX2 and AVX-512 kernels
+//! ([`triangle::intersect_leaf`]). The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
 //! (the AVX2 code with 32 registers; the packets' leaves in 512-bit lanes), and the BVH
 //! picks the widest the CPU runs
@@ -23,8 +24,8 @@ use super::bvh_build::SAH_DEPTH;
 use super::bvh_pages::PageVec;
 #[cfg(target_arch = "x86_64")]
 use super::lanes::Lanes8;
-use super::lanes::{splat3, Lanes, Quads};
-use super::triangle::{self, RayLanes, RayPre, Tri4};
+use super::lanes::{splat3, Lanes};
+use super::triangle::{self, Leaf, RayLanes, RayPre, Tri4};
 use super::{Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::gamma;
@@ -564,21 +565,26 @@ impl Bvh {
         unsafe { &*self.nodes.as_ptr().byte_add(c as usize) }
     }
 
-    /// The packets of leaf `c` and its triangle count.
+    /// The triangles of leaf `c` and their count.
     ///
     /// # Safety
     /// `c` is a leaf ref of this BVH (as the builder makes them).
     #[inline(always)]
-    pub(super) unsafe fn leaf(&self, c: ChildRef) -> (&[Tri4], usize) {
+    pub(super) unsafe fn leaf(&self, c: ChildRef) -> (Leaf<'_>, usize) {
         let count = (c & 15) as usize;
         debug_assert!(leaf_packets(c).0.end <= self.tris.len() && count <= MAX_LEAF);
         debug_assert!(((c & LEAF_OFFSET) as usize).is_multiple_of(size_of::<Tri4>()));
-        // SAFETY: the leaf's packets lie in `tris` (the caller's promise).
-        let packets = unsafe {
+        // SAFETY: the leaf's packets, one for up to `PACKET` triangles and else two, lie
+        // in `tris` (the caller's promise).
+        let leaf = unsafe {
             let first = self.tris.as_ptr().byte_add((c & LEAF_OFFSET) as usize);
-            std::slice::from_raw_parts(first, count.div_ceil(PACKET))
+            if count > PACKET {
+                Leaf::Two(&*first.cast::<[Tri4; 2]>())
+            } else {
+                Leaf::One(&*first)
+            }
         };
-        (packets, count)
+        (leaf, count)
     }
 
     /// The triangle indices of leaf `c`'s packets (a division: read once a hit is found).
@@ -656,7 +662,7 @@ impl Bvh {
 
     /// Closest hit or any hit, by one traversal loop (inlined into each kernel).
     #[inline(always)]
-    fn traverse_body<const ANY: bool, S: Slabs, H: Quads>(
+    fn traverse_body<const ANY: bool, S: Slabs, H: Lanes>(
         &self,
         ray: &Ray,
         mut t_max: f32,
@@ -682,10 +688,10 @@ impl Bvh {
         loop {
             if cur & LEAF_BIT != 0 {
                 // SAFETY: the builder made every leaf ref this traversal meets.
-                let (tris, count) = unsafe { self.leaf(cur) };
+                let (leaf, count) = unsafe { self.leaf(cur) };
                 tri_tests += count as u64;
                 let pre = &*pre.get_or_insert_with(|| RayLanes::splat(&RayPre::new(ray)));
-                if let Some((lane, t, b)) = triangle::intersect_leaf::<H>(pre, tris, t_max) {
+                if let Some((lane, t, b)) = triangle::intersect_leaf::<H>(pre, leaf, t_max) {
                     // SAFETY: as above; the lane is one of the leaf's packets'.
                     let tri =
                         unsafe { self.leaf_ids(cur).get_unchecked(lane / PACKET)[lane % PACKET] };

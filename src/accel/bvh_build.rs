@@ -374,12 +374,13 @@ impl Bvh {
         }
         sort_leaf(&mut ids);
         let ids = &ids[..refs.len()];
-        for chunk in ids.chunks(PACKET) {
-            let mut corners = [[Vec3::ZERO; 3]; PACKET];
-            for (c, &id) in corners.iter_mut().zip(chunk) {
-                *c = tris[id as usize];
-            }
-            self.tris.push(Tri4::new(&corners[..chunk.len()]));
+        let mut corners = [[Vec3::ZERO; 3]; MAX_LEAF];
+        for (c, &id) in corners.iter_mut().zip(ids) {
+            *c = tris[id as usize];
+        }
+        let (packets, n) = Tri4::leaf(&corners[..ids.len()]);
+        for (p, chunk) in packets[..n].iter().zip(ids.chunks(PACKET)) {
+            self.tris.push(*p);
             // Spare lanes repeat the last triangle (see `Tri4`).
             self.ids
                 .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)]));
@@ -743,11 +744,7 @@ mod tests {
             assert_eq!((a.b, a.child), (b.b, b.child));
         }
         assert_eq!(one.tris.len(), two.tris.len());
-        assert!(one
-            .tris
-            .iter()
-            .zip(two.tris.iter())
-            .all(|(a, b)| a.p == b.p));
+        assert!(one.tris.iter().zip(two.tris.iter()).all(|(a, b)| a == b));
         assert_eq!(&one.ids[..], &two.ids[..]);
     }
 

@@ -51,21 +51,6 @@ pub(super) trait Lanes:
     }
 }
 
-/// Lanes filled from a leaf's packets of four triangles side by side, one triangle a lane:
-/// the single ray's leaf test, which takes one packet in four lanes and two in eight (the
-/// builder's leaves hold at most two).
-pub(super) trait Quads: Lanes {
-    /// Lanes `4 i .. 4 i + 4` from `q[i]`, for the first `LANES / 4` of `q`.
-    fn from_quads(q: [&Vec4; 2]) -> Self;
-}
-
-impl Quads for Vec4 {
-    #[inline(always)]
-    fn from_quads(q: [&Vec4; 2]) -> Self {
-        *q[0]
-    }
-}
-
 /// Each component of `v` in all lanes.
 #[inline(always)]
 pub(super) fn splat3<L: Lanes>(v: Vec3A) -> [L; 3] {
@@ -205,23 +190,13 @@ mod avx2 {
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
-    use glam::Vec4;
-
-    use super::{Lanes, Quads};
+    use super::Lanes;
 
     #[derive(Clone, Copy)]
     pub(in crate::accel) struct Lanes8(__m256);
 
     #[derive(Clone, Copy)]
     pub(in crate::accel) struct Mask8(__m256);
-
-    impl Quads for Lanes8 {
-        #[inline(always)]
-        fn from_quads(q: [&Vec4; 2]) -> Self {
-            // SAFETY: only inlined into code compiled for AVX2 (the module doc).
-            unsafe { Lanes8(_mm256_set_m128((*q[1]).into(), (*q[0]).into())) }
-        }
-    }
 
     binary!(Lanes8: Add, add, _mm256_add_ps);
     binary!(Lanes8: Sub, sub, _mm256_sub_ps);

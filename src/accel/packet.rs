@@ -23,10 +23,10 @@ use glam::{Mat4, Vec3, Vec3A, Vec4};
 use super::bvh::{
     simd_kernels, slab, Bvh, ChildRef, Kernel, EMPTY, LEAF_BIT, PACKET, STACK, WIDEN, WIDTH,
 };
-use super::lanes::{splat3, Lanes, Quads};
+use super::lanes::{splat3, Lanes};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{Lanes16, Lanes8};
-use super::triangle::{self, Permutation, RayLanes, RayPre};
+use super::triangle::{self, Leaf, Permutation, RayLanes, RayPre};
 use super::{Counters, Hit, Intersect, Ray};
 
 /// Most rays in a packet: a 4x4 tile.
@@ -209,7 +209,7 @@ impl Bvh {
     /// visit (the interval test), one per ray per leaf box tested, and one triangle test
     /// per ray and triangle.
     #[inline(always)]
-    fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Quads>(
+    fn packet_body<const ANY: bool, const SPREAD: bool, L: Lanes, N: Lanes>(
         &self,
         rays: &[Ray],
         frame: &Frame,
@@ -279,7 +279,7 @@ impl Bvh {
         loop {
             if cur & LEAF_BIT != 0 {
                 // SAFETY: the builder made every leaf ref this traversal meets.
-                let ((tris, count), ids) = unsafe { (self.leaf(cur), self.leaf_ids(cur)) };
+                let ((leaf, count), ids) = unsafe { (self.leaf(cur), self.leaf_ids(cur)) };
                 tri_tests += (count as u32 * active.count_ones()) as u64;
                 // The rays tested one at a time: all where their permutations differ, and
                 // those of a group with too few rays in this leaf to fill the lanes.
@@ -309,27 +309,39 @@ impl Bvh {
                         }
                         // SAFETY: `Some`, made just above or at an earlier leaf.
                         let pre = unsafe { pre.as_ref().unwrap_unchecked() };
-                        'leaf: for (j, (p, ids)) in tris.iter().zip(ids).enumerate() {
-                            for (lane, &tri) in ids.iter().enumerate().take(count - j * PACKET) {
-                                let t = L::from_slice(&closest.t[first..]);
-                                let Some(h) = triangle::intersect_lanes(pre, p, lane, t) else {
-                                    continue;
-                                };
-                                let mut found = h.mask() & m as u32;
-                                while found != 0 {
-                                    let k = found.trailing_zeros() as usize;
-                                    found &= found - 1;
-                                    let (t, b) = h.hit(k);
-                                    if closest.offer(first + k, t, tri, b, hits) && ANY {
-                                        closest.retire(first + k);
-                                        live &= !(1 << (first + k));
-                                        m &= !(1 << k);
+                        // One loop a packet count, in which the rows' offsets are
+                        // constant multiples: with one loop for both, the compiler kept
+                        // the addresses of all eighteen rows and reloaded nine a triangle.
+                        macro_rules! triangles {
+                            ($leaf:expr) => {
+                                for j in 0..count {
+                                    // SAFETY: triangle `j` is in the leaf's packets.
+                                    let tri = unsafe { ids.get_unchecked(j / PACKET)[j % PACKET] };
+                                    let t = L::from_slice(&closest.t[first..]);
+                                    let Some(h) = triangle::intersect_lanes(pre, $leaf, j, t)
+                                    else {
+                                        continue;
+                                    };
+                                    let mut found = h.mask() & m as u32;
+                                    while found != 0 {
+                                        let k = found.trailing_zeros() as usize;
+                                        found &= found - 1;
+                                        let (t, b) = h.hit(k);
+                                        if closest.offer(first + k, t, tri, b, hits) && ANY {
+                                            closest.retire(first + k);
+                                            live &= !(1 << (first + k));
+                                            m &= !(1 << k);
+                                        }
+                                    }
+                                    if ANY && m == 0 {
+                                        break;
                                     }
                                 }
-                                if ANY && m == 0 {
-                                    break 'leaf;
-                                }
-                            }
+                            };
+                        }
+                        match leaf {
+                            Leaf::One(p) => triangles!(Leaf::One(p)),
+                            Leaf::Two(p) => triangles!(Leaf::Two(p)),
                         }
                     }
                 }
@@ -344,7 +356,7 @@ impl Bvh {
                     // SAFETY: written just above or at an earlier leaf (`made`).
                     let pre = unsafe { pre[ray].assume_init_ref() };
                     if let Some((lane, t, b)) =
-                        triangle::intersect_leaf::<N>(pre, tris, closest.t[ray])
+                        triangle::intersect_leaf::<N>(pre, leaf, closest.t[ray])
                     {
                         // SAFETY: the lane is one of the leaf's packets'.
                         let tri = unsafe { ids.get_unchecked(lane / PACKET)[lane % PACKET] };

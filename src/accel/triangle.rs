@@ -7,7 +7,7 @@
 
 use glam::{Vec3, Vec3A, Vec3Swizzles, Vec4};
 
-use super::lanes::{Lanes, Quads};
+use super::lanes::Lanes;
 use super::Ray;
 use crate::geometry::gamma;
 
@@ -50,43 +50,124 @@ impl TriSoa {
     }
 }
 
-/// Four triangles transposed across SIMD lanes, for [`intersect_packets`]: `p[axis][k]` holds
-/// corner `k`'s coordinate on `axis` of the four triangles (lanes 0..4), so a ray's
-/// permutation picks an axis by one offset. A leaf of fewer than four fills the spare lanes
-/// with copies of its last triangle, which can only repeat that triangle's answer.
-#[derive(Debug, Clone, Copy)]
+/// One packet of a leaf's triangles: the corners of four triangles transposed across SIMD
+/// lanes, nine quads of four lanes (three corners on three axes), as [`Leaf`] lays them out
+/// with the leaf's other packet. A packet of fewer than four fills the spare lanes with
+/// copies of its leaf's last triangle, which can only repeat that triangle's answer.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C, align(16))]
 pub struct Tri4 {
-    pub p: [[Vec4; 3]; 3],
+    q: [Vec4; 9],
 }
 
 impl Tri4 {
-    /// Transpose up to four triangles; `tris` must not be empty.
-    pub fn new(tris: &[[Vec3; 3]]) -> Tri4 {
-        let mut p = [[Vec4::ZERO; 3]; 3];
-        for lane in 0..4 {
+    /// The packets of a leaf of `tris` (one to eight triangles) in [`Leaf`]'s layout, and
+    /// how many of the two are the leaf's (`tris.len().div_ceil(4)`).
+    pub fn leaf(tris: &[[Vec3; 3]]) -> ([Tri4; 2], usize) {
+        let n = tris.len().div_ceil(4);
+        assert!((1..=2).contains(&n), "a leaf of {} triangles", tris.len());
+        let mut f = [0.0f32; 72];
+        for lane in 0..4 * n {
             let t = &tris[lane.min(tris.len() - 1)];
             for (k, corner) in t.iter().enumerate() {
-                for (axis, plane) in p.iter_mut().enumerate() {
-                    plane[k][lane] = corner[axis];
+                for axis in 0..3 {
+                    f[Leaf::row_start(n, axis * AXIS_BYTES, k) / 4 + lane] = corner[axis];
                 }
             }
         }
-        Tri4 { p }
+        let packets = std::array::from_fn(|i| Tri4 {
+            q: std::array::from_fn(|j| Vec4::from_slice(&f[36 * i + 4 * j..])),
+        });
+        (packets, n)
     }
 }
 
 /// Bytes of one axis (three corners of four lanes) in a [`Tri4`].
-const AXIS_BYTES: usize = std::mem::size_of::<[Vec4; 3]>();
+const AXIS_BYTES: usize = 3 * std::mem::size_of::<Vec4>();
 
-/// The axis of `p` at byte offset `off`, one of [`RayLanes`]'s.
-#[inline(always)]
-fn axis_at(p: &Tri4, off: usize) -> &[Vec4; 3] {
-    debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < std::mem::size_of::<Tri4>());
-    // SAFETY: `Permutation::offsets` (through `RayLanes::new` and `RayLanes::splat`) makes
-    // every offset that of one of `p.p`'s three axes, each a `[Vec4; 3]` at a multiple of
-    // its size.
-    unsafe { &*(p as *const Tri4).cast::<u8>().add(off).cast::<[Vec4; 3]>() }
+/// A leaf's triangles as the BVH stores them: its `n` packets ([`Tri4`], one or two) with
+/// their quads interleaved, so that the `4 n` lanes of corner `k` on axis `a` (the
+/// packets' triangles side by side, one a lane) are one row of contiguous floats at byte
+/// `n (48 a + 16 k)` of the leaf. The eight-lane test of a leaf of two then reads each row
+/// with one load, where two packets one after the other took two loads and an insert. One
+/// variant a packet count, so that each test's row offsets are constant multiples.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Leaf<'a> {
+    One(&'a Tri4),
+    Two(&'a [Tri4; 2]),
+}
+
+impl<'a> Leaf<'a> {
+    /// The byte at which the row of corner `k` on the axis at byte offset `off` of a
+    /// packet starts, in a leaf of `n` packets.
+    #[inline(always)]
+    const fn row_start(n: usize, off: usize, k: usize) -> usize {
+        n * (off + 16 * k)
+    }
+
+    /// The row of corner `k` on the axis at byte offset `off` (one of [`RayLanes`]'s) of
+    /// a leaf's `N` packets `p`: that corner's coordinate of each of its triangles, one a
+    /// lane.
+    #[inline(always)]
+    fn row<const N: usize>(p: &'a [Tri4; N], off: usize, k: usize) -> &'a [f32] {
+        debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < 3 * AXIS_BYTES && k < 3);
+        // SAFETY: `Permutation::offsets` (through `RayLanes::new` and `RayLanes::splat`)
+        // makes every offset that of an axis, `off <= 2 AXIS_BYTES`, and `k < 3`, so the
+        // row's `16 N` bytes end by `N (2 AXIS_BYTES + 48)`, the size of `p`.
+        unsafe {
+            let row = p.as_ptr().cast::<u8>().add(Self::row_start(N, off, k));
+            std::slice::from_raw_parts(row.cast::<f32>(), 4 * N)
+        }
+    }
+
+    /// Lanes `first..first + L::LANES` of the rows of the three corners on the axis at
+    /// byte offset `off`.
+    #[inline(always)]
+    fn rows<L: Lanes>(self, off: usize, first: usize) -> [L; 3] {
+        // A macro, not a closure (see [`Lanes`]).
+        macro_rules! rows {
+            ($p:expr) => {
+                [
+                    L::from_slice(&Self::row($p, off, 0)[first..]),
+                    L::from_slice(&Self::row($p, off, 1)[first..]),
+                    L::from_slice(&Self::row($p, off, 2)[first..]),
+                ]
+            };
+        }
+        match self {
+            Leaf::One(p) => rows!(std::array::from_ref(p)),
+            Leaf::Two(p) => rows!(p),
+        }
+    }
+
+    /// Triangle `tri`'s three corners on the axis at byte offset `off`, each in every
+    /// lane.
+    #[inline(always)]
+    fn corners<L: Lanes>(self, off: usize, tri: usize) -> [L; 3] {
+        // A macro, not a closure (see [`Lanes`]).
+        macro_rules! corners {
+            ($p:expr) => {
+                [
+                    L::splat(Self::row($p, off, 0)[tri]),
+                    L::splat(Self::row($p, off, 1)[tri]),
+                    L::splat(Self::row($p, off, 2)[tri]),
+                ]
+            };
+        }
+        match self {
+            Leaf::One(p) => corners!(std::array::from_ref(p)),
+            Leaf::Two(p) => corners!(p),
+        }
+    }
+
+    /// How many packets.
+    #[inline(always)]
+    fn packets(self) -> usize {
+        match self {
+            Leaf::One(_) => 1,
+            Leaf::Two(_) => 2,
+        }
+    }
 }
 
 /// Per-ray constants of the test, computed once per ray: pbrt's permutation, which makes
@@ -168,7 +249,7 @@ impl Permutation {
         rays.iter().all(|r| Permutation::of(r.d) == k).then_some(k)
     }
 
-    /// The axes as [`Tri4`] byte offsets (see [`axis_at`]).
+    /// The axes as byte offsets in a [`Tri4`] (see [`Leaf::row`]).
     #[inline(always)]
     fn offsets(self) -> [usize; 3] {
         self.0.map(|k| k * AXIS_BYTES)
@@ -277,38 +358,31 @@ pub fn intersect_soa(r: &RayPre, p: &TriSoa, t_max: f32) -> Option<(f32, Vec3)> 
     Some((t, Vec3::new(e0 * inv_det, e1 * inv_det, e2 * inv_det)))
 }
 
-/// [`intersect_soa`] on one or two packets of a leaf at once (one packet to each four of
-/// `L`'s lanes), packet `i` in lanes `4 i .. 4 i + 4`, for one ray (`r`, [`RayLanes::splat`]):
-/// the same operations in the same order, so each lane's answer is bit for bit the
-/// one-triangle answer. One packet in eight lanes is tested twice over (its lanes can only
-/// repeat its answers). Returns the lane of the nearest hit with `0 < t <= t_max` (the
-/// lowest such lane on a tie), its `t` and barycentrics, or `None` for no packet.
+/// [`intersect_soa`] on `L::LANES` of `leaf`'s triangles at once, lanes `first..first +
+/// L::LANES` of its rows (one packet in four lanes, or both of a leaf of two in eight), for
+/// one ray (`r`, [`RayLanes::splat`]): the same operations in the same order, so each
+/// lane's answer is bit for bit the one-triangle answer. Returns the lane (from `first`) of
+/// the nearest hit with `0 < t <= t_max` (the lowest such lane on a tie), its `t` and
+/// barycentrics.
 ///
-/// That is the answer of the packets tested one after another, each with the range cut to
-/// the nearest hit before it (a tie there keeps the earlier): a lane's t-independent tests
-/// do not depend on `t_max`, and [`RANGE_WIDEN`] makes the range test refuse no hit whose
-/// `t` is within range (for normal numbers: see there).
+/// In eight lanes, that is the answer of the two packets tested one after another, the
+/// second with the range cut to the nearest hit of the first (a tie there keeps the
+/// first): a lane's t-independent tests do not depend on `t_max`, and [`RANGE_WIDEN`] makes
+/// the range test refuse no hit whose `t` is within range (for normal numbers: see there).
 #[inline(always)]
-pub(super) fn intersect_packets<L: Quads>(
+pub(super) fn intersect_packets<L: Lanes>(
     r: &RayLanes<L>,
-    p: &[Tri4],
+    leaf: Leaf,
+    first: usize,
     t_max: f32,
 ) -> Option<(usize, f32, Vec3)> {
-    debug_assert!(p.len() <= L::LANES as usize / 4);
-    let (first, second) = (p.first()?, p.last()?);
-    // A macro, not a closure (see [`Lanes`]).
-    macro_rules! corners {
-        ($off:expr) => {{
-            let (a, b) = (axis_at(first, $off), axis_at(second, $off));
-            [
-                L::from_quads([&a[0], &b[0]]),
-                L::from_quads([&a[1], &b[1]]),
-                L::from_quads([&a[2], &b[2]]),
-            ]
-        }};
-    }
+    debug_assert!(first + L::LANES as usize <= 4 * leaf.packets());
     let [kx, ky, kz] = r.off;
-    let p = [corners!(kx), corners!(ky), corners!(kz)];
+    let p = [
+        leaf.rows(kx, first),
+        leaf.rows(ky, first),
+        leaf.rows(kz, first),
+    ];
     watertight(&r.o, &r.s, &p, L::splat(t_max))?.nearest()
 }
 
@@ -320,7 +394,8 @@ pub(super) fn intersect_packets<L: Quads>(
 #[derive(Clone, Copy)]
 pub(super) struct RayLanes<L: Lanes> {
     /// The shared permutation as byte offsets of the axes in a [`Tri4`], so a test adds
-    /// them to the packet's address with no arithmetic of its own (private: the
+    /// them (times the leaf's packets: [`Leaf::row`]) to the leaf's address with no
+    /// arithmetic of its own (private: the
     /// constructors make each the offset of an axis that exists).
     off: [usize; 3],
     o: [L; 3],
@@ -371,63 +446,56 @@ impl<L: Lanes> RayLanes<L> {
     }
 }
 
-/// A leaf's packets (`p`, one or two: [`super::bvh::MAX_LEAF`]) against one ray (`r`,
-/// [`RayLanes::splat`]): two in one test where the kernel has eight lanes (`H`: the AVX2
-/// and AVX-512 kernels; sixteen lanes would hold copies), else one after the other, the
-/// second with the range cut to the first's hit. Returns the lane of the leaf's nearest hit
-/// (packet `lane / PACKET`), the lowest on a tie, which is the lowest triangle index (a leaf's
-/// packets hold its triangles in index order), with its `t` and barycentrics. Only where
-/// `H`'s instructions run.
+/// A leaf (one or two packets: [`super::bvh::MAX_LEAF`]) against one ray (`r`,
+/// [`RayLanes::splat`]): a leaf of two in one test where the kernel has eight lanes (`H`:
+/// the AVX2 and AVX-512 kernels), else one packet after the other, the second with the
+/// range cut to the first's hit. Returns the lane of the leaf's nearest hit (packet `lane /
+/// PACKET`), the lowest on a tie, which is the lowest triangle index (a leaf's packets hold
+/// its triangles in index order), with its `t` and barycentrics. Only where `H`'s
+/// instructions run.
 #[inline(always)]
-pub(super) fn intersect_leaf<H: Quads>(
+pub(super) fn intersect_leaf<H: Lanes>(
     r: &RayLanes<Vec4>,
-    p: &[Tri4],
+    leaf: Leaf,
     t_max: f32,
 ) -> Option<(usize, f32, Vec3)> {
-    debug_assert!(p.len() <= super::bvh::MAX_LEAF / super::bvh::PACKET);
-    if H::LANES >= 8 && p.len() == 2 {
-        return intersect_packets(&RayLanes::<H>::widen(r), p, t_max);
-    }
-    let first = intersect_packets(r, p.get(..1)?, t_max);
-    let Some(second) = p.get(1..2) else {
-        return first;
-    };
-    let cut = first.map_or(t_max, |(_, t, _)| t);
-    match intersect_packets(r, second, cut) {
-        // A tie keeps the first packet's hit, of the lower index.
-        Some((lane, t, b)) if first.is_none_or(|(_, t_first, _)| t < t_first) => {
-            Some((super::bvh::PACKET + lane, t, b))
+    const PACKET: usize = super::bvh::PACKET;
+    match leaf {
+        Leaf::One(_) => intersect_packets(r, leaf, 0, t_max),
+        Leaf::Two(_) if H::LANES as usize == 2 * PACKET => {
+            intersect_packets(&RayLanes::<H>::widen(r), leaf, 0, t_max)
         }
-        _ => first,
+        Leaf::Two(_) => {
+            let first = intersect_packets(r, leaf, 0, t_max);
+            let cut = first.map_or(t_max, |(_, t, _)| t);
+            match intersect_packets(r, leaf, PACKET, cut) {
+                // A tie keeps the first packet's hit, of the lower index.
+                Some((lane, t, b)) if first.is_none_or(|(_, t_first, _)| t < t_first) => {
+                    Some((PACKET + lane, t, b))
+                }
+                _ => first,
+            }
+        }
     }
 }
 
-/// Triangle `lane` of `p` against each ray of `r`, each with its own `t_max`, one ray a
+/// Triangle `tri` of `leaf` against each ray of `r`, each with its own `t_max`, one ray a
 /// lane: Embree's packet leaf test, one triangle against many rays. Each lane's answer is
 /// bit for bit the one-triangle test's ([`intersect_soa`]) for that ray and triangle; the
 /// caller masks the lanes of rays that do not enter the leaf.
 #[inline(always)]
 pub(super) fn intersect_lanes<L: Lanes>(
     r: &RayLanes<L>,
-    p: &Tri4,
-    lane: usize,
+    leaf: Leaf,
+    tri: usize,
     t_max: L,
 ) -> Option<LaneHits<L>> {
-    // The triangle's corners broadcast: a macro, not a closure (see [`Lanes`]).
-    macro_rules! corners {
-        ($off:expr) => {{
-            // As arrays: `Vec4`'s own index is a match on the lane, which compiled
-            // to a jump table before every test.
-            let axis = axis_at(p, $off);
-            [
-                L::splat(axis[0].as_ref()[lane]),
-                L::splat(axis[1].as_ref()[lane]),
-                L::splat(axis[2].as_ref()[lane]),
-            ]
-        }};
-    }
     let [kx, ky, kz] = r.off;
-    let p = [corners!(kx), corners!(ky), corners!(kz)];
+    let p = [
+        leaf.corners(kx, tri),
+        leaf.corners(ky, tri),
+        leaf.corners(kz, tri),
+    ];
     watertight(&r.o, &r.s, &p, t_max)
 }
 
@@ -597,6 +665,20 @@ mod tests {
     use super::*;
     use crate::accel::bench::SplitMix64;
 
+    /// `tris` (one to eight) as a leaf's packets.
+    fn packets_of(tris: &[[Vec3; 3]]) -> Vec<Tri4> {
+        let (packets, n) = Tri4::leaf(tris);
+        packets[..n].to_vec()
+    }
+
+    /// The leaf of `packets` (one or two, as [`packets_of`] makes them).
+    fn leaf_of(packets: &[Tri4]) -> Leaf<'_> {
+        match packets {
+            [one] => Leaf::One(one),
+            _ => Leaf::Two(packets.try_into().expect("two packets")),
+        }
+    }
+
     /// `$check::<L>(&mut counts)` for every lane width `L` this CPU runs, each compiled
     /// for its instructions; returns the counts.
     macro_rules! at_every_width {
@@ -725,7 +807,8 @@ mod tests {
             );
             assert_eq!(intersect(&pre, &tri, ulp(1)).map(|h| h.0), Some(t));
             assert_eq!(intersect(&pre, &tri, ulp(-1)), None, "{ray:?} {tri:?}");
-            let four = intersect_packets(&RayLanes::<Vec4>::splat(&pre), &[Tri4::new(&[tri])], t);
+            let packet = packets_of(&[tri]);
+            let four = intersect_packets(&RayLanes::<Vec4>::splat(&pre), leaf_of(&packet), 0, t);
             assert_eq!(four.map(|h| h.1), Some(t));
         }
         assert!(hits > 10_000, "{hits} hits");
@@ -763,8 +846,10 @@ mod tests {
         assert_eq!(intersect(&pre, &big, f32::INFINITY), None);
         let pre4 = RayLanes::<Vec4>::splat(&pre);
         let inf = f32::INFINITY;
-        assert_eq!(intersect_packets(&pre4, &[Tri4::new(&[big])], inf), None);
-        let four = intersect_packets(&pre4, &[Tri4::new(&[big, small])], inf);
+        let alone = packets_of(&[big]);
+        assert_eq!(intersect_packets(&pre4, leaf_of(&alone), 0, inf), None);
+        let both = packets_of(&[big, small]);
+        let four = intersect_packets(&pre4, leaf_of(&both), 0, inf);
         assert_eq!(four.map(|h| (h.0, h.1)), Some((1, 2.0)));
         let [_, _, widths] = at_every_width!(overflow_misses_in_lanes);
         assert!(widths >= 1);
@@ -807,7 +892,7 @@ mod tests {
     /// [`a_leaf_in_lanes_answers_bit_for_bit_as_one_triangle_each`] at `H`'s width; counts
     /// hits, hits on a triangle repeated across the packets, and cases.
     #[inline(always)]
-    fn leaf_agrees<H: Quads>(counts: &mut [usize; 3]) {
+    fn leaf_agrees<H: Lanes>(counts: &mut [usize; 3]) {
         let bits = |h: Option<(u32, f32, Vec3)>| {
             h.map(|(i, t, b)| (i, t.to_bits(), b.to_array().map(f32::to_bits)))
         };
@@ -826,7 +911,7 @@ mod tests {
             if tris.iter().any(is_degenerate) {
                 continue;
             }
-            let leaf: Vec<Tri4> = tris.chunks(4).map(Tri4::new).collect();
+            let leaf = packets_of(&tris);
             let o = v() * 3.0;
             let mid = tris[n / 2][0] * 0.2 + tris[n / 2][1] * 0.3 + tris[n / 2][2] * 0.5;
             for target in [c, (c + ring[1]) * 0.5, v(), mid] {
@@ -851,7 +936,7 @@ mod tests {
                 for t_max in [f32::INFINITY, 1.0, 0.5, at] {
                     // The traversal's leaf test (`Bvh::traverse_body`); spare lanes repeat
                     // the last triangle.
-                    let got = intersect_leaf::<H>(&lanes, &leaf, t_max)
+                    let got = intersect_leaf::<H>(&lanes, leaf_of(&leaf), t_max)
                         .map(|(lane, t, b)| (lane.min(n - 1) as u32, t, b));
                     let want = nearest(t_max);
                     assert_eq!(bits(got), bits(want), "{ray:?} {tris:?} t_max {t_max}");
@@ -863,10 +948,11 @@ mod tests {
         }
     }
 
-    /// Rays in lanes answer for each triangle exactly as each ray's one-triangle test, bit
-    /// for bit, at every width this CPU runs: rays from nearby origins aimed at a fan's
-    /// shared vertex and edges' midpoints (exact zeros, decided in f64 lane by lane) and
-    /// elsewhere, with ranges that differ between the rays and lanes left spare.
+    /// Rays in lanes answer for each triangle of a leaf (of one to eight, so of one packet
+    /// or two) exactly as each ray's one-triangle test, bit for bit, at every width this
+    /// CPU runs: rays from nearby origins aimed at a fan's shared vertex and edges'
+    /// midpoints (exact zeros, decided in f64 lane by lane) and elsewhere, with ranges that
+    /// differ between the rays and lanes left spare.
     #[test]
     fn ray_lanes_answer_bit_for_bit_as_each_ray_alone() {
         let [hits, aimed, cases] = at_every_width!(lanes_agree);
@@ -917,12 +1003,14 @@ mod tests {
         let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
         for round in 0..1000 {
             let c = v();
-            let ring = [v(), v(), v(), v(), v()];
-            let tris: Vec<[Vec3; 3]> = (0..4).map(|i| [c, ring[i], ring[i + 1]]).collect();
+            // Leaves of one to eight triangles: one packet, or two in rows of eight lanes.
+            let ring: [Vec3; 9] = std::array::from_fn(|_| v());
+            let n = 1 + round % 8;
+            let tris: Vec<[Vec3; 3]> = (0..n).map(|i| [c, ring[i], ring[i + 1]]).collect();
             if tris.iter().any(is_degenerate) {
                 continue;
             }
-            let packet = Tri4::new(&tris);
+            let packets = packets_of(&tris);
             let o = v() * 3.0;
             // Each ray from its own origin, with what it was aimed at (0: the vertex, 1: an
             // edge's midpoint, 2: anywhere).
@@ -951,7 +1039,7 @@ mod tests {
                 *t = ranges[i.min(rays.len() - 1) % 4];
             }
             for (lane, tri) in tris.iter().enumerate() {
-                let got = intersect_lanes(&lanes, &packet, lane, L::from_array(t));
+                let got = intersect_lanes(&lanes, leaf_of(&packets), lane, L::from_array(t));
                 for (i, ray) in rays.iter().enumerate() {
                     let want = intersect_soa(&RayPre::new(ray), &TriSoa::new(tri), t.as_ref()[i]);
                     let mut lane_hit = None;
@@ -981,10 +1069,11 @@ mod tests {
         };
         let lanes = lanes_of::<L>(&[ray], Permutation::of(ray.d));
         let t = L::splat(f32::INFINITY);
-        let packet = Tri4::new(&[big, small]);
-        assert!(intersect_lanes(&lanes, &packet, 0, t).is_none());
+        let packet = packets_of(&[big, small]);
+        let leaf = leaf_of(&packet);
+        assert!(intersect_lanes(&lanes, leaf, 0, t).is_none());
         let mut behind = None;
-        if let Some(h) = intersect_lanes(&lanes, &packet, 1, t) {
+        if let Some(h) = intersect_lanes(&lanes, leaf, 1, t) {
             behind = Some(h.hit(0).0);
         }
         assert_eq!(behind, Some(2.0));
