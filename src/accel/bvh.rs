@@ -510,9 +510,11 @@ pub struct Bvh {
     pub(super) nodes: PageVec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
-    /// Leaf packets in leaf order.
+    /// Leaf packets in leaf order, a leaf's one or two as [`Leaf`] lays them out (those of
+    /// a leaf of two interleaved row by row).
     pub(super) tris: PageVec<Tri4>,
-    /// The caller's index of each packet lane's triangle.
+    /// The caller's index of each leaf lane's triangle: `ids[p]` holds lanes `4 i .. 4 i +
+    /// 4` of the leaf whose packet `i` is `tris[p]`.
     pub(super) ids: PageVec<[u32; PACKET]>,
     /// The traversal this BVH runs.
     pub(super) kernel: Kernel,
@@ -565,17 +567,25 @@ impl Bvh {
         unsafe { &*self.nodes.as_ptr().byte_add(c as usize) }
     }
 
-    /// The triangles of leaf `c` and their count.
+    /// The triangles of leaf `c` and their count. An empty slot ([`EMPTY`], count 0) gives
+    /// the BVH's first packet: a test of a real packet can only find hits that the ray
+    /// has anyway, so it changes no answer (nor a tie, whose rule is the triangle index).
+    /// Only a ray whose slab tests are NaN on every axis (an infinite or NaN component in
+    /// each) enters an empty slot, whose box is inverted, and no triangle test hits such
+    /// a ray. With no branch for it, a leaf visit's common path stays as short as before:
+    /// `None` for it cost ten instructions a ray on icosphere:6.
     ///
     /// # Safety
-    /// `c` is a leaf ref of this BVH (as the builder makes them).
+    /// `c` is a leaf ref of this BVH (as the builder makes them), or [`EMPTY`] in a BVH
+    /// with a node (so a packet).
     #[inline(always)]
     pub(super) unsafe fn leaf(&self, c: ChildRef) -> (Leaf<'_>, usize) {
         let count = (c & 15) as usize;
         debug_assert!(leaf_packets(c).0.end <= self.tris.len() && count <= MAX_LEAF);
         debug_assert!(((c & LEAF_OFFSET) as usize).is_multiple_of(size_of::<Tri4>()));
-        // SAFETY: the leaf's packets, one for up to `PACKET` triangles and else two, lie
-        // in `tris` (the caller's promise).
+        debug_assert!(!self.tris.is_empty());
+        // SAFETY: the leaf's packets, one for up to `PACKET` triangles (or none: the first
+        // packet) and else two, lie in `tris` (the caller's promise).
         let leaf = unsafe {
             let first = self.tris.as_ptr().byte_add((c & LEAF_OFFSET) as usize);
             if count > PACKET {
@@ -587,14 +597,17 @@ impl Bvh {
         (leaf, count)
     }
 
-    /// The triangle indices of leaf `c`'s packets (a division: read once a hit is found).
+    /// The triangle indices of the packets [`Self::leaf`] gives for `c` (a division: read
+    /// once a hit is found).
     ///
     /// # Safety
-    /// `c` is a leaf ref of this BVH (as the builder makes them).
+    /// As for [`Self::leaf`].
     #[inline(always)]
     pub(super) unsafe fn leaf_ids(&self, c: ChildRef) -> &[[u32; PACKET]] {
+        let start = leaf_packets(c).0.start;
+        let packets = 1 + usize::from((c & 15) as usize > PACKET);
         // SAFETY: the leaf's packets lie in `ids` as in `tris` (the caller's promise).
-        unsafe { self.ids.get_unchecked(leaf_packets(c).0) }
+        unsafe { self.ids.get_unchecked(start..start + packets) }
     }
 
     /// Ask the CPU to bring subtree `c` (a node, or a leaf's first packet) into its caches:
@@ -612,7 +625,8 @@ impl Bvh {
             } else {
                 self.nodes.as_ptr().cast::<i8>().wrapping_add(c as usize)
             };
-            // Four cache lines: a node's 224 bytes, a leaf's first packet and a half.
+            // Four cache lines: a node's 224 bytes, a leaf's first 256 bytes (one packet is
+            // 144, two 288).
             // SAFETY: a prefetch never faults, whatever the address.
             unsafe {
                 _mm_prefetch::<_MM_HINT_T0>(p);

@@ -310,11 +310,13 @@ impl Bvh {
                         // SAFETY: `Some`, made just above or at an earlier leaf.
                         let pre = unsafe { pre.as_ref().unwrap_unchecked() };
                         // One loop a packet count, in which the rows' offsets are
-                        // constant multiples: with one loop for both, the compiler kept
-                        // the addresses of all eighteen rows and reloaded nine a triangle.
+                        // constant multiples (with one loop for both, the compiler kept
+                        // the addresses of all eighteen rows and reloaded nine a
+                        // triangle) and the rows' length is known, so reading triangle
+                        // `j` of them takes no bounds check.
                         macro_rules! triangles {
-                            ($leaf:expr) => {
-                                for j in 0..count {
+                            ($leaf:expr, $lanes:expr) => {
+                                for j in 0..count.min($lanes) {
                                     // SAFETY: triangle `j` is in the leaf's packets.
                                     let tri = unsafe { ids.get_unchecked(j / PACKET)[j % PACKET] };
                                     let t = L::from_slice(&closest.t[first..]);
@@ -340,8 +342,8 @@ impl Bvh {
                             };
                         }
                         match leaf {
-                            Leaf::One(p) => triangles!(Leaf::One(p)),
-                            Leaf::Two(p) => triangles!(Leaf::Two(p)),
+                            Leaf::One(p) => triangles!(Leaf::One(p), PACKET),
+                            Leaf::Two(p) => triangles!(Leaf::Two(p), 2 * PACKET),
                         }
                     }
                 }

@@ -50,20 +50,22 @@ impl TriSoa {
     }
 }
 
-/// One packet of a leaf's triangles: the corners of four triangles transposed across SIMD
-/// lanes, nine quads of four lanes (three corners on three axes), as [`Leaf`] lays them out
-/// with the leaf's other packet. A packet of fewer than four fills the spare lanes with
-/// copies of its leaf's last triangle, which can only repeat that triangle's answer.
+/// The room of one packet of four triangles in the BVH's leaf storage: nine quads of four
+/// lanes, 144 bytes. A leaf of one packet holds its triangles' corners transposed across
+/// the lanes in it, quad `3 a + k` corner `k` on axis `a`; a leaf of two fills two rooms
+/// with their rows interleaved, as [`Leaf`] lays them out. A leaf whose last packet has
+/// fewer than four triangles fills the spare lanes with copies of its last triangle, which
+/// can only repeat that triangle's answer.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C, align(16))]
-pub struct Tri4 {
+pub(super) struct Tri4 {
     q: [Vec4; 9],
 }
 
 impl Tri4 {
     /// The packets of a leaf of `tris` (one to eight triangles) in [`Leaf`]'s layout, and
     /// how many of the two are the leaf's (`tris.len().div_ceil(4)`).
-    pub fn leaf(tris: &[[Vec3; 3]]) -> ([Tri4; 2], usize) {
+    pub(super) fn leaf(tris: &[[Vec3; 3]]) -> ([Tri4; 2], usize) {
         let n = tris.len().div_ceil(4);
         assert!((1..=2).contains(&n), "a leaf of {} triangles", tris.len());
         let mut f = [0.0f32; 72];
@@ -249,7 +251,8 @@ impl Permutation {
         rays.iter().all(|r| Permutation::of(r.d) == k).then_some(k)
     }
 
-    /// The axes as byte offsets in a [`Tri4`] (see [`Leaf::row`]).
+    /// The axes as byte offsets in a leaf of one packet, which [`Leaf::row`] scales by a
+    /// leaf's packets.
     #[inline(always)]
     fn offsets(self) -> [usize; 3] {
         self.0.map(|k| k * AXIS_BYTES)
@@ -1059,7 +1062,8 @@ mod tests {
 
     /// The overflowing triangle of
     /// [`overflowing_edge_products_miss_and_never_hit_at_nan`] in lanes at `L`'s width: a
-    /// miss, and the ordinary triangle behind it a hit at 2.
+    /// miss, and the ordinary triangle behind it a hit at 2, in a leaf of one packet and in
+    /// the second packet of a leaf of two.
     #[inline(always)]
     fn overflow_misses_in_lanes<L: Lanes>(counts: &mut [usize; 3]) {
         let (big, small) = overflow_case();
@@ -1077,6 +1081,19 @@ mod tests {
             behind = Some(h.hit(0).0);
         }
         assert_eq!(behind, Some(2.0));
+        // The same in a leaf of two packets, the overflowing triangle in the second's
+        // lanes: by rays in lanes and by the single ray's leaf test at this width.
+        let two = packets_of(&[small, small, small, small, big, small]);
+        let leaf = leaf_of(&two);
+        assert!(intersect_lanes(&lanes, leaf, 4, t).is_none());
+        assert_eq!(
+            intersect_lanes(&lanes, leaf, 5, t).map(|h| h.hit(0).0),
+            Some(2.0)
+        );
+        let alone = packets_of(&[big, big, big, big, big, small]);
+        let pre = RayLanes::splat(&RayPre::new(&ray));
+        let got = intersect_leaf::<L>(&pre, leaf_of(&alone), f32::INFINITY);
+        assert_eq!(got.map(|h| (h.0, h.1)), Some((5, 2.0)));
         counts[2] += 1;
     }
 }
