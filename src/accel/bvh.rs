@@ -510,12 +510,9 @@ pub struct Bvh {
     pub(super) nodes: PageVec<Node>,
     /// The root: a node, a single leaf, or [`EMPTY`] when there are no triangles.
     pub(super) root: ChildRef,
-    /// Leaf packets in leaf order, a leaf's one or two as [`Leaf`] lays them out (those of
-    /// a leaf of two interleaved row by row).
+    /// The leaves' rooms in leaf order, a leaf's one or two with its triangles' indices
+    /// and corners as [`Leaf`] lays them out.
     pub(super) tris: PageVec<Tri4>,
-    /// The caller's index of each leaf lane's triangle: `ids[p]` holds lanes `4 i .. 4 i +
-    /// 4` of the leaf whose packet `i` is `tris[p]`.
-    pub(super) ids: PageVec<[u32; PACKET]>,
     /// The traversal this BVH runs.
     pub(super) kernel: Kernel,
 }
@@ -527,7 +524,6 @@ impl Default for Bvh {
             nodes: PageVec::new(),
             root: EMPTY,
             tris: PageVec::new(),
-            ids: PageVec::new(),
             kernel: Kernel::best(),
         }
     }
@@ -597,19 +593,6 @@ impl Bvh {
         (leaf, count)
     }
 
-    /// The triangle indices of the packets [`Self::leaf`] gives for `c` (a division: read
-    /// once a hit is found).
-    ///
-    /// # Safety
-    /// As for [`Self::leaf`].
-    #[inline(always)]
-    pub(super) unsafe fn leaf_ids(&self, c: ChildRef) -> &[[u32; PACKET]] {
-        let start = leaf_packets(c).0.start;
-        let packets = 1 + usize::from((c & 15) as usize > PACKET);
-        // SAFETY: the leaf's packets lie in `ids` as in `tris` (the caller's promise).
-        unsafe { self.ids.get_unchecked(start..start + packets) }
-    }
-
     /// Ask the CPU to bring subtree `c` (a node, or a leaf's first packet) into its caches:
     /// a hint only, which changes no result.
     #[inline(always)]
@@ -625,8 +608,8 @@ impl Bvh {
             } else {
                 self.nodes.as_ptr().cast::<i8>().wrapping_add(c as usize)
             };
-            // Four cache lines: a node's 224 bytes, a leaf's first 256 bytes (one packet is
-            // 144, two 288).
+            // Four cache lines: a node's 224 bytes, a leaf's first 256 bytes (its triangle
+            // indices and rows: one packet's room is 160, two 320).
             // SAFETY: a prefetch never faults, whatever the address.
             unsafe {
                 _mm_prefetch::<_MM_HINT_T0>(p);
@@ -706,9 +689,7 @@ impl Bvh {
                 tri_tests += count as u64;
                 let pre = &*pre.get_or_insert_with(|| RayLanes::splat(&RayPre::new(ray)));
                 if let Some((lane, t, b)) = triangle::intersect_leaf::<H>(pre, leaf, t_max) {
-                    // SAFETY: as above; the lane is one of the leaf's packets'.
-                    let tri =
-                        unsafe { self.leaf_ids(cur).get_unchecked(lane / PACKET)[lane % PACKET] };
+                    let tri = leaf.id(lane);
                     if replaces(t, tri, t_max, best_tri) {
                         t_max = t;
                         best_tri = tri;

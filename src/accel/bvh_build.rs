@@ -270,7 +270,6 @@ impl Bvh {
             let parallel = rayon::current_num_threads() > 1;
             bvh.nodes.reserve(refs.len() / 8 + 1);
             bvh.tris.reserve(refs.len() / 2 + 1);
-            bvh.ids.reserve(refs.len() / 2 + 1);
             bvh.root = bvh.subtree(&mut refs, tris, root, parallel);
         }
         bvh
@@ -360,7 +359,6 @@ impl Bvh {
             });
         }
         self.tris.extend_from_slice(&sub.tris);
-        self.ids.extend_from_slice(&sub.ids);
         moved(root)
     }
 
@@ -378,12 +376,9 @@ impl Bvh {
         for (c, &id) in corners.iter_mut().zip(ids) {
             *c = tris[id as usize];
         }
-        let (packets, n) = Tri4::leaf(&corners[..ids.len()]);
-        for (p, chunk) in packets[..n].iter().zip(ids.chunks(PACKET)) {
-            self.tris.push(*p);
-            // Spare lanes repeat the last triangle (see `Tri4`).
-            self.ids
-                .push([0, 1, 2, 3].map(|i| chunk[i.min(chunk.len() - 1)]));
+        let (rooms, n) = Tri4::leaf(&corners[..ids.len()], ids);
+        for room in &rooms[..n] {
+            self.tris.push(*room);
         }
         leaf_ref(packet, refs.len())
     }
@@ -745,7 +740,6 @@ mod tests {
         }
         assert_eq!(one.tris.len(), two.tris.len());
         assert!(one.tris.iter().zip(two.tris.iter()).all(|(a, b)| a == b));
-        assert_eq!(&one.ids[..], &two.ids[..]);
     }
 
     /// A tree of one leaf costs its packets; a larger tree costs at least one node visit

@@ -279,7 +279,7 @@ impl Bvh {
         loop {
             if cur & LEAF_BIT != 0 {
                 // SAFETY: the builder made every leaf ref this traversal meets.
-                let ((leaf, count), ids) = unsafe { (self.leaf(cur), self.leaf_ids(cur)) };
+                let (leaf, count) = unsafe { self.leaf(cur) };
                 tri_tests += (count as u32 * active.count_ones()) as u64;
                 // The rays tested one at a time: all where their permutations differ, and
                 // those of a group with too few rays in this leaf to fill the lanes.
@@ -317,8 +317,7 @@ impl Bvh {
                         macro_rules! triangles {
                             ($leaf:expr, $lanes:expr) => {
                                 for j in 0..count.min($lanes) {
-                                    // SAFETY: triangle `j` is in the leaf's packets.
-                                    let tri = unsafe { ids.get_unchecked(j / PACKET)[j % PACKET] };
+                                    let tri = $leaf.id(j);
                                     let t = L::from_slice(&closest.t[first..]);
                                     let Some(h) = triangle::intersect_lanes(pre, $leaf, j, t)
                                     else {
@@ -360,8 +359,7 @@ impl Bvh {
                     if let Some((lane, t, b)) =
                         triangle::intersect_leaf::<N>(pre, leaf, closest.t[ray])
                     {
-                        // SAFETY: the lane is one of the leaf's packets'.
-                        let tri = unsafe { ids.get_unchecked(lane / PACKET)[lane % PACKET] };
+                        let tri = leaf.id(lane);
                         if closest.offer(ray, t, tri, b, hits) && ANY {
                             closest.retire(ray);
                             live &= !(1 << ray);

@@ -50,49 +50,52 @@ impl TriSoa {
     }
 }
 
-/// The room of one packet of four triangles in the BVH's leaf storage: nine quads of four
-/// lanes, 144 bytes. A leaf of one packet holds its triangles' corners transposed across
-/// the lanes in it, quad `3 a + k` corner `k` on axis `a`; a leaf of two fills two rooms
-/// with their rows interleaved, as [`Leaf`] lays them out. A leaf whose last packet has
-/// fewer than four triangles fills the spare lanes with copies of its last triangle, which
-/// can only repeat that triangle's answer.
+/// The room of one packet of four triangles in the BVH's leaf storage: 160 bytes, the
+/// packet's share of its leaf's triangle indices and corner rows as [`Leaf`] lays them out
+/// (a leaf of one packet is one room, of two two).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C, align(16))]
 pub(super) struct Tri4 {
-    q: [Vec4; 9],
+    /// The leaf's words: triangle indices, and the bits of the corners' coordinates.
+    w: [u32; 40],
 }
 
 impl Tri4 {
-    /// The packets of a leaf of `tris` (one to eight triangles) in [`Leaf`]'s layout, and
-    /// how many of the two are the leaf's (`tris.len().div_ceil(4)`).
-    pub(super) fn leaf(tris: &[[Vec3; 3]]) -> ([Tri4; 2], usize) {
+    /// The rooms of a leaf of `tris` (one to eight triangles) whose indices are `ids`, in
+    /// [`Leaf`]'s layout, and how many of the two are the leaf's (`tris.len().div_ceil(4)`).
+    /// A leaf whose last packet has fewer than four triangles fills the spare lanes with
+    /// its last triangle and index, which can only repeat that triangle's answer.
+    pub(super) fn leaf(tris: &[[Vec3; 3]], ids: &[u32]) -> ([Tri4; 2], usize) {
         let n = tris.len().div_ceil(4);
         assert!((1..=2).contains(&n), "a leaf of {} triangles", tris.len());
-        let mut f = [0.0f32; 72];
+        assert_eq!(ids.len(), tris.len());
+        let mut w = [0u32; 80];
         for lane in 0..4 * n {
-            let t = &tris[lane.min(tris.len() - 1)];
-            for (k, corner) in t.iter().enumerate() {
+            let last = lane.min(tris.len() - 1);
+            w[lane] = ids[last];
+            for (k, corner) in tris[last].iter().enumerate() {
                 for axis in 0..3 {
-                    f[Leaf::row_start(n, axis * AXIS_BYTES, k) / 4 + lane] = corner[axis];
+                    w[Leaf::row_start(n, axis * AXIS_BYTES, k) / 4 + lane] = corner[axis].to_bits();
                 }
             }
         }
-        let packets = std::array::from_fn(|i| Tri4 {
-            q: std::array::from_fn(|j| Vec4::from_slice(&f[36 * i + 4 * j..])),
+        let rooms = std::array::from_fn(|i| Tri4 {
+            w: std::array::from_fn(|j| w[40 * i + j]),
         });
-        (packets, n)
+        (rooms, n)
     }
 }
 
-/// Bytes of one axis (three corners of four lanes) in a [`Tri4`].
+/// Bytes of one axis (three corners of four lanes) in a packet's rows.
 const AXIS_BYTES: usize = 3 * std::mem::size_of::<Vec4>();
 
-/// A leaf's triangles as the BVH stores them: its `n` packets ([`Tri4`], one or two) with
-/// their quads interleaved, so that the `4 n` lanes of corner `k` on axis `a` (the
-/// packets' triangles side by side, one a lane) are one row of contiguous floats at byte
-/// `n (48 a + 16 k)` of the leaf. The eight-lane test of a leaf of two then reads each row
-/// with one load, where two packets one after the other took two loads and an insert. One
-/// variant a packet count, so that each test's row offsets are constant multiples.
+/// A leaf's triangles as the BVH stores them in its `n` rooms ([`Tri4`], one or two): the
+/// `4 n` triangle indices of its lanes first (read once a hit is found, from the cache
+/// line the leaf's test brought in), then for each axis `a` and corner `k` a row of that
+/// corner's coordinate of every lane's triangle, contiguous at byte `16 n + n (48 a + 16
+/// k)`. The eight-lane test of a leaf of two then reads each row with one load, where two
+/// packets one after the other took two loads and an insert. One variant a packet count,
+/// so that each test's row offsets are constants.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Leaf<'a> {
     One(&'a Tri4),
@@ -104,7 +107,16 @@ impl<'a> Leaf<'a> {
     /// packet starts, in a leaf of `n` packets.
     #[inline(always)]
     const fn row_start(n: usize, off: usize, k: usize) -> usize {
-        n * (off + 16 * k)
+        n * (16 + off + 16 * k)
+    }
+
+    /// The caller's index of lane `lane`'s triangle.
+    #[inline(always)]
+    pub(super) fn id(self, lane: usize) -> u32 {
+        match self {
+            Leaf::One(p) => p.w[lane],
+            Leaf::Two(p) => p[0].w[lane],
+        }
     }
 
     /// The row of corner `k` on the axis at byte offset `off` (one of [`RayLanes`]'s) of
@@ -115,7 +127,7 @@ impl<'a> Leaf<'a> {
         debug_assert!(off.is_multiple_of(AXIS_BYTES) && off < 3 * AXIS_BYTES && k < 3);
         // SAFETY: `Permutation::offsets` (through `RayLanes::new` and `RayLanes::splat`)
         // makes every offset that of an axis, `off <= 2 AXIS_BYTES`, and `k < 3`, so the
-        // row's `16 N` bytes end by `N (2 AXIS_BYTES + 48)`, the size of `p`.
+        // row's `16 N` bytes end by `N (16 + 2 AXIS_BYTES + 48)`, the size of `p`.
         unsafe {
             let row = p.as_ptr().cast::<u8>().add(Self::row_start(N, off, k));
             std::slice::from_raw_parts(row.cast::<f32>(), 4 * N)
@@ -251,7 +263,7 @@ impl Permutation {
         rays.iter().all(|r| Permutation::of(r.d) == k).then_some(k)
     }
 
-    /// The axes as byte offsets in a leaf of one packet, which [`Leaf::row`] scales by a
+    /// The axes as byte offsets in one packet's rows, which [`Leaf::row`] scales by a
     /// leaf's packets.
     #[inline(always)]
     fn offsets(self) -> [usize; 3] {
@@ -668,9 +680,10 @@ mod tests {
     use super::*;
     use crate::accel::bench::SplitMix64;
 
-    /// `tris` (one to eight) as a leaf's packets.
+    /// `tris` (one to eight) as a leaf's rooms, the triangles' indices their positions.
     fn packets_of(tris: &[[Vec3; 3]]) -> Vec<Tri4> {
-        let (packets, n) = Tri4::leaf(tris);
+        let ids: Vec<u32> = (0..tris.len() as u32).collect();
+        let (packets, n) = Tri4::leaf(tris, &ids);
         packets[..n].to_vec()
     }
 
@@ -915,6 +928,10 @@ mod tests {
                 continue;
             }
             let leaf = packets_of(&tris);
+            // Every lane names its triangle, the spare ones the last.
+            for lane in 0..4 * leaf.len() {
+                assert_eq!(leaf_of(&leaf).id(lane), lane.min(n - 1) as u32);
+            }
             let o = v() * 3.0;
             let mid = tris[n / 2][0] * 0.2 + tris[n / 2][1] * 0.3 + tris[n / 2][2] * 0.5;
             for target in [c, (c + ring[1]) * 0.5, v(), mid] {
@@ -939,8 +956,9 @@ mod tests {
                 for t_max in [f32::INFINITY, 1.0, 0.5, at] {
                     // The traversal's leaf test (`Bvh::traverse_body`); spare lanes repeat
                     // the last triangle.
-                    let got = intersect_leaf::<H>(&lanes, leaf_of(&leaf), t_max)
-                        .map(|(lane, t, b)| (lane.min(n - 1) as u32, t, b));
+                    let view = leaf_of(&leaf);
+                    let got = intersect_leaf::<H>(&lanes, view, t_max)
+                        .map(|(lane, t, b)| (view.id(lane), t, b));
                     let want = nearest(t_max);
                     assert_eq!(bits(got), bits(want), "{ray:?} {tris:?} t_max {t_max}");
                     counts[0] += want.is_some() as usize;
