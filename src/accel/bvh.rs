@@ -5,9 +5,9 @@
 //! x86-64, scalar elsewhere). Traversal visits the nearest hit child first and skips
 //! subtrees that start beyond the closest hit so far.
 //!
-//! Leaves hold packets of four triangles transposed across SIMD lanes ([`Tri4`]), a leaf
-//! of two with their rows interleaved ([`Leaf`]), tested together by the vectorised
-//! watertight test; the SAH counts leaf cost in packets. A single ray tests a leaf's two
+//! Leaves hold packets of four triangles transposed across SIMD lanes, with their indices,
+//! in rooms of 160 bytes ([`Tri4`]; a leaf of two with their rows interleaved: [`Leaf`]),
+//! tested together by the vectorised watertight test; the SAH counts leaf cost in packets. A single ray tests a leaf's two
 //! packets at once in eight lanes on the AVX2 and AVX-512 kernels
 //! ([`triangle::intersect_leaf`]). The
 //! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
@@ -88,7 +88,7 @@ pub(super) fn slab<L: Lanes>(
 }
 
 /// A child reference. An interior node: its byte offset in [`Bvh::nodes`]. A leaf (top
-/// bit set): its first packet's byte offset in [`Bvh::tris`] (bits 4..31; a packet is a
+/// bit set): its first room's byte offset in [`Bvh::tris`] (bits 4..31; a room is a
 /// multiple of 16 bytes) and its triangle count (bits 0..4); count zero is an empty slot.
 /// Byte offsets, so a visit adds the reference to the array's address: no multiply on the
 /// chain of dependent loads from one node to the next, nor in the prefetch of the next.
@@ -98,10 +98,11 @@ pub(super) const EMPTY: ChildRef = LEAF_BIT;
 /// The bits of a leaf ref that hold its first packet's byte offset.
 const LEAF_OFFSET: u32 = !LEAF_BIT & !15;
 const _: () = assert!(std::mem::size_of::<Tri4>().is_multiple_of(16));
+const _: () = assert!(std::mem::size_of::<Tri4>() <= std::mem::size_of::<Node>());
 
-/// Most triangles a BVH is built over: as many leaves, packets and nodes as that can take
+/// Most triangles a BVH is built over: as many leaves, rooms and nodes as that can take
 /// have byte offsets below [`LEAF_BIT`] (a leaf may hold one triangle, and a node two
-/// children; nodes are the larger, 224 bytes).
+/// children; nodes are the larger, 224 bytes against a room's 160).
 pub const MAX_TRIANGLES: usize = LEAF_BIT as usize / std::mem::size_of::<Node>();
 
 /// The reference of node `index`.
@@ -132,7 +133,7 @@ pub(super) const WIDTH: usize = 8;
 
 /// An 8-wide node: `b[2 * axis]` holds the eight children's minima on `axis` (two four-lane
 /// halves, contiguous), `b[2 * axis + 1]` their maxima. Empty slots have min = +inf,
-/// max = -inf, which every ray misses.
+/// max = -inf, which every ray misses whose slab test is not NaN on every axis.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(32))]
 pub(super) struct Node {
@@ -154,7 +155,7 @@ fn near_planes(neg: [usize; 3]) -> [usize; 3] {
 }
 
 impl Node {
-    /// A node of eight empty slots, whose boxes every ray misses.
+    /// A node of eight empty slots (see [`Node`]).
     pub(super) const EMPTY: Node = {
         let (lo, hi) = ([Vec4::INFINITY; 2], [Vec4::NEG_INFINITY; 2]);
         Node {
@@ -563,25 +564,24 @@ impl Bvh {
         unsafe { &*self.nodes.as_ptr().byte_add(c as usize) }
     }
 
-    /// The triangles of leaf `c` and their count. An empty slot ([`EMPTY`], count 0) gives
-    /// the BVH's first packet: a test of a real packet can only find hits that the ray
-    /// has anyway, so it changes no answer (nor a tie, whose rule is the triangle index).
-    /// Only a ray whose slab tests are NaN on every axis (an infinite or NaN component in
-    /// each) enters an empty slot, whose box is inverted, and no triangle test hits such
-    /// a ray. With no branch for it, a leaf visit's common path stays as short as before:
-    /// `None` for it cost ten instructions a ray on icosphere:6.
+    /// The triangles of leaf `c` and their count. An empty slot ([`EMPTY`], count 0) names
+    /// the BVH's first room, [`Tri4::NO_HIT`], which the builder puts there: a leaf of one
+    /// packet that no ray hits. Only a ray whose slab tests are NaN on every axis (an
+    /// infinite or NaN component in each) enters an empty slot, whose box is inverted.
+    /// With no branch for it, a leaf visit's common path stays as short as before: `None`
+    /// for it cost ten instructions a ray on icosphere:6.
     ///
     /// # Safety
     /// `c` is a leaf ref of this BVH (as the builder makes them), or [`EMPTY`] in a BVH
-    /// with a node (so a packet).
+    /// with a node.
     #[inline(always)]
     pub(super) unsafe fn leaf(&self, c: ChildRef) -> (Leaf<'_>, usize) {
         let count = (c & 15) as usize;
         debug_assert!(leaf_packets(c).0.end <= self.tris.len() && count <= MAX_LEAF);
         debug_assert!(((c & LEAF_OFFSET) as usize).is_multiple_of(size_of::<Tri4>()));
         debug_assert!(!self.tris.is_empty());
-        // SAFETY: the leaf's packets, one for up to `PACKET` triangles (or none: the first
-        // packet) and else two, lie in `tris` (the caller's promise).
+        // SAFETY: the leaf's rooms, one for up to `PACKET` triangles (or none: the first
+        // room) and else two, lie in `tris` (the caller's promise).
         let leaf = unsafe {
             let first = self.tris.as_ptr().byte_add((c & LEAF_OFFSET) as usize);
             if count > PACKET {
@@ -608,8 +608,8 @@ impl Bvh {
             } else {
                 self.nodes.as_ptr().cast::<i8>().wrapping_add(c as usize)
             };
-            // Four cache lines: a node's 224 bytes, a leaf's first 256 bytes (its triangle
-            // indices and rows: one packet's room is 160, two 320).
+            // Four cache lines from the start: a node's 224 bytes, and most of a leaf (its
+            // triangle indices and rows: one packet's room is 160 bytes, two 320).
             // SAFETY: a prefetch never faults, whatever the address.
             unsafe {
                 _mm_prefetch::<_MM_HINT_T0>(p);
@@ -977,6 +977,87 @@ mod tests {
             assert!(!bvh.occluded(&ray, f32::INFINITY, &mut c));
             assert_eq!(bvh.node_count(), 0);
         }
+    }
+
+    /// An empty slot names the room no ray hits, not the first leaf, which a reviewer
+    /// found read as one packet where it held two; and rays that enter empty slots (their
+    /// slab tests NaN on every axis: infinite or NaN components) find nothing, by single
+    /// rays and packets on every kernel, in a tree whose root has empty slots and whose
+    /// leaves hold two packets each.
+    #[test]
+    fn rays_into_empty_slots_find_nothing() {
+        // Two fans of six triangles far apart: a root of two leaves of two packets.
+        let tri = |x: f32, i: usize| {
+            let y = i as f32 * 0.1;
+            [
+                Vec3::new(x, y, 0.0),
+                Vec3::new(x + 1.0, y, 0.0),
+                Vec3::new(x, y + 1.0, 0.5),
+            ]
+        };
+        let tris: Vec<[Vec3; 3]> = (0..12)
+            .map(|i| tri(if i < 6 { 0.0 } else { 100.0 }, i % 6))
+            .collect();
+        let mut bvh = Bvh::build(&tris);
+        assert_eq!(bvh.root & LEAF_BIT, 0);
+        // SAFETY: the root is a node.
+        let root = unsafe { bvh.node(bvh.root) };
+        assert!(root.child.contains(&EMPTY));
+        let two = |c: &ChildRef| c & LEAF_BIT != 0 && (c & 15) as usize > PACKET;
+        assert!(root.child.iter().all(|c| *c == EMPTY || two(c)));
+        // SAFETY: `EMPTY` in a BVH with a node.
+        let (empty, count) = unsafe { bvh.leaf(EMPTY) };
+        assert_eq!(count, 0);
+        assert!(matches!(empty, Leaf::One(room) if *room == Tri4::NO_HIT));
+        let (inf, nan) = (f32::INFINITY, f32::NAN);
+        let rays = [
+            Ray {
+                o: Vec3::ZERO,
+                d: Vec3::splat(inf),
+            },
+            Ray {
+                o: Vec3::splat(-inf),
+                d: Vec3::ONE,
+            },
+            Ray {
+                o: Vec3::splat(nan),
+                d: Vec3::ONE,
+            },
+            Ray {
+                o: Vec3::ZERO,
+                d: Vec3::splat(nan),
+            },
+            Ray {
+                o: Vec3::new(-inf, 0.5, 0.0),
+                d: Vec3::new(1.0, inf, -inf),
+            },
+        ];
+        let mut c = Counters::default();
+        for kernel in Kernel::ALL {
+            if !kernel.is_supported() {
+                continue;
+            }
+            bvh.set_kernel(kernel).unwrap();
+            for ray in &rays {
+                assert!(
+                    bvh.intersect(ray, inf, &mut c).is_none(),
+                    "{kernel:?} {ray:?}"
+                );
+                assert!(!bvh.occluded(ray, inf, &mut c), "{kernel:?} {ray:?}");
+            }
+            let mut hits = [None; 5];
+            bvh.intersect_packet(&rays, inf, &mut hits, &mut c);
+            assert!(hits.iter().all(Option::is_none), "{kernel:?}");
+            let mut occluded = [true; 5];
+            bvh.occluded_packet(&rays, &[inf; 5], &mut occluded, &mut c);
+            assert!(occluded.iter().all(|o| !o), "{kernel:?}");
+        }
+        // An ordinary ray hits the first fan: the tree is not empty.
+        let ray = Ray {
+            o: Vec3::new(0.2, 0.2, -1.0),
+            d: Vec3::Z,
+        };
+        assert!(bvh.intersect(&ray, inf, &mut c).is_some());
     }
 
     /// Child references name what they were made of: a leaf's first packet and count, a

@@ -269,7 +269,9 @@ impl Bvh {
             let root = Subset::new(&refs, 0, 0, bounds, centroids);
             let parallel = rayon::current_num_threads() > 1;
             bvh.nodes.reserve(refs.len() / 8 + 1);
-            bvh.tris.reserve(refs.len() / 2 + 1);
+            bvh.tris.reserve(refs.len() / 2 + 2);
+            // The room that empty slots name (`Bvh::leaf`).
+            bvh.tris.push(Tri4::NO_HIT);
             bvh.root = bvh.subtree(&mut refs, tris, root, parallel);
         }
         bvh

@@ -61,6 +61,20 @@ pub(super) struct Tri4 {
 }
 
 impl Tri4 {
+    /// A room whose corners are all NaN and whose indices are `u32::MAX`: a leaf no ray
+    /// hits, since a NaN corner makes its edge functions, determinant and `t` NaN, which
+    /// the test refuses. The BVH's first room, which empty slots name ([`super::Bvh`]'s
+    /// `leaf`).
+    pub(super) const NO_HIT: Tri4 = {
+        let mut w = [f32::NAN.to_bits(); 40];
+        let mut lane = 0;
+        while lane < 4 {
+            w[lane] = u32::MAX;
+            lane += 1;
+        }
+        Tri4 { w }
+    };
+
     /// The rooms of a leaf of `tris` (one to eight triangles) whose indices are `ids`, in
     /// [`Leaf`]'s layout, and how many of the two are the leaf's (`tris.len().div_ceil(4)`).
     /// A leaf whose last packet has fewer than four triangles fills the spare lanes with
@@ -110,9 +124,10 @@ impl<'a> Leaf<'a> {
         n * (16 + off + 16 * k)
     }
 
-    /// The caller's index of lane `lane`'s triangle.
+    /// The caller's index of lane `lane`'s triangle (`lane < 4 * packets`).
     #[inline(always)]
     pub(super) fn id(self, lane: usize) -> u32 {
+        debug_assert!(lane < 4 * self.packets());
         match self {
             Leaf::One(p) => p.w[lane],
             Leaf::Two(p) => p[0].w[lane],
