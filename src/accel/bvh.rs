@@ -7,12 +7,11 @@
 //!
 //! Leaves hold packets of four triangles transposed across SIMD lanes, with their indices,
 //! in rooms of 160 bytes ([`Tri4`]; a leaf of two with their rows interleaved: [`Leaf`]),
-//! tested together by the vectorised watertight test; the SAH counts leaf cost in packets. A single ray tests a leaf's two
-//! packets at once in eight lanes on the AVX2 and AVX-512 kernels
-//! ([`triangle::intersect_leaf`]). The
-//! traversal is compiled three times, for baseline x86-64 (SSE2), for AVX2 and for AVX-512
-//! (the AVX2 code with 32 registers; the packets' leaves in 512-bit lanes), and the BVH
-//! picks the widest the CPU runs
+//! tested together by the vectorised watertight test; the SAH counts leaf cost in packets.
+//! A single ray tests a leaf's two packets at once in eight lanes on the AVX2 and AVX-512
+//! kernels ([`triangle::intersect_leaf`]). The traversal is compiled three times, for
+//! baseline x86-64 (SSE2), for AVX2 and for AVX-512 (the AVX2 code with 32 registers; the
+//! packets' leaves in 512-bit lanes), and the BVH picks the widest the CPU runs
 //! ([`Kernel::best`]); all give the same answers bit for bit (no FMA: the operations and
 //! their rounding are the same, only the encoding differs).
 

@@ -2,8 +2,9 @@
 //! each serves four lanes (SSE2, glam's `Vec4`), eight (AVX2, [`Lanes8`]) and sixteen
 //! (AVX-512, [`Lanes16`]). A lane is one ray against one triangle or box: a single ray
 //! tests four of a leaf's triangles at once, or eight on the AVX2 and AVX-512 kernels, and
-//! a packet tests one triangle against four, eight or sixteen of its rays. Every operation is the IEEE operation of its lane, with no
-//! fused multiply-add, so a lane's answer does not depend on the width it ran at.
+//! a packet tests one triangle against four, eight or sixteen of its rays. Every operation
+//! is the IEEE operation of its lane, with no fused multiply-add, so a lane's answer does
+//! not depend on the width it ran at.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
