@@ -21,6 +21,7 @@ use super::packet::PACKET_RAYS;
 use super::{Bvh, Counters, Hit, Intersect, Ray};
 use crate::error::{Error, Result};
 use crate::geometry::Bounds;
+use crate::measure::cpu_time::process_ns;
 use crate::measure::median;
 use crate::mesh::PolyMesh;
 use crate::render::camera::{Camera, DEFAULT_FOV_DEGREES, DEFAULT_VIEW_DIRECTION};
@@ -328,18 +329,6 @@ fn trace_all(bvh: &Bvh, rays: &[Ray], packets: Option<(u32, u32)>) -> (u64, Coun
         .reduce(|| (0, Counters::default()), sum)
 }
 
-/// CPU time of all the process's threads so far, nanoseconds (Linux; `None` elsewhere).
-/// On a shared machine this measures the work, where wall time also measures the queue.
-pub fn cpu_ns() -> Option<u64> {
-    let mut total = 0u64;
-    for task in std::fs::read_dir("/proc/self/task").ok()? {
-        let path = task.ok()?.path().join("schedstat");
-        let text = std::fs::read_to_string(path).ok()?;
-        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
-    }
-    Some(total)
-}
-
 /// Build the BVH over `mesh` and measure closest-hit throughput as `cfg` says.
 pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     // Read the rays first: a bad file fails before the builds.
@@ -374,7 +363,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
         // to that thread and waking it is no part of the build's time. CPU time is read
         // outside: a running thread's own schedstat is not brought up to date.
         drop(std::mem::take(&mut bvh));
-        let cpu0 = cpu_ns();
+        let cpu0 = process_ns();
         let (built, ms) = pool.install(|| {
             let start = Instant::now();
             let built = Bvh::build(&tris);
@@ -385,7 +374,7 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
             bvh.set_kernel(kernel)?;
         }
         builds.push(ms);
-        if let (Some(a), Some(b)) = (cpu0, cpu_ns()) {
+        if let (Some(a), Some(b)) = (cpu0, process_ns()) {
             build_cpu.push(b.saturating_sub(a) as f64 * 1e-6);
         }
     }
@@ -395,11 +384,11 @@ pub fn run(mesh: &PolyMesh, cfg: &BenchConfig) -> Result<BenchRecord> {
     let mut runs = Vec::with_capacity(RUNS);
     let mut cpu_runs = Vec::with_capacity(RUNS);
     for _ in 0..RUNS {
-        let cpu0 = cpu_ns();
+        let cpu0 = process_ns();
         let start = Instant::now();
         let (h, _) = pool.install(|| trace_all(&bvh, &rays, packets));
         let secs = start.elapsed().as_secs_f64();
-        let cpu1 = cpu_ns();
+        let cpu1 = process_ns();
         debug_assert_eq!(h, hits);
         runs.push(rays.len() as f64 / secs.max(1e-9) * 1e-6);
         if let (Some(a), Some(b)) = (cpu0, cpu1) {

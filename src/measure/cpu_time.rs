@@ -1,7 +1,8 @@
-//! The calling thread's CPU time. Wall time also counts the time the OS, or a virtual
-//! machine's host, kept a runnable thread off every CPU; the difference between the two
-//! tells threads that waited for a CPU from threads that worked. (The process's CPU time,
-//! all threads together, is [`crate::accel::bench::cpu_ns`].)
+//! CPU time, of the calling thread and of the whole process. Wall time also counts the
+//! time the OS, or a virtual machine's host, kept a runnable thread off every CPU; the
+//! difference between the two tells threads that waited for a CPU from threads that
+//! worked, and on a shared machine CPU time measures the work where wall time also
+//! measures the queue.
 
 /// CPU time the calling thread has run so far, nanoseconds; `None` where the OS does not
 /// tell it.
@@ -18,6 +19,17 @@ pub fn thread_ns() -> Option<u64> {
     }
     #[cfg(not(unix))]
     None
+}
+
+/// CPU time of all the process's threads so far, nanoseconds (Linux; `None` elsewhere).
+pub fn process_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = task.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
 }
 
 #[cfg(test)]

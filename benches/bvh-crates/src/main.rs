@@ -15,8 +15,9 @@ mod tracer;
 use std::time::Instant;
 
 use glam::Vec3;
-use lagrt::accel::bench::{corners, cpu_ns, rays, RayKind};
+use lagrt::accel::bench::{corners, rays, RayKind};
 use lagrt::accel::{Counters, Ray};
+use lagrt::measure::cpu_time::process_ns;
 use tracer::Tracer;
 
 const USAGE: &str = "usage: bvh-crates [--mesh SOURCE]... [--size WxH] [--rounds N]";
@@ -87,10 +88,10 @@ struct Took {
 }
 
 fn timed<R>(f: impl FnOnce() -> R) -> (R, Took) {
-    let (cpu0, wall0) = (cpu_ns(), Instant::now());
+    let (cpu0, wall0) = (process_ns(), Instant::now());
     let r = f();
     let wall = wall0.elapsed().as_secs_f64();
-    let cpu = match (cpu0, cpu_ns()) {
+    let cpu = match (cpu0, process_ns()) {
         (Some(a), Some(b)) => b.saturating_sub(a) as f64 * 1e-9,
         _ => wall,
     };
