@@ -39,6 +39,21 @@ pub struct SurfaceHit {
     pub shadow_from: Vec3,
 }
 
+/// A hit slot's value until [`MeshSurface::surface_hit`] writes the hit into it (see
+/// [`MeshSurface::make_hits`]).
+const BLANK: SurfaceHit = SurfaceHit {
+    t: 0.0,
+    p: Vec3::ZERO,
+    p_error: Vec3::ZERO,
+    ng: Vec3::ZERO,
+    ns: Vec3::ZERO,
+    tri: 0,
+    b: Vec3::ZERO,
+    face: 0,
+    material: 0,
+    shadow_from: Vec3::ZERO,
+};
+
 /// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
 /// test that faces a hit's geometric normal ([`SurfaceHit::ng`]) and picks the side of its
 /// terminator point, so the two agree.
@@ -163,8 +178,9 @@ pub struct MeshSurface<'a, A, F> {
 }
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
-    /// The shading-ready form of the triangle hit `h` along `ray`, with its terminator
-    /// point if `terminator`; `sse41` where the caller is compiled for AVX2. The corners
+    /// The shading-ready form of the triangle hit `h` along `ray`, written into `out`, with
+    /// its terminator point if `terminator`; `sse41` where the caller is compiled for AVX2.
+    /// The corners
     /// are read as whole lanes under one set of index checks ([`WideCorners`]), which the
     /// field's own per-vertex reads share, and the hit point, its error bound and the
     /// normals stay in that layout until stored. A corner at the last vertex, whose entry
@@ -173,14 +189,21 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// its own on them. Inlined into [`Self::surface_hit_avx2`] and
     /// [`Self::surface_hit_baseline`], so that it is compiled for each instruction set.
     #[inline(always)]
-    fn surface_hit(&self, h: Hit, ray: &Ray, terminator: bool, sse41: Option<Sse41>) -> SurfaceHit {
+    fn surface_hit(
+        &self,
+        h: Hit,
+        ray: &Ray,
+        terminator: bool,
+        sse41: Option<Sse41>,
+        out: &mut SurfaceHit,
+    ) {
         let mesh = self.mesh;
         match WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len()) {
             Some(w) => {
                 let corners = w.load(&mesh.positions);
-                self.hit_from(h, ray, terminator, corners, Some(w), sse41)
+                self.hit_from(h, ray, terminator, corners, Some(w), sse41, out)
             }
-            None => self.surface_hit_rest(h, ray, terminator),
+            None => self.surface_hit_rest(h, ray, terminator, out),
         }
     }
 
@@ -188,14 +211,15 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// one. Out of line and cold.
     #[cold]
     #[inline(never)]
-    fn surface_hit_rest(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+    fn surface_hit_rest(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
         let [a, b, c] = self.mesh.corners(h.tri);
         let corners = [a.into(), b.into(), c.into()];
-        self.hit_from(h, ray, terminator, corners, None, None)
+        self.hit_from(h, ray, terminator, corners, None, None, out)
     }
 
     /// [`Self::surface_hit`] from the triangle's corners, read at the indices `wide`
     /// where they could be read as whole lanes.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn hit_from(
         &self,
@@ -205,7 +229,8 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         corners: [Vec3A; 3],
         wide: Option<WideCorners>,
         sse41: Option<Sse41>,
-    ) -> SurfaceHit {
+        out: &mut SurfaceHit,
+    ) {
         let mesh = self.mesh;
         let b = barycentrics_a(&h);
         let (p, p_error) = hit_point_a(&corners, b);
@@ -228,7 +253,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         // Everything but the field's part written before the field's work, so that the
         // hit point's error bound, the geometric normal and the rest are not held in
         // registers (or spilled) across it.
-        let mut out = SurfaceHit {
+        *out = SurfaceHit {
             t: h.t,
             p: p.into(),
             p_error: p_error.into(),
@@ -245,7 +270,6 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
                 .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
         out.ns = ns.into();
         out.shadow_from = shadow_from.into();
-        out
     }
 }
 
@@ -259,6 +283,13 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// on, which a smooth field's hit has more of than a flat one's (28 against 15 copies a
     /// hit in `surface_hit` on the uv-sphere, baseline). Each hit is its own call: inlined
     /// into the loop, the hit's values and the loop's competed for the registers.
+    ///
+    /// Each call writes its hit into the slot itself (blanked first). Returned by value,
+    /// the hit was built in a temporary by narrow stores (a `Vec3` is 8 + 4 bytes) and
+    /// copied into the slot at once by 16-byte loads. A load that spans several
+    /// stores cannot take its data from them, so every copy waited until the hit's
+    /// stores had left for the cache: longest for a smooth field, whose shading normal
+    /// ends the hit's longest chain of dependent operations.
     #[inline]
     fn make_hits(
         &self,
@@ -271,13 +302,21 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             for ((hit, h), ray) in hits {
-                // SAFETY: the CPU has AVX2.
-                *hit = h.map(|h| unsafe { self.surface_hit_avx2(h, ray, terminator) });
+                match h {
+                    // SAFETY: the CPU has AVX2.
+                    Some(h) => unsafe {
+                        self.surface_hit_avx2(*h, ray, terminator, hit.insert(BLANK))
+                    },
+                    None => *hit = None,
+                }
             }
             return;
         }
         for ((hit, h), ray) in hits {
-            *hit = h.map(|h| self.surface_hit_baseline(h, ray, terminator));
+            match h {
+                Some(h) => self.surface_hit_baseline(*h, ray, terminator, hit.insert(BLANK)),
+                None => *hit = None,
+            }
         }
     }
 
@@ -285,16 +324,17 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
-    fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
+    fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
         // SAFETY: the CPU has AVX2 (this function's contract), so SSE4.1.
-        self.surface_hit(h, ray, terminator, Some(unsafe { Sse41::new_unchecked() }))
+        let sse41 = Some(unsafe { Sse41::new_unchecked() });
+        self.surface_hit(h, ray, terminator, sse41, out);
     }
 
     /// [`Self::surface_hit`] for the baseline instruction set, out of line as the AVX2
     /// one is.
     #[inline(never)]
-    fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool) -> SurfaceHit {
-        self.surface_hit(h, ray, terminator, None)
+    fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
+        self.surface_hit(h, ray, terminator, None, out);
     }
 }
 
@@ -520,9 +560,10 @@ mod tests {
             met.hits += 1;
             met.last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last));
             for terminator in [false, true] {
-                let baseline = surface.surface_hit_baseline(h, ray, terminator);
+                let (mut baseline, mut avx2) = (BLANK, BLANK);
+                surface.surface_hit_baseline(h, ray, terminator, &mut baseline);
                 // SAFETY: the caller checked that the CPU has AVX2.
-                let avx2 = unsafe { surface.surface_hit_avx2(h, ray, terminator) };
+                unsafe { surface.surface_hit_avx2(h, ray, terminator, &mut avx2) };
                 assert_eq!(bits(&avx2), bits(&baseline), "{} {ray:?}", mesh.tris.len());
             }
         }
