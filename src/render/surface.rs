@@ -180,14 +180,14 @@ pub struct MeshSurface<'a, A, F> {
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// The shading-ready form of the triangle hit `h` along `ray`, written into `out`, with
     /// its terminator point if `terminator`; `sse41` where the caller is compiled for AVX2.
-    /// The corners
-    /// are read as whole lanes under one set of index checks ([`WideCorners`]), which the
-    /// field's own per-vertex reads share, and the hit point, its error bound and the
-    /// normals stay in that layout until stored. A corner at the last vertex, whose entry
-    /// has no next one for a whole-lane load, takes [`Self::surface_hit_rest`], so that
-    /// the field's code inlined here knows the corners' checks passed and has no branch of
-    /// its own on them. Inlined into [`Self::surface_hit_avx2`] and
-    /// [`Self::surface_hit_baseline`], so that it is compiled for each instruction set.
+    /// The corners are read as whole lanes under one set of index checks
+    /// ([`WideCorners`]), which the field's own per-vertex reads share, and the hit point,
+    /// its error bound and the normals stay in that layout until stored. A corner at the
+    /// last vertex, whose entry has no next one for a whole-lane load, takes
+    /// [`Self::surface_hit_rest`], so that the field's code inlined here knows the corners'
+    /// checks passed and has no branch of its own on them. Inlined into
+    /// [`Self::surface_hit_avx2`] and [`Self::surface_hit_baseline`], so that it is
+    /// compiled for each instruction set.
     #[inline(always)]
     fn surface_hit(
         &self,
@@ -560,7 +560,8 @@ mod tests {
             met.hits += 1;
             met.last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last));
             for terminator in [false, true] {
-                let (mut baseline, mut avx2) = (BLANK, BLANK);
+                // The two slots start apart, so a field either path left unwritten shows.
+                let (mut baseline, mut avx2) = (BLANK, unwritten());
                 surface.surface_hit_baseline(h, ray, terminator, &mut baseline);
                 // SAFETY: the caller checked that the CPU has AVX2.
                 unsafe { surface.surface_hit_avx2(h, ray, terminator, &mut avx2) };
@@ -568,6 +569,24 @@ mod tests {
             }
         }
         met
+    }
+
+    /// A hit slot of NaN and `u32::MAX`, unlike [`BLANK`] in every field.
+    #[cfg(target_arch = "x86_64")]
+    fn unwritten() -> SurfaceHit {
+        let nan = Vec3::splat(f32::NAN);
+        SurfaceHit {
+            t: f32::NAN,
+            p: nan,
+            p_error: nan,
+            ng: nan,
+            ns: nan,
+            tri: u32::MAX,
+            b: nan,
+            face: u32::MAX,
+            material: u32::MAX,
+            shadow_from: nan,
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
