@@ -39,21 +39,6 @@ pub struct SurfaceHit {
     pub shadow_from: Vec3,
 }
 
-/// A hit slot's value until [`MeshSurface::surface_hit`] writes the hit into it (see
-/// [`MeshSurface::make_hits`]).
-const BLANK: SurfaceHit = SurfaceHit {
-    t: 0.0,
-    p: Vec3::ZERO,
-    p_error: Vec3::ZERO,
-    ng: Vec3::ZERO,
-    ns: Vec3::ZERO,
-    tri: 0,
-    b: Vec3::ZERO,
-    face: 0,
-    material: 0,
-    shadow_from: Vec3::ZERO,
-};
-
 /// True when `ray` sees the side of geometric normal `ng` opposite the winding: the one
 /// test that faces a hit's geometric normal ([`SurfaceHit::ng`]) and picks the side of its
 /// terminator point, so the two agree.
@@ -195,7 +180,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         ray: &Ray,
         terminator: bool,
         sse41: Option<Sse41>,
-        out: &mut SurfaceHit,
+        out: &mut Option<SurfaceHit>,
     ) {
         let mesh = self.mesh;
         match WideCorners::new(mesh.tris[h.tri as usize], mesh.positions.len()) {
@@ -211,7 +196,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// one. Out of line and cold.
     #[cold]
     #[inline(never)]
-    fn surface_hit_rest(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
+    fn surface_hit_rest(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut Option<SurfaceHit>) {
         let [a, b, c] = self.mesh.corners(h.tri);
         let corners = [a.into(), b.into(), c.into()];
         self.hit_from(h, ray, terminator, corners, None, None, out)
@@ -229,7 +214,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         corners: [Vec3A; 3],
         wide: Option<WideCorners>,
         sse41: Option<Sse41>,
-        out: &mut SurfaceHit,
+        out: &mut Option<SurfaceHit>,
     ) {
         let mesh = self.mesh;
         let b = barycentrics_a(&h);
@@ -253,7 +238,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         // Everything but the field's part written before the field's work, so that the
         // hit point's error bound, the geometric normal and the rest are not held in
         // registers (or spilled) across it.
-        *out = SurfaceHit {
+        let out = out.insert(SurfaceHit {
             t: h.t,
             p: p.into(),
             p_error: p_error.into(),
@@ -264,7 +249,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             face: mesh.tri_face[h.tri as usize],
             material: mesh.material(h.tri),
             shadow_from: Vec3::ZERO,
-        };
+        });
         let (ns, shadow_from) =
             self.field
                 .normal_and_shadow_from(mesh, &hit, terminator, back_facing);
@@ -284,12 +269,14 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// hit in `surface_hit` on the uv-sphere, baseline). Each hit is its own call: inlined
     /// into the loop, the hit's values and the loop's competed for the registers.
     ///
-    /// Each call writes its hit into the slot itself (blanked first). Returned by value,
-    /// the hit was built in a temporary by narrow stores (a `Vec3` is 8 + 4 bytes) and
-    /// copied into the slot at once by 16-byte loads. A load that spans several
-    /// stores cannot take its data from them, so every copy waited until the hit's
-    /// stores had left for the cache: longest for a smooth field, whose shading normal
-    /// ends the hit's longest chain of dependent operations.
+    /// Each call writes its hit into the slot itself ([`Option::insert`] in
+    /// [`Self::hit_from`], the fields then stored straight into the slot). Returned by
+    /// value, or stored as `*slot = Some(..)` around the inlined code, the hit was built in
+    /// a temporary by narrow stores (a `Vec3` is 8 + 4 bytes) and copied into the slot at
+    /// once by 16-byte loads. A load that spans several stores cannot take its data from
+    /// them, so every copy waited until the hit's stores had left for the cache: longest
+    /// for a smooth field, whose shading normal ends the hit's longest chain of dependent
+    /// operations.
     #[inline]
     fn make_hits(
         &self,
@@ -304,9 +291,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
             for ((hit, h), ray) in hits {
                 match h {
                     // SAFETY: the CPU has AVX2.
-                    Some(h) => unsafe {
-                        self.surface_hit_avx2(*h, ray, terminator, hit.insert(BLANK))
-                    },
+                    Some(h) => unsafe { self.surface_hit_avx2(*h, ray, terminator, hit) },
                     None => *hit = None,
                 }
             }
@@ -314,7 +299,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         }
         for ((hit, h), ray) in hits {
             match h {
-                Some(h) => self.surface_hit_baseline(*h, ray, terminator, hit.insert(BLANK)),
+                Some(h) => self.surface_hit_baseline(*h, ray, terminator, hit),
                 None => *hit = None,
             }
         }
@@ -324,7 +309,7 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
-    fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
+    fn surface_hit_avx2(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut Option<SurfaceHit>) {
         // SAFETY: the CPU has AVX2 (this function's contract), so SSE4.1.
         let sse41 = Some(unsafe { Sse41::new_unchecked() });
         self.surface_hit(h, ray, terminator, sse41, out);
@@ -333,7 +318,13 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// [`Self::surface_hit`] for the baseline instruction set, out of line as the AVX2
     /// one is.
     #[inline(never)]
-    fn surface_hit_baseline(&self, h: Hit, ray: &Ray, terminator: bool, out: &mut SurfaceHit) {
+    fn surface_hit_baseline(
+        &self,
+        h: Hit,
+        ray: &Ray,
+        terminator: bool,
+        out: &mut Option<SurfaceHit>,
+    ) {
         self.surface_hit(h, ray, terminator, None, out);
     }
 }
@@ -561,17 +552,22 @@ mod tests {
             met.last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last));
             for terminator in [false, true] {
                 // The two slots start apart, so a field either path left unwritten shows.
-                let (mut baseline, mut avx2) = (BLANK, unwritten());
+                let (mut baseline, mut avx2) = (None, Some(unwritten()));
                 surface.surface_hit_baseline(h, ray, terminator, &mut baseline);
                 // SAFETY: the caller checked that the CPU has AVX2.
                 unsafe { surface.surface_hit_avx2(h, ray, terminator, &mut avx2) };
-                assert_eq!(bits(&avx2), bits(&baseline), "{} {ray:?}", mesh.tris.len());
+                assert_eq!(
+                    bits(&avx2.unwrap()),
+                    bits(&baseline.unwrap()),
+                    "{} {ray:?}",
+                    mesh.tris.len()
+                );
             }
         }
         met
     }
 
-    /// A hit slot of NaN and `u32::MAX`, unlike [`BLANK`] in every field.
+    /// A hit of NaN and `u32::MAX` in every field, unlike any hit the paths write.
     #[cfg(target_arch = "x86_64")]
     fn unwritten() -> SurfaceHit {
         let nan = Vec3::splat(f32::NAN);
