@@ -163,7 +163,7 @@ pub struct MeshSurface<'a, A, F> {
 }
 
 impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
-    /// The shading-ready form of the triangle hit `h` along `ray`, written into `out`, with
+    /// The shading-ready form of the triangle hit `h` along `ray`, put into `out`, with
     /// its terminator point if `terminator`; `sse41` where the caller is compiled for AVX2.
     /// The corners are read as whole lanes under one set of index checks
     /// ([`WideCorners`]), which the field's own per-vertex reads share, and the hit point,
@@ -269,14 +269,14 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
     /// hit in `surface_hit` on the uv-sphere, baseline). Each hit is its own call: inlined
     /// into the loop, the hit's values and the loop's competed for the registers.
     ///
-    /// Each call writes its hit into the slot itself ([`Option::insert`] in
-    /// [`Self::hit_from`], the fields then stored straight into the slot). Returned by
-    /// value, or stored as `*slot = Some(..)` around the inlined code, the hit was built in
-    /// a temporary by narrow stores (a `Vec3` is 8 + 4 bytes) and copied into the slot at
-    /// once by 16-byte loads. A load that spans several stores cannot take its data from
-    /// them, so every copy waited until the hit's stores had left for the cache: longest
-    /// for a smooth field, whose shading normal ends the hit's longest chain of dependent
-    /// operations.
+    /// Each call writes its hit into its slot in place: [`Self::hit_from`] puts all but the
+    /// field's part there by [`Option::insert`], then stores the shading normal and the
+    /// shadow rays' start into it. Returned by value, or stored by the caller as `*slot =
+    /// Some(..)`, the hit was built in a temporary by narrow stores (a `Vec3` is stored as
+    /// 8 bytes and 4) and copied into the slot at once by 16-byte loads. A load that spans
+    /// several stores cannot take its data from them, so every copy waited until the hit's
+    /// stores had left for the cache: longest for a smooth field, whose shading normal ends
+    /// the hit's longest chain of dependent operations.
     #[inline]
     fn make_hits(
         &self,
@@ -285,22 +285,23 @@ impl<A: Intersect, F: ShadingField> MeshSurface<'_, A, F> {
         terminator: bool,
         hits: &mut [Option<SurfaceHit>],
     ) {
-        let hits = hits.iter_mut().zip(found).zip(rays);
+        debug_assert!(found.len() == rays.len() && hits.len() == rays.len());
+        let slots = hits.iter_mut().zip(found).zip(rays);
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
-            for ((hit, h), ray) in hits {
+            for ((slot, h), ray) in slots {
                 match h {
                     // SAFETY: the CPU has AVX2.
-                    Some(h) => unsafe { self.surface_hit_avx2(*h, ray, terminator, hit) },
-                    None => *hit = None,
+                    Some(h) => unsafe { self.surface_hit_avx2(*h, ray, terminator, slot) },
+                    None => *slot = None,
                 }
             }
             return;
         }
-        for ((hit, h), ray) in hits {
+        for ((slot, h), ray) in slots {
             match h {
-                Some(h) => self.surface_hit_baseline(*h, ray, terminator, hit),
-                None => *hit = None,
+                Some(h) => self.surface_hit_baseline(*h, ray, terminator, slot),
+                None => *slot = None,
             }
         }
     }
@@ -551,14 +552,15 @@ mod tests {
             met.hits += 1;
             met.last_vertex += usize::from(mesh.tris[h.tri as usize].contains(&last));
             for terminator in [false, true] {
-                // The two slots start apart, so a field either path left unwritten shows.
+                // The AVX2 slot starts as a hit no path makes and the baseline's as `None`,
+                // so a slot either path leaves alone shows.
                 let (mut baseline, mut avx2) = (None, Some(unwritten()));
                 surface.surface_hit_baseline(h, ray, terminator, &mut baseline);
                 // SAFETY: the caller checked that the CPU has AVX2.
                 unsafe { surface.surface_hit_avx2(h, ray, terminator, &mut avx2) };
                 assert_eq!(
-                    bits(&avx2.unwrap()),
-                    bits(&baseline.unwrap()),
+                    bits(&avx2.expect("the AVX2 path puts a hit in its slot")),
+                    bits(&baseline.expect("the baseline path puts a hit in its slot")),
                     "{} {ray:?}",
                     mesh.tris.len()
                 );
@@ -644,6 +646,62 @@ mod tests {
         }
         // The cold copy of the hit was taken.
         assert!(total.last_vertex > 100, "{total:?}");
+    }
+
+    /// [`MeshSurface::make_hits`] over slots that all hold a stale hit: a slot whose ray
+    /// found a triangle gets that hit (its distance, triangle and a unit shading normal),
+    /// the others become `None`.
+    #[test]
+    fn hits_replace_every_slots_stale_value() {
+        let mesh = TriMesh::from_poly(&crate::mesh::primitives::uv_sphere(12, 8, Vec3::ONE));
+        let tris: Vec<_> = (0..mesh.tris.len() as u32)
+            .map(|t| mesh.corners(t))
+            .collect();
+        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let field = crate::smoothing::flat::FlatField;
+        let surface = MeshSurface {
+            mesh: &mesh,
+            accel: &bvh,
+            field: &field,
+        };
+        let towards = |o: Vec3| Ray {
+            o,
+            d: -o.normalize(),
+        };
+        let rays = [
+            towards(Vec3::new(0.0, 0.0, 3.0)),
+            Ray {
+                o: Vec3::new(0.0, 0.0, 3.0),
+                d: Vec3::Z,
+            },
+            towards(Vec3::new(2.0, 1.0, -2.0)),
+        ];
+        let found: Vec<_> = rays
+            .iter()
+            .map(|r| bvh.intersect(r, f32::INFINITY, &mut Counters::default()))
+            .collect();
+        assert!(found[0].is_some() && found[1].is_none() && found[2].is_some());
+        let stale = SurfaceHit {
+            t: -1.0,
+            p: Vec3::NAN,
+            p_error: Vec3::NAN,
+            ng: Vec3::NAN,
+            ns: Vec3::NAN,
+            tri: u32::MAX,
+            b: Vec3::NAN,
+            face: u32::MAX,
+            material: u32::MAX,
+            shadow_from: Vec3::NAN,
+        };
+        let mut slots = [Some(stale); 3];
+        surface.make_hits(&found, &rays, true, &mut slots);
+        assert!(slots[1].is_none());
+        for i in [0, 2] {
+            let (got, want) = (slots[i].expect("a hit"), found[i].expect("a hit"));
+            assert_eq!((got.t, got.tri), (want.t, want.tri));
+            assert!((got.ns.length() - 1.0).abs() < 1e-6, "{got:?}");
+            assert!(got.p.is_finite() && got.shadow_from.is_finite(), "{got:?}");
+        }
     }
 
     /// [`barycentrics_a`] (one 16-byte load from `h.tri` and a shuffle, where `Hit`'s
