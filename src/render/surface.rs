@@ -510,6 +510,15 @@ mod tests {
     use super::*;
     use crate::geometry::tests::uniform;
 
+    /// `mesh`'s triangles by their corners, and the BVH over them.
+    fn corners_and_bvh(mesh: &TriMesh) -> (Vec<[Vec3; 3]>, crate::accel::bvh::Bvh) {
+        let tris: Vec<_> = (0..mesh.tris.len() as u32)
+            .map(|t| mesh.corners(t))
+            .collect();
+        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        (tris, bvh)
+    }
+
     /// Every field of `h` as bits: floats by `to_bits`, so that any two floats that
     /// differ (zeros' signs, NaNs' signs and payloads) differ here.
     #[cfg(target_arch = "x86_64")]
@@ -534,10 +543,7 @@ mod tests {
     /// one, with and without terminator points: the same bits in every field.
     #[cfg(target_arch = "x86_64")]
     fn avx2_and_baseline_hits<F: ShadingField>(mesh: &TriMesh, field: &F, rays: &[Ray]) -> Met {
-        let tris: Vec<_> = (0..mesh.tris.len() as u32)
-            .map(|t| mesh.corners(t))
-            .collect();
-        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let (_, bvh) = corners_and_bvh(mesh);
         let surface = MeshSurface {
             mesh,
             accel: &bvh,
@@ -654,10 +660,7 @@ mod tests {
     #[test]
     fn hits_replace_every_slots_stale_value() {
         let mesh = TriMesh::from_poly(&crate::mesh::primitives::uv_sphere(12, 8, Vec3::ONE));
-        let tris: Vec<_> = (0..mesh.tris.len() as u32)
-            .map(|t| mesh.corners(t))
-            .collect();
-        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let (_, bvh) = corners_and_bvh(&mesh);
         let field = crate::smoothing::flat::FlatField;
         let surface = MeshSurface {
             mesh: &mesh,
@@ -713,10 +716,7 @@ mod tests {
     #[test]
     fn barycentrics_lanes_are_the_hits_barycentrics() {
         let mesh = TriMesh::from_poly(&crate::mesh::primitives::uv_sphere(12, 8, Vec3::ONE));
-        let tris: Vec<_> = (0..mesh.tris.len() as u32)
-            .map(|t| mesh.corners(t))
-            .collect();
-        let bvh = crate::accel::bvh::Bvh::build(&tris);
+        let (tris, bvh) = corners_and_bvh(&mesh);
         let (last_tri, last_vertex) = (mesh.tris.len() as u32 - 1, mesh.positions.len() as u32 - 1);
         let bits = |v: Vec3| v.to_array().map(f32::to_bits);
         let mut hits: Vec<Hit> = Vec::new();
