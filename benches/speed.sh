@@ -247,12 +247,12 @@ done; done > "$W/ls.txt"
 paired "$W/ls.txt"
 
 echo "## Whole frame, start (a) against end (b) binary, 512x512 (render_ms)"
-for mesh in "$W/ico6.obj" "$B"; do for m in flat phong; do for i in $(seq 5); do
-  for side in a b; do
+for mesh in "$W/ico6.obj" "$B" builtin:uv-sphere:48x24; do
+  for m in flat phong lagrange-quadratic; do for i in $(seq 5); do for side in a b; do
     bin=$S; [ $side = a ] || bin=$L
     echo "$(basename "$mesh")-$m $side $(jrun "render_ms" pin "$bin" render "$mesh" -m $m --size 512x512 --threads 1 -o "$W/r.png" --stats json)"
-  done
-done; done; done > "$W/frame.txt"
+  done; done; done
+done > "$W/frame.txt"
 paired "$W/frame.txt"
 
 echo "## The Whitted frame against POV-Ray 3.7 (best of 3, one thread)"

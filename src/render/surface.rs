@@ -576,7 +576,6 @@ mod tests {
     }
 
     /// A hit of NaN and `u32::MAX` in every field, unlike any hit the paths write.
-    #[cfg(target_arch = "x86_64")]
     fn unwritten() -> SurfaceHit {
         let nan = Vec3::splat(f32::NAN);
         SurfaceHit {
@@ -684,19 +683,7 @@ mod tests {
             .map(|r| bvh.intersect(r, f32::INFINITY, &mut Counters::default()))
             .collect();
         assert!(found[0].is_some() && found[1].is_none() && found[2].is_some());
-        let stale = SurfaceHit {
-            t: -1.0,
-            p: Vec3::NAN,
-            p_error: Vec3::NAN,
-            ng: Vec3::NAN,
-            ns: Vec3::NAN,
-            tri: u32::MAX,
-            b: Vec3::NAN,
-            face: u32::MAX,
-            material: u32::MAX,
-            shadow_from: Vec3::NAN,
-        };
-        let mut slots = [Some(stale); 3];
+        let mut slots = [Some(unwritten()); 3];
         surface.make_hits(&found, &rays, true, &mut slots);
         assert!(slots[1].is_none());
         for i in [0, 2] {
