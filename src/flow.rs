@@ -141,9 +141,7 @@ impl Session {
         let (prepared, accel_box, bvh_ms) = pool.install(|| -> Result<_> {
             let prepared = smoothing::prepare_with(mesh, method, smooth_angle)?;
             let bvh_start = Instant::now();
-            let corners: Vec<[glam::Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
-                .map(|t| prepared.mesh.corners(t))
-                .collect();
+            let corners = prepared.mesh.all_corners();
             let built: Box<dyn AccelVisit> = match (&prepared.field, accel) {
                 // Curved patches are traced as patches, over their own BVH.
                 (smoothing::Field::LagrangeSurface(f), AccelKind::Bvh) => {

@@ -170,9 +170,7 @@ fn pixels_match_the_papers_equations() {
         .resolve(&m.view_bounds(), m.origin, &m.materials)
         .unwrap();
     let prepared = smoothing::prepare(&m, Method::Flat).unwrap();
-    let tris: Vec<[Vec3; 3]> = (0..prepared.mesh.tris.len() as u32)
-        .map(|t| prepared.mesh.corners(t))
-        .collect();
+    let tris = prepared.mesh.all_corners();
     let bvh = Bvh::build(&tris);
     let rays = scene.camera.rays(SIZE, SIZE);
     let light_pos = Vec3::new(-3.0, 1.0, 1.0) - m.origin.as_vec3();

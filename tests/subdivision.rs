@@ -257,8 +257,7 @@ fn subdivided_plane_stays_planar_with_fixed_corners() {
 /// hit: a crack between subdivided faces would let one through.
 fn assert_watertight(mesh: &PolyMesh, inside: Vec3) {
     let tri = smoothing::TriMesh::from_poly(mesh);
-    let corners: Vec<[Vec3; 3]> = (0..tri.tris.len() as u32).map(|t| tri.corners(t)).collect();
-    let bvh = Bvh::build(&corners);
+    let bvh = Bvh::build(&tri.all_corners());
     let mut counters = Counters::default();
     let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
     let spiral = (0..2000).map(|i| {

@@ -170,8 +170,7 @@ impl SplitMix64 {
 /// The triangle corners of `mesh` as the renderer traces them (fan-triangulated,
 /// degenerate faces left out).
 pub fn corners(mesh: &PolyMesh) -> Vec<[Vec3; 3]> {
-    let tri = TriMesh::from_poly(mesh);
-    (0..tri.tris.len() as u32).map(|t| tri.corners(t)).collect()
+    TriMesh::from_poly(mesh).all_corners()
 }
 
 /// The ray set `kind` for a mesh with bounds `bounds`, `width * height` rays.

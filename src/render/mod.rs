@@ -694,8 +694,7 @@ mod tests {
     fn phong_parts(m: &crate::mesh::PolyMesh) -> (TriMesh, PhongField, Bvh) {
         let tm = TriMesh::from_poly(m);
         let field = PhongField::new(m, Default::default());
-        let tris: Vec<_> = (0..tm.tris.len() as u32).map(|t| tm.corners(t)).collect();
-        let bvh = Bvh::build(&tris);
+        let bvh = Bvh::build(&tm.all_corners());
         (tm, field, bvh)
     }
 

@@ -512,9 +512,7 @@ mod tests {
 
     /// `mesh`'s triangles by their corners, and the BVH over them.
     fn corners_and_bvh(mesh: &TriMesh) -> (Vec<[Vec3; 3]>, crate::accel::bvh::Bvh) {
-        let tris: Vec<_> = (0..mesh.tris.len() as u32)
-            .map(|t| mesh.corners(t))
-            .collect();
+        let tris = mesh.all_corners();
         let bvh = crate::accel::bvh::Bvh::build(&tris);
         (tris, bvh)
     }

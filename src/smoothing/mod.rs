@@ -88,6 +88,13 @@ impl TriMesh {
         self.tris[tri as usize].map(|i| self.positions[i as usize])
     }
 
+    /// Every triangle's [`Self::corners`], in triangle order: what a BVH is built over.
+    pub fn all_corners(&self) -> Vec<[Vec3; 3]> {
+        (0..self.tris.len() as u32)
+            .map(|t| self.corners(t))
+            .collect()
+    }
+
     /// The flat (polygon) normal of triangle `tri`.
     #[inline]
     pub fn face_normal(&self, tri: u32) -> Vec3 {
